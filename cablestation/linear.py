@@ -1,0 +1,142 @@
+"""The linear model M q'' + C q' + K q = B_u u about an equilibrium (eqs 68-87), and its modes.
+
+q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3): small rotations about each body's axes
+(A = (E - φ̃') A_e, eqs 70-71) and r = R - R_e; u = (T1, T2), external torques in body axes.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from . import equilibrium as eqm
+from .case import Q_NAMES
+from .rotations import S_matrix, skew
+
+
+def _rotational_blocks(I, Omega_e):
+    """C and K_d blocks of one body (eq 77): I Ω̃ + Ω̃ I - H̃ and Ω̃ I Ω̃ - H̃ Ω̃, H = I Ω_e (eq 78)."""
+    W = skew(Omega_e)
+    H = skew(I @ Omega_e)
+    return I @ W + W @ I - H, W @ I @ W - H @ W
+
+
+def cable_jacobians(case, equilibrium):
+    """G_i = ∂l_i/∂q at equilibrium, shape (N, 3, 9): [A_eᵀ ã_i, E, -B_eᵀ b̃_i] (from eqs 15, 71)."""
+    A, B = equilibrium.A, equilibrium.B
+    G = np.empty((case.N, 3, 9))
+    for i in range(case.N):
+        G[i, :, 0:3] = A.T @ skew(case.a[i])
+        G[i, :, 3:6] = np.eye(3)
+        G[i, :, 6:9] = -B.T @ skew(case.b[i])
+    return G
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """M q'' + C q' + K q = B_u u (eq 87 with torque inputs), K = K_d + K_c.
+
+    Shapes: M, C, K, K_d, K_c (9, 9); B_u (9, 6). ``G`` (N, 3, 9) maps q to cable vector
+    changes; ``unit`` (N, 3) are the equilibrium cable directions.
+    """
+
+    case: object
+    equilibrium: object
+    M: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    K_d: np.ndarray
+    K_c: np.ndarray
+    B_u: np.ndarray
+    G: np.ndarray
+    unit: np.ndarray
+    q_names: tuple = Q_NAMES
+
+    def state_matrices(self):
+        """First-order form x' = A x + B u with x = (q, q'); A (18, 18), B (18, 6)."""
+        Minv = np.linalg.inv(self.M)
+        A = np.block([[np.zeros((9, 9)), np.eye(9)], [-Minv @ self.K, -Minv @ self.C]])
+        B = np.vstack([np.zeros((9, 6)), Minv @ self.B_u])
+        return A, B
+
+    def tensions(self, q, qdot):
+        """Cable tensions to first order in q, q' [N]; q, qdot shape (..., 9) -> (..., N)."""
+        case, active = self.case, np.array([i not in self.equilibrium.slack for i in range(self.case.N)])
+        dL = np.einsum("ni,nij,...j->...n", self.unit, self.G, q)
+        dLdot = np.einsum("ni,nij,...j->...n", self.unit, self.G, qdot)
+        t = self.equilibrium.tensions + case.k * dL + case.damping * dLdot
+        return np.where(active, t, 0.0)
+
+    def modes(self):
+        """Modal analysis; see :class:`Modes`."""
+        A, _ = self.state_matrices()
+        lam, vec = np.linalg.eig(A)
+        scale = np.abs(lam).max()
+        rigid = np.abs(lam) < 1e-6 * scale
+        unstable = bool(np.any((lam.real > 1e-7 * scale) & ~rigid))
+        keep = (lam.imag > 0) & ~rigid
+        order = np.argsort(lam.imag[keep])
+        lam_k, vec_k = lam[keep][order], vec[:9, keep][:, order]
+        weight = np.abs(vec_k) ** 2 * np.diag(self.M)[:, None]
+        dominant = tuple(self.q_names[j] for j in np.argmax(weight, axis=0))
+        return Modes(eigenvalues=lam, frequencies=lam_k.imag, damping_rates=-lam_k.real,
+                     shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()))
+
+
+@dataclass(frozen=True)
+class Modes:
+    """Eigen-analysis of the first-order linear model.
+
+    ``eigenvalues`` all 18; ``frequencies`` [rad/s] ascending, one per oscillatory mode (Im λ > 0,
+    rigid drift excluded); ``shapes`` (9, n) the q-part of each mode; ``dominant`` the coordinate
+    with the largest share of each mode's kinetic energy; ``unstable`` whether any eigenvalue
+    has a positive real part; ``rigid_count`` the number of zero eigenvalues (the drift about z).
+    """
+
+    eigenvalues: np.ndarray
+    frequencies: np.ndarray
+    damping_rates: np.ndarray
+    shapes: np.ndarray
+    dominant: tuple
+    unstable: bool
+    rigid_count: int
+
+    def distinct_frequencies(self, rtol=1e-6):
+        """The distinct positive modal frequencies [rad/s], ascending."""
+        out = []
+        for w in self.frequencies:
+            if not out or w > out[-1] * (1 + rtol):
+                out.append(float(w))
+        return np.array(out)
+
+
+def linearize(case, equilibrium=None):
+    """Build M, C, K (eqs 81-86) about ``equilibrium`` (solved if not given).
+
+    K_c is ∇c (eq 31) at equilibrium with the φ columns post-multiplied by S⁻¹(φ_e) and the θ
+    columns by U⁻¹(θ_e) (eqs 85-86). Cable damping, when given, adds Σ c_i G_iᵀ u_i u_iᵀ G_i to C.
+    """
+    e = eqm.solve(case) if equilibrium is None else equilibrium
+    Om, m = case.Omega, case.m
+    I1, I2 = case.body1.inertia, case.body2.inertia
+    C1, Kd1 = _rotational_blocks(I1, Om * e.A[:, 2])     # Ω_1e = A_e (0, 0, Ω), eq 73
+    C2, Kd2 = _rotational_blocks(I2, Om * e.B[:, 2])
+    Ct = np.array([[0.0, -2 * m * Om, 0.0], [2 * m * Om, 0.0, 0.0], [0.0, 0.0, 0.0]])   # eq 8
+    Kt = np.diag([-m * Om**2, -m * Om**2, 0.0])
+    M = block_diag(I1, m * np.eye(3), I2)                                              # eq 81
+    C = block_diag(C1, Ct, C2)                                                         # eq 82
+    K_d = block_diag(Kd1, Kt, Kd2)                                                     # eq 83
+    active = np.array([i not in e.slack for i in range(case.N)])
+    K_c = eqm.grad_c(case, np.array(e.p), active)
+    K_c[:, 0:3] = K_c[:, 0:3] @ np.linalg.inv(S_matrix(e.phi))                         # eq 85
+    K_c[:, 6:9] = K_c[:, 6:9] @ np.linalg.inv(S_matrix(e.theta))                       # eq 86
+    G = cable_jacobians(case, e)
+    l = eqm.cables.vectors(case.a, case.b, e.A, e.B, e.R)
+    unit = l / np.linalg.norm(l, axis=1)[:, None]
+    c = np.where(active, case.damping, 0.0)
+    C = C + np.einsum("n,nki,nk,nl,nlj->ij", c, G, unit, unit, G)
+    B_u = np.zeros((9, 6))
+    B_u[0:3, 0:3] = np.eye(3)
+    B_u[6:9, 3:6] = np.eye(3)
+    return LinearModel(case=case, equilibrium=e, M=M, C=C, K=K_d + K_c, K_d=K_d, K_c=K_c,
+                       B_u=B_u, G=G, unit=unit)
