@@ -7,9 +7,18 @@ Sign conventions (Fig. 2): l_i points from body 1 to body 2; F_i acts on body 1,
 import numpy as np
 
 
-def vectors(a, b, A, B, R):
-    """Cable vectors in the spin frame, l_i = R + B^T b_i - A^T a_i (eq 15); shape (N, 3)."""
-    return R + b @ B - a @ A
+def stack(a, b):
+    """Attachments side by side, ab = [-a | b], shape (N, 6), for :func:`vectors` and
+    :func:`resultants` (one matrix product serves both bodies)."""
+    return np.hstack([-np.asarray(a), np.asarray(b)])
+
+
+def vectors(ab, AB, R):
+    """Cable vectors in the spin frame, l_i = R + Bᵀ b_i - Aᵀ a_i (eq 15); shape (N, 3).
+
+    ``ab`` from :func:`stack`; ``AB`` = [A; B], shape (6, 3).
+    """
+    return R + ab @ AB
 
 
 def tensions(k, l0, L, tension_only, damping=None, Ldot=None):
@@ -29,21 +38,20 @@ def tensions(k, l0, L, tension_only, damping=None, Ldot=None):
     return t
 
 
-def vee_antisym(M):
-    """The vector of 2 x antisym(M): (M23 - M32, M31 - M13, M12 - M21); shape (3,)."""
-    return np.array([M[1, 2] - M[2, 1], M[2, 0] - M[0, 2], M[0, 1] - M[1, 0]])
-
-
-def resultants(a, b, A, B, F):
+def resultants(ab, AB, F):
     """Resultant force F = Σ F_i (spin frame) and torques T1 = Σ a_i × A F_i (eq 11),
-    T2 = -Σ b_i × B F_i (eq 12), in body axes.
+    T2 = -Σ b_i × B F_i (eq 12), in body axes; three lists of 3 numbers.
 
-    Σ a_i × g_i is read off the antisymmetric part of Σ a_i g_iᵀ = aᵀ F Aᵀ: two 3x3 products
-    instead of N cross products (the cost at small N is numpy's per-call overhead).
+    Σ a_i × g_i is read off the antisymmetric part of Σ a_i g_iᵀ = aᵀ F Aᵀ: one batched 3x3
+    product for both bodies instead of 2N cross products (at small N the cost is numpy's
+    per-call overhead, not arithmetic).
     """
-    T1 = vee_antisym(a.T @ F @ A.T)
-    T2 = -vee_antisym(b.T @ F @ B.T)
-    return F.sum(axis=0), T1, T2
+    M = (ab.T @ F).reshape(2, 3, 3) @ AB.reshape(2, 3, 3).transpose(0, 2, 1)
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M[0].tolist()
+    T1 = [m21 - m12, m02 - m20, m10 - m01]       # -vee(M[0]), M[0] = -aᵀ F Aᵀ
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M[1].tolist()
+    T2 = [m21 - m12, m02 - m20, m10 - m01]       # -vee(M[1]), M[1] = bᵀ F Bᵀ
+    return F.sum(axis=0).tolist(), T1, T2
 
 
 def forces(case, A, B, R):
@@ -56,7 +64,7 @@ def forces(case, A, B, R):
     t : ndarray (N,)     tensions [N]
     F : ndarray (N, 3)   forces on body 1, spin frame [N] (eq 13)
     """
-    l = vectors(case.a, case.b, A, B, R)
+    l = vectors(stack(case.a, case.b), np.vstack([A, B]), R)
     L = np.sqrt(np.sum(l * l, axis=1))
     t = tensions(case.k, case.l0, L, case.tension_only)
     return l, L, t, l * (t / L)[:, None]

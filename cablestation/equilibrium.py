@@ -33,11 +33,12 @@ def residual(case, p, active=None):
     """
     phi, R, theta = p[0:3], p[3:6], p[6:9]
     A, B = euler123(phi), euler123(theta)
-    l = cables.vectors(case.a, case.b, A, B, R)
+    ab, AB = cables.stack(case.a, case.b), np.vstack([A, B])
+    l = cables.vectors(ab, AB, R)
     L = np.sqrt(np.sum(l * l, axis=1))
     k = case.k if active is None else np.where(active, case.k, 0.0)
     F = l * (k * (L - case.l0) / L)[:, None]
-    Fs, T1, T2 = cables.resultants(case.a, case.b, A, B, F)
+    Fs, T1, T2 = (np.array(v) for v in cables.resultants(ab, AB, F))
     mW2 = case.m * case.Omega**2
     return np.concatenate([
         _dynamic_torque(case.Omega, case.body1.inertia, A) - T1,
@@ -64,7 +65,7 @@ def grad_c(case, p, active=None):
     phi, R, theta = p[0:3], p[3:6], p[6:9]
     A, B = euler123(phi), euler123(theta)
     P, Q = euler123_partials(phi), euler123_partials(theta)
-    l = cables.vectors(case.a, case.b, A, B, R)
+    l = cables.vectors(cables.stack(case.a, case.b), np.vstack([A, B]), R)
     L = np.sqrt(np.sum(l * l, axis=1))
     k = case.k if active is None else np.where(active, case.k, 0.0)
     d = cables.force_partials(case.a, case.b, k, case.l0, A, B, P, Q, l, L)
@@ -153,7 +154,7 @@ def solve(case, p0=None, tol=1e-12, max_iter=30):
     history = []
     while True:
         p, history = _newton(case, start.copy(), active, tol, max_iter, history)
-        l = cables.vectors(case.a, case.b, euler123(p[0:3]), euler123(p[6:9]), p[3:6])
+        l = cables.vectors(cables.stack(case.a, case.b), np.vstack([euler123(p[0:3]), euler123(p[6:9])]), p[3:6])
         compressed = np.sqrt(np.sum(l * l, axis=1)) < case.l0
         if not case.tension_only or not np.any(compressed & active):
             break
@@ -188,7 +189,7 @@ def _newton(case, p, active, tol, max_iter, history):
 
 def _result(case, p, active, history):
     A, B = euler123(p[0:3]), euler123(p[6:9])
-    l = cables.vectors(case.a, case.b, A, B, p[3:6])
+    l = cables.vectors(cables.stack(case.a, case.b), np.vstack([A, B]), p[3:6])
     L = np.sqrt(np.sum(l * l, axis=1))
     t = np.where(active, case.k * (L - case.l0), 0.0)
     norm = history[-1][1]

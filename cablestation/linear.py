@@ -131,7 +131,7 @@ def linearize(case, equilibrium=None):
     K_c[:, 0:3] = K_c[:, 0:3] @ np.linalg.inv(S_matrix(e.phi))                         # eq 85
     K_c[:, 6:9] = K_c[:, 6:9] @ np.linalg.inv(S_matrix(e.theta))                       # eq 86
     G = cable_jacobians(case, e)
-    l = eqm.cables.vectors(case.a, case.b, e.A, e.B, e.R)
+    l = eqm.cables.vectors(eqm.cables.stack(case.a, case.b), np.vstack([e.A, e.B]), e.R)
     unit = l / np.linalg.norm(l, axis=1)[:, None]
     c = np.where(active, case.damping, 0.0)
     C = C + np.einsum("n,nki,nk,nl,nlj->ij", c, G, unit, unit, G)

@@ -20,22 +20,35 @@ Quaternions integrate the attitudes without Euler-angle singularities; the RHS d
 import numpy as np
 
 from . import cables
-from .errors import SimulationError
-from .rotations import quat_to_A
+from .rotations import quat_rows, quat_to_A
 
 LAYOUT = {"quat1": slice(0, 4), "omega1": slice(4, 7), "R": slice(7, 10),
           "Rdot": slice(10, 13), "quat2": slice(13, 17), "omega2": slice(17, 20)}
 NSTATE = 20
+_ONES3 = np.ones(3)
 
 
 def _quat_rate(q, w):
     """dq/dt = ½ q ⊗ (0, w) for a body rotating at w (body axes) relative to the spin frame."""
     q0, q1, q2, q3 = q
     w1, w2, w3 = w
-    return 0.5 * np.array([-q1 * w1 - q2 * w2 - q3 * w3,
-                           q0 * w1 + q2 * w3 - q3 * w2,
-                           q0 * w2 + q3 * w1 - q1 * w3,
-                           q0 * w3 + q1 * w2 - q2 * w1])
+    return [0.5 * (-q1 * w1 - q2 * w2 - q3 * w3), 0.5 * (q0 * w1 + q2 * w3 - q3 * w2),
+            0.5 * (q0 * w2 + q3 * w1 - q1 * w3), 0.5 * (q0 * w3 + q1 * w2 - q2 * w1)]
+
+
+def _euler(I, Iinv, w, T):
+    """ω̇ = I⁻¹ (T - ω × I ω) (eqs 1, 2), on 3-lists and nested 3x3 lists of floats.
+
+    Plain floats: for 3-vectors, numpy's per-call overhead costs more than the arithmetic.
+    """
+    w1, w2, w3 = w
+    h1 = I[0][0] * w1 + I[0][1] * w2 + I[0][2] * w3
+    h2 = I[1][0] * w1 + I[1][1] * w2 + I[1][2] * w3
+    h3 = I[2][0] * w1 + I[2][1] * w2 + I[2][2] * w3
+    g1 = T[0] - (w2 * h3 - w3 * h2)
+    g2 = T[1] - (w3 * h1 - w1 * h3)
+    g3 = T[2] - (w1 * h2 - w2 * h1)
+    return [r[0] * g1 + r[1] * g2 + r[2] * g3 for r in Iinv]
 
 
 class Model:
@@ -50,73 +63,72 @@ class Model:
     def __init__(self, case):
         self.case = case
         self.a, self.b = case.a, case.b
+        self.ab = cables.stack(case.a, case.b)
         self.k, self.l0, self.c = case.k, case.l0, case.damping
         self.damped = bool(np.any(case.damping > 0))
         self.tension_only = case.tension_only
         self.I1, self.I2 = case.body1.inertia, case.body2.inertia
-        self.I1inv, self.I2inv = np.linalg.inv(self.I1), np.linalg.inv(self.I2)
+        self._I = [self.I1.tolist(), self.I2.tolist()]
+        self._Iinv = [np.linalg.inv(self.I1).tolist(), np.linalg.inv(self.I2).tolist()]
         self.Omega = float(case.Omega)
         self.m = case.m
-        self.T_ext = np.zeros((2, 3))
+        self.set_torques(np.zeros(3), np.zeros(3))
 
     def set_torques(self, T1, T2):
         """External torques on body 1 and body 2, each in its own axes [N m]."""
         self.T_ext = np.array([T1, T2], dtype=float)
+        self._T_ext = self.T_ext.tolist()
 
-    def cable_state(self, y):
-        """A, B, cable vectors l (N, 3), lengths L, tensions t and forces F at state y."""
-        A = quat_to_A(y[0:4])
-        B = quat_to_A(y[13:17])
-        R = y[7:10]
-        l = self.a @ A
-        l = R + self.b @ B - l                                    # eq 15
-        L = np.sqrt(np.einsum("ij,ij->i", l, l))
-        if not L.min() > 0.0:
-            raise SimulationError(f"a cable has zero or undefined length at state {y.tolist()}")
+    def cable_state(self, y, s=None):
+        """AB = [A; B] (6, 3), cable vectors l (N, 3), lengths L, tensions t and forces F at
+        state y (``s`` = y.tolist() if the caller has it)."""
+        if s is None:
+            s = y.tolist()
+        AB = np.array(quat_rows(s[0:4]) + quat_rows(s[13:17]))
+        l = cables.vectors(self.ab, AB, y[7:10])                  # eq 15
+        # A zero length gives NaN here; the integration driver checks every result it returns.
+        L = np.sqrt((l * l) @ _ONES3)
         Ldot = None
         if self.damped:
             Om = self.Omega
-            w1 = skew_T(y[4:7] - Om * A[:, 2])
-            w2 = skew_T(y[17:20] - Om * B[:, 2])
-            ldot = y[10:13] + self.b @ (w2 @ B) - self.a @ (w1 @ A)
-            Ldot = np.einsum("ij,ij->i", l, ldot) / L
+            W = np.vstack([skew_T(y[4:7] - Om * AB[0:3, 2]) @ AB[0:3],
+                           skew_T(y[17:20] - Om * AB[3:6, 2]) @ AB[3:6]])
+            Ldot = np.einsum("ij,ij->i", l, y[10:13] + self.ab @ W) / L
         t = cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
-        return A, B, l, L, t, l * (t / L)[:, None]
+        return AB, l, L, t, l * (t / L)[:, None]
 
     def rhs(self, t, y):
         """dy/dt at time t (s) and state y, shape (20,)."""
-        A, B, l, L, tension, F = self.cable_state(y)
-        Fs, T1, T2 = cables.resultants(self.a, self.b, A, B, F)
-        Om = self.Omega
-        w1 = y[4:7]
-        w2 = y[17:20]
-        dy = np.empty(NSTATE)
-        dy[0:4] = _quat_rate(y[0:4], w1 - Om * A[:, 2])
-        dy[4:7] = self.I1inv @ (T1 + self.T_ext[0] - np.cross(w1, self.I1 @ w1))   # eq 1
-        x, yy, _ = y[7:10]
-        vx, vy, vz = y[10:13]
-        dy[7:10] = y[10:13]
-        m = self.m                                                                   # eq 8
-        dy[10] = 2.0 * Om * vy + Om * Om * x - Fs[0] / m
-        dy[11] = -2.0 * Om * vx + Om * Om * yy - Fs[1] / m
-        dy[12] = -Fs[2] / m
-        dy[13:17] = _quat_rate(y[13:17], w2 - Om * B[:, 2])
-        dy[17:20] = self.I2inv @ (T2 + self.T_ext[1] - np.cross(w2, self.I2 @ w2))  # eq 2
-        return dy
+        s = y.tolist()
+        AB, l, L, tension, F = self.cable_state(y, s)
+        (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
+        Om, m = self.Omega, self.m
+        Te1, Te2 = self._T_ext
+        w1, w2 = s[4:7], s[17:20]
+        Az, Bz = AB[0:3, 2].tolist(), AB[3:6, 2].tolist()
+        x, yy, _, vx, vy, vz = s[7:13]
+        return np.array(
+            _quat_rate(s[0:4], [w1[i] - Om * Az[i] for i in range(3)])
+            + _euler(self._I[0], self._Iinv[0], w1, [T1[i] + Te1[i] for i in range(3)])
+            + [vx, vy, vz,
+               2.0 * Om * vy + Om * Om * x - F1 / m,                    # eq 8
+               -2.0 * Om * vx + Om * Om * yy - F2 / m,
+               -F3 / m]
+            + _quat_rate(s[13:17], [w2[i] - Om * Bz[i] for i in range(3)])
+            + _euler(self._I[1], self._Iinv[1], w2, [T2[i] + Te2[i] for i in range(3)]))
 
     def slack_events(self):
         """Event functions L_i - l0_i (one per cable) marking the kink of a tension-only cable."""
         def make(i):
             def event(t, y):
-                l = self.cable_state(y)
-                return l[3][i] - self.l0[i]
+                return self.cable_state(y)[2][i] - self.l0[i]
             return event
         return [make(i) for i in range(self.case.N)]
 
     def energy(self, y):
         """Total energy [J]: rotational + translational kinetic energy (inertial velocities)
         plus the cables' strain energy. Conserved without damping and external torque."""
-        A, B, l, L, t, F = self.cable_state(y)
+        L = self.cable_state(y)[2]
         w1, w2 = y[4:7], y[17:20]
         v = y[10:13] + self.Omega * np.array([-y[8], y[7], 0.0])   # Ṙ + Ω ẑ × R
         stretch = L - self.l0

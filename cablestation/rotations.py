@@ -57,17 +57,20 @@ def quat_to_A(q):
 
     Dividing by |q|² makes A exactly orthogonal whatever the integrator's drift of |q|.
     """
+    return np.array(quat_rows(q))
+
+
+def quat_rows(q):
+    """The rows of :func:`quat_to_A` as nested lists (cheaper on plain floats)."""
     w, x, y, z = q
     s = 2.0 / (w * w + x * x + y * y + z * z)
     wx, wy, wz = s * w * x, s * w * y, s * w * z
     xx, xy, xz = s * x * x, s * x * y, s * x * z
     yy, yz, zz = s * y * y, s * y * z, s * z * z
     # This is C^T, C being the active rotation matrix of q.
-    return np.array([
-        [1.0 - yy - zz, xy + wz, xz - wy],
-        [xy - wz, 1.0 - xx - zz, yz + wx],
-        [xz + wy, yz - wx, 1.0 - xx - yy],
-    ])
+    return [[1.0 - yy - zz, xy + wz, xz - wy],
+            [xy - wz, 1.0 - xx - zz, yz + wx],
+            [xz + wy, yz - wx, 1.0 - xx - yy]]
 
 
 def A_to_quat(A):

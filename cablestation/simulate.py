@@ -1,0 +1,256 @@
+"""Time responses of the nonlinear and the linear model from one initial condition.
+
+The nonlinear model is integrated with scipy's DOP853 by :class:`Propagator`, which is shared
+by the library and the FMU: it can run freely to an end time (outputs from the dense output),
+or advance to a communication point without ever stepping past it. Tension-only cables have a
+kink at l = l0; the propagator locates each crossing and restarts the integrator there, so the
+kink costs no accuracy.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import DOP853
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from . import coords
+from .errors import CaseError, SimulationError
+from .nonlinear import Model
+from .rotations import quat_to_A
+
+
+def initial_q(equilibrium, scenario):
+    """(q0, qdot0) of a scenario: dq, with R moved to ``separation`` along R_e if given."""
+    q0 = np.array(scenario.dq, dtype=float)
+    if scenario.separation is not None:
+        Re = np.asarray(equilibrium.R)
+        q0[3:6] += (scenario.separation - equilibrium.separation) * Re / np.linalg.norm(Re)
+    return q0, np.array(scenario.rates, dtype=float)
+
+
+def state_scale(equilibrium, Omega):
+    """Typical size of each state component, for absolute tolerances: atol = rtol * scale."""
+    L, W = equilibrium.separation, abs(Omega)
+    return np.r_[np.ones(4), np.full(3, W), np.full(3, L), np.full(3, L * W), np.ones(4), np.full(3, W)]
+
+
+def check_tolerance(rtol):
+    """rtol must be a finite number in [1e-14, 1e-2]; raises CaseError naming the field."""
+    if not (isinstance(rtol, (int, float)) and np.isfinite(rtol) and 1e-14 <= rtol <= 1e-2):
+        raise CaseError([f"rtol: must be a number between 1e-14 and 1e-2, got {rtol!r}"])
+    return float(rtol)
+
+
+class Propagator:
+    """Integrates the nonlinear model (DOP853) from a state, keeping its step size across calls.
+
+    Parameters
+    ----------
+    model : nonlinear.Model
+    t0 : float
+    y0 : ndarray, shape (20,)
+    rtol : float
+    scale : ndarray, shape (20,)  (atol = rtol * scale)
+
+    ``advance(t1)`` lands exactly on t1 and never integrates past it (co-simulation semantics);
+    ``run(t_eval)`` steps freely and samples the dense output. ``restart()`` must be called when
+    the right-hand side jumps (new external torques) or the state is replaced.
+    """
+
+    def __init__(self, model, t0, y0, rtol, scale):
+        self.model = model
+        self.rtol = check_tolerance(rtol)
+        self.atol = self.rtol * np.asarray(scale)
+        self.t = float(t0)
+        self.y = np.array(y0, dtype=float)
+        self.h = None
+        self.nfev = 0
+        self.events = 0
+        self._solver = None
+        self._slack_watch = model.tension_only
+
+    def restart(self, t=None, y=None):
+        """Forget the integrator's history (keeping its step size); optionally set t and y."""
+        if t is not None:
+            self.t = float(t)
+        if y is not None:
+            self.y = np.array(y, dtype=float)
+        self._solver = None
+
+    def _new_solver(self, t_bound):
+        if self._solver is not None:
+            self.nfev += self._solver.nfev
+        first = min(self.h, t_bound - self.t) if self.h else None
+        self._solver = DOP853(self.model.rhs, self.t, self.y, t_bound, rtol=self.rtol, atol=self.atol,
+                              first_step=first)
+        self._g = self._gap(self.y)
+
+    def _gap(self, y):
+        """l_i - l0_i of every cable (the slack events), or None when cables are two-sided."""
+        return self.model.cable_state(y)[2] - self.model.l0 if self._slack_watch else None
+
+    def _step(self, t_bound, dense_wanted=False):
+        """One accepted step towards t_bound; returns the step's dense output if wanted (DOP853's
+        interpolant costs three more evaluations of the right-hand side)."""
+        s = self._solver
+        if s is None:
+            self._new_solver(t_bound)
+            s = self._solver
+        elif s.t_bound != t_bound:
+            # Same trajectory, new communication point: move the bound, keep the step size.
+            s.t_bound, s.status = t_bound, "running"
+        t_old = s.t
+        message = s.step()
+        if s.status == "failed" or not np.all(np.isfinite(s.y)):
+            self._solver = None
+            raise SimulationError(f"integration failed at t = {t_old:.6g} s: "
+                                  f"{message or 'the state became non-finite (a cable of zero length?)'}")
+        dense = s.dense_output() if dense_wanted else None
+        self.h = s.h_abs
+        t_new, y_new = s.t, s.y
+        if self._slack_watch:
+            g_new = self._gap(y_new)
+            crossed = np.flatnonzero(np.sign(g_new) != np.sign(self._g))
+            if crossed.size:
+                # A cable went slack or taut inside the step: restart at the first kink.
+                dense = dense or s.dense_output()
+                t_new = min(brentq(lambda tt, i=i: self._gap(dense(tt))[i], t_old, t_new, xtol=1e-14, rtol=1e-15)
+                            for i in crossed)
+                y_new = dense(t_new)
+                g_new = self._gap(y_new)
+                self.events += 1
+                self.nfev += s.nfev
+                self._solver = None
+            self._g = g_new
+        self.t, self.y = t_new, np.array(y_new)
+        return dense
+
+    def advance(self, t1):
+        """Integrate to exactly t1 (never past it); returns y(t1)."""
+        while self.t < t1:
+            self._step(t1)
+        return self.y.copy()
+
+    def run(self, t_eval):
+        """States at the increasing times t_eval (t_eval[0] >= current t), shape (n, 20)."""
+        t_eval = np.asarray(t_eval, float)
+        out = np.empty((len(t_eval), len(self.y)))
+        i = 0
+        while i < len(t_eval) and t_eval[i] <= self.t:
+            out[i] = self.y
+            i += 1
+        t_end = t_eval[-1]
+        while i < len(t_eval):
+            dense = self._step(t_end, dense_wanted=True)
+            j = np.searchsorted(t_eval, self.t, side="right")
+            if j > i:
+                out[i:j] = dense(t_eval[i:j]).T
+                i = j
+        return out
+
+    @property
+    def total_nfev(self):
+        return self.nfev + (self._solver.nfev if self._solver is not None else 0)
+
+
+@dataclass(frozen=True)
+class Response:
+    """A time response with the CLI's CSV quantities (SI, radians).
+
+    ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
+    axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` |R|; ``omega1``, ``omega2``
+    absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
+    carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)).
+    """
+
+    model: str
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    separation: np.ndarray
+    omega1: np.ndarray
+    omega2: np.ndarray
+    tensions: np.ndarray
+    states: np.ndarray = None
+    energy: np.ndarray = None
+    H: np.ndarray = None
+    nfev: int = 0
+
+
+def time_grid(t_end, dt):
+    """0, dt, 2 dt, ..., t_end (t_end included)."""
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise CaseError([f"t_end: must be a finite time > 0, got {t_end}"])
+    if not (np.isfinite(dt) and 0 < dt <= t_end):
+        raise CaseError([f"dt: must be a finite time in (0, t_end], got {dt}"])
+    n = int(np.floor(t_end / dt + 1e-9))
+    t = np.arange(n + 1) * dt
+    return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
+
+
+def nonlinear_outputs(model, equilibrium, t, Y):
+    """Response quantities of nonlinear states Y (n, 20) at times t."""
+    q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
+    tensions = np.array([model.cable_state(y)[3] for y in Y])
+    return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, 7:10], axis=1),
+                    omega1=Y[:, 4:7].copy(), omega2=Y[:, 17:20].copy(), tensions=tensions, states=Y,
+                    energy=np.array([model.energy(y) for y in Y]),
+                    H=np.array([model.angular_momentum(ti, y) for ti, y in zip(t, Y)]))
+
+
+def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):
+    """Nonlinear response at times t (from t[0] = 0) from deviation q0 and rates qdot0.
+
+    ``torques`` (2, 3), optional constant external torques on the bodies (body axes) [N m].
+    """
+    model = Model(case)
+    if torques is not None:
+        model.set_torques(*np.asarray(torques, float))
+    y0 = coords.state_from_q(equilibrium, case.Omega, q0, qdot0)
+    prop = Propagator(model, t[0], y0, rtol, state_scale(equilibrium, case.Omega))
+    Y = prop.run(t)
+    r = nonlinear_outputs(model, equilibrium, np.asarray(t), Y)
+    return Response(**{**r.__dict__, "nfev": prop.total_nfev})
+
+
+def linear_propagator(lm, dt):
+    """Exact one-step maps of the linear model over dt: x(t + dt) = Φ x(t) + Γ u (u constant)."""
+    A, B = lm.state_matrices()
+    n, m = A.shape[0], B.shape[1]
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = A * dt, B * dt
+    E = expm(big)
+    return E[:n, :n], E[:n, n:]
+
+
+def simulate_linear(lm, q0, qdot0, t, torques=None):
+    """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3))."""
+    t = np.asarray(t, float)
+    u = np.zeros(6) if torques is None else np.asarray(torques, float).ravel()
+    X = np.empty((len(t), 18))
+    X[0] = np.r_[q0, qdot0]
+    maps = {}
+    for i in range(1, len(t)):
+        dt = round(t[i] - t[i - 1], 12)
+        if dt not in maps:
+            maps[dt] = linear_propagator(lm, dt)
+        Phi, Gam = maps[dt]
+        X[i] = Phi @ X[i - 1] + Gam @ u
+    return linear_outputs(lm, t, X[:, :9], X[:, 9:])
+
+
+def linear_outputs(lm, t, q, qdot):
+    """Response quantities of the linear model (eqs 72-74 for ω, first-order tensions)."""
+    e, Om = lm.equilibrium, lm.case.Omega
+    W1, W2 = Om * e.A[:, 2], Om * e.B[:, 2]
+    omega1 = W1 + qdot[:, 0:3] + np.cross(W1, q[:, 0:3])       # eq 74
+    omega2 = W2 + qdot[:, 6:9] + np.cross(W2, q[:, 6:9])
+    return Response(model="linear", t=t, q=q, qdot=qdot,
+                    separation=np.linalg.norm(np.asarray(e.R) + q[:, 3:6], axis=1),
+                    omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
+
+
+def attitude_matrices(Y):
+    """A and B of each state, shape (n, 3, 3) each."""
+    return (np.array([quat_to_A(y[0:4]) for y in Y]), np.array([quat_to_A(y[13:17]) for y in Y]))
