@@ -140,49 +140,94 @@ def solve(case, p0=None, tol=1e-12, max_iter=30):
 
     The gauge is fixed by holding y = 0: each step solves the 9 equations for the other 8
     unknowns in the least-squares sense (they are consistent at a solution, since one equation
-    is the dependent z-moment balance), which converges quadratically. Rows and columns are
+    is the dependent z-moment balance), which keeps quadratic convergence. Rows and columns are
     scaled so that torques and forces, angles and lengths weigh alike.
 
-    With ``case.tension_only``, a cable found compressed at the solution is marked slack and
-    the solve repeated without it, until every remaining cable is stretched; the slack ones
-    are reported in ``Equilibrium.slack``.
+    From the unstretched coordinates (the paper's start) the cables carry no tension, so
+    rotations that only tension resists are free and ∇ is near-singular there. Two guards,
+    neither of which changes the converged answer: the separation alone is first stretched to
+    balance the centripetal force (φ = θ = 0), and each Newton step is halved while it does not
+    reduce the residual (near the solution full steps are taken).
+
+    With ``case.tension_only``, cables found compressed are set slack and the solve repeated
+    until the set of taut cables is consistent; the slack ones are reported in
+    ``Equilibrium.slack``.
 
     Converged when the scaled residual ``|f| / (m Ω² |R|) <= tol``; else ConvergenceError.
     """
-    start = start_point(case) if p0 is None else np.array(p0, dtype=float)
-    active = np.ones(case.N, bool)
     history = []
-    while True:
-        p, history = _newton(case, start.copy(), active, tol, max_iter, history)
-        l = cables.vectors(cables.stack(case.a, case.b), np.vstack([euler123(p[0:3]), euler123(p[6:9])]), p[3:6])
-        compressed = np.sqrt(np.sum(l * l, axis=1)) < case.l0
-        if not case.tension_only or not np.any(compressed & active):
+    if p0 is None:
+        p = start_point(case)
+        p[3] = _stretch_x(case, p, history)
+    else:
+        p = np.array(p0, dtype=float)
+    active = np.ones(case.N, bool)
+    for _ in range(case.N + 2):
+        p, history = _newton(case, p, active, tol, max_iter, history)
+        if not case.tension_only:
             break
-        active = active & ~compressed
-        if not active.any():
-            raise ConvergenceError(f"{case.name}: every cable is slack at the equilibrium estimate",
-                                   history, p)
+        l = cables.vectors(cables.stack(case.a, case.b), np.vstack([euler123(p[0:3]), euler123(p[6:9])]), p[3:6])
+        taut = np.sqrt(np.sum(l * l, axis=1)) >= case.l0
+        if np.array_equal(taut, active):
+            break
+        if not taut.any():
+            raise ConvergenceError(f"{case.name}: every cable is slack at the equilibrium estimate", history, p)
+        active = taut
+    else:
+        raise ConvergenceError(f"{case.name}: the set of slack cables does not settle", history, p)
     return _result(case, p, active, history)
 
 
+def _stretch_x(case, p, history, iterations=50):
+    """x at which the cables' resultant balances m Ω² x with the bodies untilted (scalar Newton
+    on f_x); appends the full scaled residual of each iterate to ``history``."""
+    p = p.copy()
+    scale = _row_scale(case, p[3])
+    for _ in range(iterations):
+        f = residual(case, p)
+        history.append((len(history), float(np.linalg.norm(f * scale))))
+        dfdx = jacobian(case, p)[3, 3]
+        dx = -f[3] / dfdx if dfdx != 0 else 0.0
+        if not np.isfinite(dx) or abs(dx) <= 1e-15 * abs(p[3]):
+            break
+        p[3] += dx
+    history.pop()              # the last iterate is where the full Newton iteration starts
+    return p[3] if np.isfinite(p[3]) and p[3] > 0 else start_point(case)[3]
+
+
+def _row_scale(case, x):
+    """Row scaling of f: torques by 1/(m Ω² x²), forces by 1/(m Ω² x)."""
+    Lref = max(abs(x), 1e-30)
+    Fref = case.m * case.Omega**2 * Lref
+    return np.r_[np.full(3, 1.0 / Lref), np.ones(3), np.full(3, 1.0 / Lref)] / Fref
+
+
 def _newton(case, p, active, tol, max_iter, history):
+    p = p.copy()
     p[Y_INDEX] = 0.0
     Lref = max(abs(p[3]), 1e-30)
-    Fref = case.m * case.Omega**2 * Lref
-    row_scale = np.r_[np.full(3, 1.0 / Lref), np.ones(3), np.full(3, 1.0 / Lref)] / Fref
+    row_scale = _row_scale(case, Lref)
     col_scale = np.r_[np.ones(3), np.full(3, Lref), np.ones(3)]
     free = [i for i in range(9) if i != Y_INDEX]
-    for it in range(max_iter + 1):
-        f = residual(case, p, active)
-        norm = float(np.linalg.norm(f * row_scale))
+    f = residual(case, p, active) * row_scale
+    norm = float(np.linalg.norm(f))
+    for _ in range(max_iter + 1):
         history.append((len(history), norm))
         if not np.isfinite(norm):
             break
         if norm <= tol:
             return p, history
         J = (jacobian(case, p, active) * row_scale[:, None] * col_scale[None, :])[:, free]
-        step = np.linalg.lstsq(J, -f * row_scale, rcond=None)[0]
-        p[free] += step * col_scale[free]
+        step = np.zeros(9)
+        step[free] = np.linalg.lstsq(J, -f, rcond=None)[0] * col_scale[free]
+        for _ in range(12):                       # halve until the residual drops
+            trial = p + step
+            f_trial = residual(case, trial, active) * row_scale
+            n_trial = float(np.linalg.norm(f_trial))
+            if n_trial < norm:
+                break
+            step *= 0.5
+        p, f, norm = trial, f_trial, n_trial
     raise ConvergenceError(f"{case.name}: equilibrium did not converge in {max_iter} Newton iterations",
                            history, p)
 
