@@ -48,7 +48,7 @@ def cmd_linearize(args):
         return
     print(f"Linear model of {case.name}: M q'' + C q' + K q = 0, q = ({', '.join(Q_NAMES)})")
     print("  mode  frequency [rad/s]  period [s]  dominant")
-    for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant), 1):
+    for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant, strict=False), 1):
         print(f"  {i:4d}  {w:17.6f}  {2 * np.pi / w:10.3f}  {dom}")
     print(f"  rigid-drift eigenvalues (rotation of the whole system about z): {modes.rigid_count}")
     print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))

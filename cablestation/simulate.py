@@ -68,6 +68,7 @@ class Propagator:
         self.nfev = 0
         self.events = 0
         self._solver = None
+        self._g = None
         self._slack_watch = model.tension_only
 
     def restart(self, t=None, y=None):
@@ -76,15 +77,19 @@ class Propagator:
             self.t = float(t)
         if y is not None:
             self.y = np.array(y, dtype=float)
+            self._g = None
         self._solver = None
 
     def _new_solver(self, t_bound):
         if self._solver is not None:
             self.nfev += self._solver.nfev
         first = min(self.h, t_bound - self.t) if self.h else None
+        if not np.all(np.isfinite(self.y)):
+            raise SimulationError(f"state at t = {self.t:.6g} s: all components must be finite, got {self.y.tolist()}")
         self._solver = DOP853(self.model.rhs, self.t, self.y, t_bound, rtol=self.rtol, atol=self.atol,
                               first_step=first)
-        self._g = self._gap(self.y)
+        if self._g is None:
+            self._g = self._gap(self.y)
 
     def _gap(self, y):
         """l_i - l0_i of every cable (the slack events), or None when cables are two-sided."""
@@ -100,31 +105,49 @@ class Propagator:
         elif s.t_bound != t_bound:
             # Same trajectory, new communication point: move the bound, keep the step size.
             s.t_bound, s.status = t_bound, "running"
-        t_old = s.t
+        t_old, y_old = s.t, s.y.copy()
         message = s.step()
-        if s.status == "failed" or not np.all(np.isfinite(s.y)):
-            self._solver = None
-            raise SimulationError(f"integration failed at t = {t_old:.6g} s: "
-                                  f"{message or 'the state became non-finite (a cable of zero length?)'}")
+        self._check(s, t_old, message)
         dense = s.dense_output() if dense_wanted else None
         self.h = s.h_abs
         t_new, y_new = s.t, s.y
         if self._slack_watch:
             g_new = self._gap(y_new)
-            crossed = np.flatnonzero(np.sign(g_new) != np.sign(self._g))
+            # A cable exactly at l0 at the step's start is at the kink already (we restarted
+            # there, or start there): only strict sign changes count.
+            crossed = np.flatnonzero(np.sign(g_new) * np.sign(self._g) < 0)
             if crossed.size:
-                # A cable went slack or taut inside the step: restart at the first kink.
+                # A cable went slack or taut inside the step. Find the first kink on the
+                # interpolant, then integrate from the step's start to exactly there (an
+                # interpolated state would carry the interpolant's larger error), and restart.
                 dense = dense or s.dense_output()
                 t_new = min(brentq(lambda tt, i=i: self._gap(dense(tt))[i], t_old, t_new, xtol=1e-14, rtol=1e-15)
                             for i in crossed)
-                y_new = dense(t_new)
-                g_new = self._gap(y_new)
-                self.events += 1
                 self.nfev += s.nfev
+                sub = DOP853(self.model.rhs, t_old, y_old, t_new, rtol=self.rtol, atol=self.atol,
+                             first_step=t_new - t_old) if t_new > t_old else None
+                while sub is not None and sub.status == "running":
+                    self._check(sub, sub.t, sub.step())
+                if sub is not None:
+                    self.nfev += sub.nfev
+                    y_new = sub.y
+                else:
+                    y_new = y_old
+                g_new = self._gap(y_new)
+                # The crossed cables now sit at their kink: from here on their sign at the
+                # step's start is 0, so the same root cannot be found again.
+                g_new[crossed[np.abs(g_new[crossed]) <= 1e-7 * self.model.l0[crossed]]] = 0.0
+                self.events += 1
                 self._solver = None
             self._g = g_new
         self.t, self.y = t_new, np.array(y_new)
         return dense
+
+    def _check(self, solver, t_old, message):
+        if solver.status == "failed" or not np.all(np.isfinite(solver.y)):
+            self._solver = None
+            raise SimulationError(f"integration failed at t = {t_old:.6g} s: "
+                                  f"{message or 'the state became non-finite (a cable of zero length?)'}")
 
     def advance(self, t1):
         """Integrate to exactly t1 (never past it); returns y(t1)."""
@@ -196,7 +219,7 @@ def nonlinear_outputs(model, equilibrium, t, Y):
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, 7:10], axis=1),
                     omega1=Y[:, 4:7].copy(), omega2=Y[:, 17:20].copy(), tensions=tensions, states=Y,
                     energy=np.array([model.energy(y) for y in Y]),
-                    H=np.array([model.angular_momentum(ti, y) for ti, y in zip(t, Y)]))
+                    H=np.array([model.angular_momentum(ti, y) for ti, y in zip(t, Y, strict=False)]))
 
 
 def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):

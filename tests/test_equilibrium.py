@@ -7,6 +7,7 @@ from numpy.testing import assert_allclose
 
 from cablestation import ConvergenceError
 from cablestation import equilibrium as eqm
+
 from conftest import FT, cases, general_case
 
 
