@@ -79,6 +79,42 @@ def cmd_simulate(args):
         print(f"wrote {len(r.t)} rows to {args.out}", file=sys.stderr)
 
 
+FT = 0.3048
+
+
+def cmd_demo(args):
+    """The paper's Fig. 3 case end to end: equilibrium, modes, Cases I and II, linear vs nonlinear."""
+    import time
+    start = time.perf_counter()
+    case = load_case("fig3")
+    e = eqm.solve(case)
+    print(f"[1/3] {case.description}")
+    print(f"      equilibrium: R_e = {e.separation:.4f} m = {e.separation / FT:.3f} ft (paper: 190.68 ft), "
+          f"angles {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad, {e.iterations} Newton iteration(s)")
+    print(f"      cable tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N")
+    lm = linear.linearize(case, e)
+    modes = lm.modes()
+    print("[2/3] modes of the linear model (eq 87)")
+    print("      mode  freq [rad/s]  period [s]  dominant")
+    for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant, strict=True), 1):
+        print(f"      {i:4d}  {w:12.5f}  {2 * np.pi / w:10.2f}  {dom}")
+    print(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
+          + ("UNSTABLE" if modes.unstable else "stable (no eigenvalue with positive real part)"))
+    print("[3/3] linear against nonlinear, 300 s (Figs 4-5): max |difference| (RMS)")
+    for name in ("case1", "case2"):
+        sc = case.scenario(name)
+        q0, qdot0 = simulate.initial_q(e, sc)
+        t = simulate.time_grid(sc.t_end, 0.1)
+        nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=1e-10)
+        li = simulate.simulate_linear(lm, q0, qdot0, t)
+        d = simulate.compare(nl, li, e)
+        dist = d["distance"]
+        ang = max(v[0] for k, v in d.items() if k != "distance")
+        print(f"      {name}: distance {dist[0] / FT:.4f} ft ({dist[1] / FT:.4f}); "
+              f"largest angle difference {np.degrees(ang):.3f} deg")
+    print(f"done in {time.perf_counter() - start:.1f} s")
+
+
 def _fmt(v):
     return "  ".join(f"{x: .6e}" for x in v)
 
@@ -103,6 +139,8 @@ def build_parser():
     s.add_argument("--rtol", type=float, default=1e-10, help="integrator relative tolerance")
     s.add_argument("--out", help="CSV file (default: standard output)")
     s.set_defaults(func=cmd_simulate)
+    s = sub.add_parser("demo", help="the paper's Fig. 3 case end to end")
+    s.set_defaults(func=cmd_demo)
     return p
 
 

@@ -17,7 +17,6 @@ from scipy.optimize import brentq
 from . import coords
 from .errors import CaseError, SimulationError
 from .nonlinear import Model
-from .rotations import quat_to_A
 
 
 def initial_q(equilibrium, scenario):
@@ -274,6 +273,37 @@ def linear_outputs(lm, t, q, qdot):
                     omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
 
 
-def attitude_matrices(Y):
-    """A and B of each state, shape (n, 3, 3) each."""
-    return (np.array([quat_to_A(y[0:4]) for y in Y]), np.array([quat_to_A(y[13:17]) for y in Y]))
+PAPER_QUANTITIES = ("distance", "phi1", "phi2", "psi1", "theta1", "theta2", "psi2")
+"""What Figs 4-5 plot: distance between the centres, body angles about x and y, and z-axis
+angles psi measured from the line through the centres of mass."""
+
+
+def paper_quantities(response, equilibrium):
+    """The quantities of Figs 4-5 of a response, dict name -> (n,) [m, rad].
+
+    In the linear model the distance is taken to first order, |R_e| + ê·r (ê = R_e/|R_e|):
+    the rigid drift about z adds ê⊥·r terms that a naive |R_e + r| would turn into spurious
+    stretch. The z-axis angles are each body's rotation about the spin axis minus the
+    azimuth of R (exact atan2 in the nonlinear model, first order in the linear one).
+    """
+    Re = np.asarray(equilibrium.R)
+    e_hat = Re / np.linalg.norm(Re)
+    perp = np.cross([0.0, 0.0, 1.0], e_hat)
+    q = response.q
+    if response.model == "linear":
+        distance = np.linalg.norm(Re) + q[:, 3:6] @ e_hat
+        azimuth = q[:, 3:6] @ perp / np.hypot(Re[0], Re[1])
+    else:
+        distance = response.separation
+        R = Re + q[:, 3:6]
+        azimuth = np.arctan2(R @ perp, R @ np.r_[e_hat[:2], 0.0] / np.hypot(*e_hat[:2]))
+    spin1, spin2 = equilibrium.A[:, 2], equilibrium.B[:, 2]
+    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "psi1": q[:, 0:3] @ spin1 - azimuth,
+            "theta1": q[:, 6], "theta2": q[:, 7], "psi2": q[:, 6:9] @ spin2 - azimuth}
+
+
+def compare(nonlinear, linear_response, equilibrium):
+    """Max and RMS differences, linear minus nonlinear, per paper quantity: dict name -> (max, rms)."""
+    a = paper_quantities(nonlinear, equilibrium)
+    b = paper_quantities(linear_response, equilibrium)
+    return {k: (float(np.abs(b[k] - a[k]).max()), float(np.sqrt(np.mean((b[k] - a[k]) ** 2)))) for k in a}
