@@ -39,7 +39,7 @@ def main():
         e = eqm.solve(case)
         model = Model(case)
         y = coords.state_from_q(e, case.Omega, np.full(9, 0.01), np.full(9, 0.001))
-        t = best(lambda: model.rhs(0.0, y), 2000)
+        t = best(lambda model=model, y=y: model.rhs(0.0, y), 2000)
         target = 25e-6 if case.N == 4 else 300e-6
         print(f"  rhs, N = {case.N:4d}: {t * 1e6:8.1f} us   (target <= {target * 1e6:.0f} us)")
     t = best(lambda: eqm.solve(fig3), 20)
@@ -63,10 +63,11 @@ def main():
           f"   (target <= 0.3 s)")
     err = np.abs(Y10 - Y13)
     scale = simulate.state_scale(e, fig3.Omega)
-    print("  accuracy against rtol 1e-13: max |dR| = %.2e m, max |d omega| = %.2e rad/s, "
-          "max |d quaternion| = %.2e, max scaled error = %.2e"
-          % (err[:, 7:10].max(), max(err[:, 4:7].max(), err[:, 17:20].max()),
-             max(err[:, 0:4].max(), err[:, 13:17].max()), (err / scale).max()))
+    d_omega = max(err[:, 4:7].max(), err[:, 17:20].max())
+    d_quat = max(err[:, 0:4].max(), err[:, 13:17].max())
+    print(f"  accuracy against rtol 1e-13: max |dR| = {err[:, 7:10].max():.2e} m, "
+          f"max |d omega| = {d_omega:.2e} rad/s, max |d quaternion| = {d_quat:.2e}, "
+          f"max scaled error = {(err / scale).max():.2e}")
     t0 = time.perf_counter()
     prop = simulate.Propagator(Model(fig3), 0.0, y0, 1e-10, simulate.state_scale(e, fig3.Omega))
     for tk in grid[1:]:
