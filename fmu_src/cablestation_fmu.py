@@ -1,0 +1,326 @@
+"""pythonfmu slave of the CableStation FMU: maps FMI variables to the cablestation core.
+
+No physics lives here. ``build_fmu.py`` copies this file into the FMU under a unique module
+name (pythonfmu imports the slave by module name, and two FMUs in one process must not share
+one), substitutes CORE_PACKAGE with the name of the core copy it carries in resources/, and
+writes the case's values to resources/case.json as start values (N fixed at build time).
+"""
+
+import importlib
+import json
+import math
+from pathlib import Path
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Real
+
+CORE_PACKAGE = "cablestation"
+
+_core = importlib.import_module(CORE_PACKAGE)
+_case = importlib.import_module(CORE_PACKAGE + ".case")
+_eqm = importlib.import_module(CORE_PACKAGE + ".equilibrium")
+_linear = importlib.import_module(CORE_PACKAGE + ".linear")
+_simulate = importlib.import_module(CORE_PACKAGE + ".simulate")
+_coords = importlib.import_module(CORE_PACKAGE + ".coords")
+_nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
+np = importlib.import_module("numpy")
+
+P, CP, IN, OUT = (Fmi2Causality.parameter, Fmi2Causality.calculatedParameter,
+                  Fmi2Causality.input, Fmi2Causality.output)
+Q_UNITS = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
+QDOT_UNITS = ["rad/s"] * 3 + ["m/s"] * 3 + ["rad/s"] * 3
+UNITS = {  # unit name -> exponents (kg, m, s, rad) for UnitDefinitions
+    "m": (0, 1, 0, 0), "kg": (1, 0, 0, 0), "s": (0, 0, 1, 0), "rad": (0, 0, 0, 1), "N": (1, 1, -2, 0),
+    "kg.m2": (1, 2, 0, 0), "rad/s": (0, 0, -1, 1), "m/s": (0, 1, -1, 0), "N.m": (1, 2, -2, 0),
+    "N.s/m": (1, 0, -1, 0), "J": (1, 2, -2, 0), "kg.m2/s": (1, 2, -1, 0), "kg/s2": (1, 0, -2, 0),
+    "kg.m/s": (1, 1, -1, 0), "kg.m2/s2": (1, 2, -2, 0), "kg.m/s2": (1, 1, -2, 0), "1": (0, 0, 0, 0),
+    "kg.m": (1, 1, 0, 0), "kg/s": (1, 0, -1, 0),
+}
+
+
+class CableStationError(Exception):
+    """Raised out of exitInitializationMode: pythonfmu reports it as fmi2Fatal with this text."""
+
+
+class CableStation(Fmi2Slave):
+    author = "cablestation"
+    description = ("Spinning space station and counterweight joined by elastic cables: nonlinear model "
+                   "(paper eqs 1-15) in the spin frame, with its equilibrium and linear model M, C, K")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=300.0, step_size=0.1, tolerance=1e-10)
+    log_categories = {
+        "logStatusWarning": "Messages with fmi2Warning status.",
+        "logStatusDiscard": "Messages with fmi2Discard status.",
+        "logStatusError": "Messages with fmi2Error status (bad parameters, integrator failures).",
+        "logStatusFatal": "Messages with fmi2Fatal status.",
+        "logAll": "All messages.",
+    }
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        resources = Path(kwargs.get("resources") or Path(__file__).parent)
+        data = json.loads((resources / "case.json").read_text())
+        self.modelName = "CableStation"
+        self.N = len(data["l0"])
+        self.units = {}
+        self.p = {k: np.array(v, dtype=float) for k, v in data.items() if k not in ("tension_only", "name")}
+        self.case_name = data["name"]
+        self.tension_only = bool(data["tension_only"])
+        self.linear = False
+        self.T1, self.T2 = np.zeros(3), np.zeros(3)
+        self.t = 0.0
+        self.failed = None
+        self.out = {}
+        self._register_all()
+
+    # ----------------------------------------------------------------- variables
+    def _reg(self, cls, name, causality, unit, description, getter, setter=None, variability=None,
+             initial=None, start=None):
+        if variability is None:
+            variability = {P: Fmi2Variability.fixed, CP: Fmi2Variability.fixed}.get(causality,
+                                                                                Fmi2Variability.continuous)
+        if initial is None:
+            initial = {P: Fmi2Initial.exact, CP: Fmi2Initial.calculated, OUT: Fmi2Initial.calculated}.get(causality)
+        kwargs = dict(causality=causality, variability=variability, initial=initial,
+                      description=description, getter=getter, setter=setter)
+        if start is not None:
+            kwargs["start"] = start
+        self.register_variable(cls(name, **kwargs), nested=False)
+        if unit:
+            self.units[name] = unit
+
+    def _param_array(self, key, name, index, unit, description):
+        arr = self.p[key]
+
+        def get():
+            return float(arr[index])
+
+        def set_(v):
+            arr[index] = v
+        self._reg(Real, name, P, unit, description, get, set_)
+
+    def _out(self, causality, name, key, index, unit, description):
+        out = self.out
+
+        def get():
+            return float(out[key][index]) if key in out else math.nan
+        self._reg(Real, name, causality, unit, description, get)
+
+    def _register_all(self):
+        def set_attr(attr):
+            return lambda v: setattr(self, attr, v)
+
+        self._param_array("Omega", "spin_rate", (), "rad/s", "Spin rate Omega about z")
+        for body in ("body1", "body2"):
+            self._param_array(f"{body}.mass", f"{body}.mass", (), "kg", f"Mass of {body}")
+            for i in range(3):
+                for j in range(3):
+                    self._param_array(f"{body}.inertia", f"{body}.inertia[{i + 1},{j + 1}]", (i, j), "kg.m2",
+                                      f"Inertia tensor of {body} about its centre, {body} axes")
+        for k in range(self.N):
+            for i in range(3):
+                self._param_array("a", f"cable[{k + 1}].a[{i + 1}]", (k, i), "m",
+                                  f"Attachment of cable {k + 1} on body 1, body-1 axes")
+            for i in range(3):
+                self._param_array("b", f"cable[{k + 1}].b[{i + 1}]", (k, i), "m",
+                                  f"Attachment of cable {k + 1} on body 2, body-2 axes")
+            self._param_array("AE", f"cable[{k + 1}].AE", (k,), "N", f"Axial stiffness AE of cable {k + 1}")
+            self._param_array("l0", f"cable[{k + 1}].l0", (k,), "m", f"Unstretched length of cable {k + 1}")
+            self._param_array("damping", f"cable[{k + 1}].damping", (k,), "N.s/m",
+                              f"Axial damping of cable {k + 1}")
+        self._reg(Boolean, "tension_only", P, None, "Cables carry no compression (slack below l0)",
+                  lambda: self.tension_only, set_attr("tension_only"))
+        self._reg(Boolean, "linear", P, None, "Integrate the linear model M, C, K instead of the nonlinear one",
+                  lambda: self.linear, set_attr("linear"))
+        for i in range(9):
+            self._param_array("dq0", f"dq0[{i + 1}]", (i,), Q_UNITS[i],
+                              f"Initial deviation of q{i + 1} = {_case.Q_NAMES[i]} from equilibrium")
+        for i in range(9):
+            self._param_array("dqdot0", f"dqdot0[{i + 1}]", (i,), QDOT_UNITS[i],
+                              f"Initial rate of q{i + 1} = {_case.Q_NAMES[i]} (angular: relative to the spin frame, "
+                              "body axes)")
+        self._param_array("rtol", "rtol", (), "1", "Relative tolerance of the integrator (DOP853)")
+        for name, key in (("phi", "eq_phi"), ("R", "eq_R"), ("theta", "eq_theta")):
+            for i in range(3):
+                self._out(CP, f"eq.{name}[{i + 1}]", key, i, "m" if name == "R" else "rad",
+                          f"Equilibrium {name} (Euler 1-2-3 angles or spin-frame position)")
+        self._out(CP, "eq.separation", "eq_sep", 0, "m", "Equilibrium distance between the centres")
+        for k in range(self.N):
+            self._out(CP, f"eq.tension[{k + 1}]", "eq_tension", k, "N", f"Equilibrium tension of cable {k + 1}")
+        for name in ("M", "C", "K"):
+            for i in range(9):
+                for j in range(9):
+                    self._out(CP, f"{name}[{i + 1},{j + 1}]", name, (i, j), _matrix_unit(name, i, j),
+                              f"Linear model {name} (eq 87), row {_case.Q_NAMES[i]}, column {_case.Q_NAMES[j]}")
+        for body, attr in (("1", "T1"), ("2", "T2")):
+            for i in range(3):
+                arr = getattr(self, attr)
+
+                def get(arr=arr, i=i):
+                    return float(arr[i])
+
+                def set_(v, arr=arr, i=i):
+                    arr[i] = v
+                self._reg(Real, f"T{body}[{i + 1}]", IN, "N.m", f"External torque on body {body}, body-{body} axes",
+                          get, set_, start=0.0)
+        for i in range(9):
+            self._out(OUT, f"q[{i + 1}]", "q", i, Q_UNITS[i], f"q{i + 1} = {_case.Q_NAMES[i]}")
+        for i in range(9):
+            self._out(OUT, f"qdot[{i + 1}]", "qdot", i, QDOT_UNITS[i], f"Rate of {_case.Q_NAMES[i]}")
+        self._out(OUT, "separation", "separation", 0, "m", "Distance between the centres of mass |R|")
+        for body in ("1", "2"):
+            for i in range(3):
+                self._out(OUT, f"omega{body}[{i + 1}]", f"omega{body}", i, "rad/s",
+                          f"Absolute angular velocity of body {body}, body-{body} axes")
+        for k in range(self.N):
+            self._out(OUT, f"tension[{k + 1}]", "tension", k, "N", f"Tension of cable {k + 1}")
+        self._out(OUT, "energy", "energy", 0, "J", "Total energy (kinetic, inertial velocities, plus strain)")
+        for i in range(3):
+            self._out(OUT, f"H[{i + 1}]", "H", i, "kg.m2/s", "Angular momentum about the system centre, inertial")
+
+    # ----------------------------------------------------------------- model description
+    def to_xml(self, model_options=None):
+        """pythonfmu's description plus what it leaves out: units, InitialUnknowns."""
+        from xml.etree.ElementTree import Element, SubElement
+
+        root = super().to_xml(model_options or {})
+        units = Element("UnitDefinitions")
+        for name in sorted(set(self.units.values())):
+            u = SubElement(units, "Unit", {"name": name})
+            kg, m, s, rad = UNITS[name]
+            attrs = {k: str(v) for k, v in (("kg", kg), ("m", m), ("s", s), ("rad", rad)) if v}
+            SubElement(u, "BaseUnit", attrs)
+        root.insert(list(root).index(root.find("CoSimulation")) + 1, units)
+        initial_unknowns = []
+        for index, sv in enumerate(root.find("ModelVariables"), start=1):
+            name = sv.get("name")
+            real = sv.find("Real")
+            if real is not None and name in self.units:
+                real.set("unit", self.units[name])
+            if sv.get("causality") in ("output", "calculatedParameter"):
+                initial_unknowns.append(index)
+        structure = root.find("ModelStructure")
+        if initial_unknowns:
+            node = SubElement(structure, "InitialUnknowns")
+            for index in initial_unknowns:
+                SubElement(node, "Unknown", {"index": str(index)})
+        return root
+
+    # ----------------------------------------------------------------- FMI calls
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self._initialize()
+        except Exception as exc:  # every failure ends initialisation with its message
+            msg = f"initialisation failed: {exc}"
+            self.failed = msg
+            self.log(msg, Fmi2Status.error)
+            raise CableStationError(msg) from None
+
+    def _initialize(self):
+        p = self.p
+        problems = []
+        for key, label in (("dq0", "dq0"), ("dqdot0", "dqdot0")):
+            for i in np.flatnonzero(~np.isfinite(p[key])):
+                problems.append(f"{label}[{i + 1}]: must be finite, got {p[key][i]}")
+        if problems:
+            raise _core.CaseError(problems)
+        case = _case.Case(name=self.case_name,
+                          body1=_case.Body(float(p["body1.mass"]), p["body1.inertia"].copy()),
+                          body2=_case.Body(float(p["body2.mass"]), p["body2.inertia"].copy()),
+                          a=p["a"].copy(), b=p["b"].copy(), AE=p["AE"].copy(), l0=p["l0"].copy(),
+                          damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only)
+        rtol = _simulate.check_tolerance(float(p["rtol"]))
+        e = _eqm.solve(case)
+        lm = _linear.linearize(case, e)
+        self.case, self.eq, self.lm = case, e, lm
+        self.model = _nonlinear.Model(case)
+        y0 = _coords.state_from_q(e, case.Omega, p["dq0"], p["dqdot0"])
+        self.prop = _simulate.Propagator(self.model, self.t, y0, rtol, _simulate.state_scale(e, case.Omega))
+        self.x = np.r_[p["dq0"], p["dqdot0"]]
+        self._lin_maps = {}
+        self._applied = (self.T1.copy(), self.T2.copy())
+        self.model.set_torques(self.T1, self.T2)
+        self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
+                        M=lm.M, C=lm.C, K=lm.K)
+        if e.slack:
+            self.log(f"cables {[i + 1 for i in e.slack]} are slack at equilibrium", Fmi2Status.warning)
+        self._outputs()
+
+    def do_step(self, current_time, step_size):
+        if self.failed:
+            self.log(f"cannot step: {self.failed}", Fmi2Status.error)
+            return False
+        try:
+            if abs(current_time - self.t) > 1e-9 * max(1.0, abs(self.t)):
+                raise _core.SimulationError(f"doStep from t = {current_time} but the FMU is at t = {self.t}")
+            if not (step_size > 0 and math.isfinite(step_size)):
+                raise _core.SimulationError(f"communication step size must be > 0, got {step_size}")
+            t1 = current_time + step_size
+            changed = not (np.array_equal(self._applied[0], self.T1) and np.array_equal(self._applied[1], self.T2))
+            if not (np.all(np.isfinite(self.T1)) and np.all(np.isfinite(self.T2))):
+                raise _core.SimulationError(f"inputs T1 = {self.T1.tolist()}, T2 = {self.T2.tolist()} must be finite")
+            if changed:
+                self._applied = (self.T1.copy(), self.T2.copy())
+                self.model.set_torques(self.T1, self.T2)
+                self.prop.restart()      # the right-hand side jumps: no history carried across
+            if self.linear:
+                key = round(step_size, 15)
+                if key not in self._lin_maps:
+                    self._lin_maps[key] = _simulate.linear_propagator(self.lm, step_size)
+                Phi, Gam = self._lin_maps[key]
+                self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
+            else:
+                self.prop.advance(t1)
+            self.t = t1
+            self._outputs()
+            return True
+        except Exception as exc:  # reported, never raised: an exception here would be fmi2Fatal
+            self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.error)
+            return False
+
+    def _outputs(self):
+        if self.linear:
+            q, qdot = self.x[None, :9], self.x[None, 9:]
+            r = _simulate.linear_outputs(self.lm, np.array([self.t]), q, qdot)
+            y = _coords.state_from_q(self.eq, self.case.Omega, q[0], qdot[0])
+            energy, H = self.model.energy(y), self.model.angular_momentum(self.t, y)
+        else:
+            r = _simulate.nonlinear_outputs(self.model, self.eq, np.array([self.t]), self.prop.y[None, :])
+            energy, H = r.energy[0], r.H[0]
+        self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
+                        omega2=r.omega2[0], tension=r.tensions[0], energy=[energy], H=H)
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        if self.failed or not hasattr(self, "prop"):
+            return {"t": self.t, "failed": self.failed}
+        # Restart the live integrator too, so that continuing from here and continuing from a
+        # restored copy of this state take exactly the same steps (bit for bit).
+        self.prop.restart()
+        return {"t": self.t, "y": self.prop.y.tolist(), "h": self.prop.h, "x": self.x.tolist(),
+                "T1": self.T1.tolist(), "T2": self.T2.tolist(), "applied": [a.tolist() for a in self._applied],
+                "failed": self.failed}
+
+    def _set_fmu_state(self, state):
+        self.t, self.failed = state["t"], state["failed"]
+        if "y" not in state:
+            return
+        self.T1[:], self.T2[:] = state["T1"], state["T2"]
+        self._applied = tuple(np.array(a) for a in state["applied"])
+        self.model.set_torques(*self._applied)
+        self.prop.restart(self.t, np.array(state["y"]))
+        self.prop.h = state["h"]
+        self.x = np.array(state["x"])
+        self._outputs()
+
+
+def _matrix_unit(name, i, j):
+    """Units of M, C, K entries: rows are torques or forces, columns angles or lengths."""
+    row_ang, col_ang = i not in (3, 4, 5), j not in (3, 4, 5)
+    mass = {(True, True): "kg.m2", (False, False): "kg", (True, False): "kg.m", (False, True): "kg.m"}
+    base = mass[(row_ang, col_ang)]
+    return {"M": base, "C": base + "/s", "K": base + "/s2"}[name]
