@@ -71,3 +71,36 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     if Path(built).resolve() != out.resolve():
         shutil.move(built, out)
     return out
+
+
+def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=None, start_time=0.0):
+    """Run the FMU with fmpy's co-simulation master; returns (result, log messages).
+
+    fmpy stops quietly when a step is discarded; this raises SimulationError (with the FMU's
+    log) unless the run reached ``stop_time``. A failed initialisation raises it as well.
+    """
+    from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
+
+    from .errors import SimulationError
+
+    log = []
+
+    def logger(env, instance, status, category, message):
+        log.append((int(status), _text(category), _text(message)))
+
+    try:
+        result = simulate_fmu(str(path), start_time=start_time, stop_time=stop_time, step_size=step,
+                              output_interval=step, output=outputs, start_values=start_values or {},
+                              input=input, logger=logger, debug_logging=True)
+    except FMICallException as exc:
+        raise SimulationError(f"{exc}; FMU log: " + " | ".join(m for _, _, m in log)) from None
+    end = float(result["time"][-1])
+    if end < stop_time - 1e-9 * max(1.0, abs(stop_time)):
+        raise SimulationError(f"the FMU stopped at t = {end} s before {stop_time} s; FMU log: "
+                              + " | ".join(m for _, _, m in log))
+    return result, log
+
+
+def _text(b):
+    return b.decode("utf-8", "replace") if isinstance(b, bytes) else str(b)

@@ -1,0 +1,187 @@
+"""Runs one FMU scenario in its own process and prints its result as one JSON line.
+
+    python tests/fmu_runner.py SCENARIO FMU_PATH [JSON_ARGS]
+
+The FMU tests call this in a subprocess: a process that loaded pythonfmu instances can abort
+at exit, which must not decide the test suite's exit status. Each scenario frees its
+instances and the library, prints its result, then leaves with os._exit(0) (skipping the
+embedded interpreter's shaky teardown). It needs only fmpy and numpy, not cablestation.
+"""
+
+import json
+import os
+import shutil
+import sys
+import tempfile
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+
+def _open(path, name="instance"):
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    md = read_model_description(path)
+    unzipdir = extract(path, tempfile.mkdtemp(prefix="cs_fmu_"))
+    log = []
+
+    def logger(env, instance, status, category, message):
+        log.append(message.decode() if isinstance(message, bytes) else str(message))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name)
+    fmu.instantiate(loggingOn=True, callbacks=callbacks)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr, log, unzipdir, callbacks
+
+
+def _close(fmu, unzipdir):
+    fmu.terminate()
+    fmu.freeInstance()
+    fmu.freeLibrary()
+    shutil.rmtree(unzipdir, ignore_errors=True)
+
+
+def _init(fmu, vr, start_values=None):
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for name, value in (start_values or {}).items():
+        if isinstance(value, bool):
+            fmu.setBoolean([vr[name]], [value])
+        else:
+            fmu.setReal([vr[name]], [float(value)])
+    fmu.exitInitializationMode()
+
+
+def _run(fmu, vr, names, t0, t1, h):
+    refs = [vr[n] for n in names]
+    rows = []
+    n = int(round((t1 - t0) / h))
+    for k in range(n):
+        fmu.doStep(currentCommunicationPoint=t0 + k * h, communicationStepSize=h)
+        rows.append(fmu.getReal(refs))
+    return rows
+
+
+def simulate(path, args):
+    """fmpy.simulate_fmu with the given outputs, start values and (optional) input table."""
+    from fmpy import simulate_fmu
+
+    log = []
+
+    def logger(env, instance, status, category, message):
+        log.append(message.decode() if isinstance(message, bytes) else str(message))
+
+    inp = None
+    if args.get("input"):
+        names = ["time"] + args["input_names"]
+        inp = np.array([tuple(r) for r in args["input"]], dtype=[(n, float) for n in names])
+    res = simulate_fmu(path, stop_time=args["stop_time"], step_size=args.get("step", 0.1),
+                       output_interval=args.get("step", 0.1), output=args["outputs"],
+                       start_values=args.get("start_values", {}), input=inp, logger=logger, debug_logging=True)
+    return {"columns": {n: res[n] for n in res.dtype.names}, "log": log}
+
+
+def state(path, args):
+    """get/set and serialised FMU state reproduce a run bit for bit."""
+    names = ["q[1]", "q[4]", "q[9]", "separation", "tension[1]"]
+    fmu, vr, log, unzipdir, _ = _open(path)
+    _init(fmu, vr, args.get("start_values"))
+    _run(fmu, vr, names, 0.0, 20.0, 0.1)
+    s = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(s)
+    first = _run(fmu, vr, names, 20.0, 40.0, 0.1)
+    fmu.setFMUstate(s)
+    second = _run(fmu, vr, names, 20.0, 40.0, 0.1)
+    s2 = fmu.deSerializeFMUstate(blob)
+    fmu.setFMUstate(s2)
+    third = _run(fmu, vr, names, 20.0, 40.0, 0.1)
+    fmu.freeFMUstate(s)
+    fmu.freeFMUstate(s2)
+    _close(fmu, unzipdir)
+    return {"first": first, "second": second, "third": third, "log": log}
+
+
+def reset(path, args):
+    """A run, fmi2Reset, the same run again."""
+    names = ["q[1]", "q[4]", "separation"]
+    fmu, vr, log, unzipdir, _ = _open(path)
+    runs = []
+    for _ in range(2):
+        _init(fmu, vr, args.get("start_values"))
+        runs.append(_run(fmu, vr, names, 0.0, 10.0, 0.1))
+        fmu.reset()
+    _close(fmu, unzipdir)
+    return {"runs": runs, "log": log}
+
+
+def two_instances(path, args):
+    """Two instances with different parameters stepped alternately in one process."""
+    names = ["q[1]", "q[4]", "separation"]
+    a = _open(path, "a")
+    b = _open(path, "b")
+    _init(a[0], a[1], args["a"])
+    _init(b[0], b[1], args["b"])
+    ra, rb = [], []
+    for k in range(100):
+        ra += _run(a[0], a[1], names, k * 0.1, (k + 1) * 0.1, 0.1)
+        rb += _run(b[0], b[1], names, k * 0.1, (k + 1) * 0.1, 0.1)
+    _close(a[0], a[3])
+    _close(b[0], b[3])
+    alone = {}
+    for key in ("a", "b"):
+        fmu, vr, _, unzipdir, _ = _open(path, key)
+        _init(fmu, vr, args[key])
+        alone[key] = _run(fmu, vr, names, 0.0, 10.0, 0.1)
+        _close(fmu, unzipdir)
+    return {"a": ra, "b": rb, "a_alone": alone["a"], "b_alone": alone["b"]}
+
+
+def bad(path, args):
+    """Initialisation with bad parameters: the status and the log."""
+    fmu, vr, log, unzipdir, _ = _open(path)
+    status = "ok"
+    try:
+        _init(fmu, vr, args["start_values"])
+    except Exception as exc:
+        status = str(exc)
+    fmu.freeInstance()
+    fmu.freeLibrary()
+    shutil.rmtree(unzipdir, ignore_errors=True)
+    return {"status": status, "log": log}
+
+
+def step_failure(path, args):
+    """A torque input that breaks the integration: the step's status, the FMU's time, the log."""
+    fmu, vr, log, unzipdir, _ = _open(path)
+    _init(fmu, vr, {})
+    _run(fmu, vr, ["q[1]"], 0.0, 1.0, 0.1)
+    fmu.setReal([vr["T1[1]"]], [args["torque"]])
+    status = "ok"
+    try:
+        fmu.doStep(currentCommunicationPoint=1.0, communicationStepSize=0.1)
+    except Exception as exc:
+        status = str(exc)
+    q = fmu.getReal([vr["q[1]"]])
+    _close(fmu, unzipdir)
+    return {"status": status, "q1": q, "log": log}
+
+
+if __name__ == "__main__":
+    scenario, fmu_path = sys.argv[1], sys.argv[2]
+    arguments = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
+    result = globals()[scenario](fmu_path, arguments)
+    sys.stdout.write("RESULT " + json.dumps(result, default=lambda o: np.asarray(o).tolist()) + "\n")
+    sys.stdout.flush()
+    os._exit(0)

@@ -1,0 +1,232 @@
+"""The CableStation FMU, built once per session, driven by fmpy in subprocesses (tests/fmu_runner.py)."""
+
+import json
+import subprocess
+import sys
+import venv
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from cablestation import equilibrium as eqm
+from cablestation import linear, simulate
+
+fmpy = pytest.importorskip("fmpy")
+pytest.importorskip("pythonfmu")
+pytestmark = pytest.mark.fmu
+
+RUNNER = Path(__file__).with_name("fmu_runner.py")
+Q_OUT = [f"q[{i}]" for i in range(1, 10)]
+
+
+@pytest.fixture(scope="session")
+def fmu_path(tmp_path_factory):
+    from cablestation.fmu import build
+    return build("fig3", tmp_path_factory.mktemp("fmu") / "CableStation.fmu")
+
+
+def run(scenario, path, args=None, python=sys.executable, cwd=None):
+    proc = subprocess.run([python, str(RUNNER), scenario, str(path), json.dumps(args or {})],
+                          capture_output=True, text=True, timeout=900, cwd=cwd)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert lines, f"runner produced no result (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+def simulate_fmu(path, stop_time, outputs, start_values=None, step=0.1, python=sys.executable, cwd=None, **extra):
+    out = run("simulate", path, dict(stop_time=stop_time, step=step, outputs=outputs,
+                                     start_values=start_values or {}, **extra), python=python, cwd=cwd)
+    cols = {k: np.array(v) for k, v in out["columns"].items()}
+    # fmpy ends a run quietly when a step is discarded: the end time tells.
+    assert cols["time"][-1] == pytest.approx(stop_time, abs=1e-9), out["log"]
+    return cols, out["log"]
+
+
+@pytest.fixture(scope="session")
+def fig3_model(fig3):
+    e = eqm.solve(fig3)
+    return e, linear.linearize(fig3, e)
+
+
+def exact_linear(M, C, K, x0, t, B=None, u=None, t_on=0.0):
+    """x(t) of M q'' + C q' + K q = B u (u switched on at t_on) by eigen-decomposition: an
+    independent route from the FMU's matrix-exponential stepping."""
+    A = np.block([[np.zeros((9, 9)), np.eye(9)], [-np.linalg.solve(M, K), -np.linalg.solve(M, C)]])
+    lam, V = np.linalg.eig(A)
+    Vinv = np.linalg.inv(V)
+    X = np.real(np.array([V @ (np.exp(lam * tk) * (Vinv @ x0)) for tk in t]))
+    if u is not None:
+        # Constant forcing from t_on: integral of exp(A s) ds b via the augmented exponential.
+        b = np.r_[np.zeros(9), np.linalg.solve(M, B @ u)]
+        big = np.zeros((19, 19))
+        big[:18, :18], big[:18, 18] = A, b
+        for k, tk in enumerate(t):
+            if tk > t_on:
+                X[k] += expm(big * (tk - t_on))[:18, 18]
+    return X
+
+
+def test_fmu_passes_fmpy_validation(fmu_path):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(fmu_path)) == []
+
+
+def test_model_description_is_complete(fmu_path, fig3):
+    root = ET.fromstring(zipfile.ZipFile(fmu_path).read("modelDescription.xml"))
+    de = root.find("DefaultExperiment")
+    assert (float(de.get("startTime")), float(de.get("stopTime")), float(de.get("stepSize"))) == (0, 300, 0.1)
+    assert root.find("LogCategories") is not None
+    variables = {sv.get("name"): sv for sv in root.find("ModelVariables")}
+    for sv in variables.values():
+        assert sv.get("description"), sv.get("name")
+        real = sv.find("Real")
+        if real is not None:
+            assert real.get("unit"), sv.get("name")
+    for name in ["spin_rate", "body1.mass", "body2.inertia[3,3]", f"cable[{fig3.N}].l0", "tension_only", "linear",
+                 "dq0[9]", "dqdot0[9]", "rtol"]:
+        assert variables[name].get("causality") == "parameter"
+        assert variables[name].get("variability") == "fixed"
+    for name in ["eq.phi[1]", "eq.R[1]", "eq.separation", f"eq.tension[{fig3.N}]", "M[9,9]", "C[4,5]", "K[1,1]"]:
+        assert variables[name].get("causality") == "calculatedParameter"
+    assert f"tension[{fig3.N + 1}]" not in variables
+    assert variables["T1[1]"].get("causality") == "input"
+    assert variables["H[3]"].get("causality") == "output"
+    assert float(variables["spin_rate"].find("Real").get("start")) == pytest.approx(fig3.Omega, rel=1e-15)
+    # Every output and calculated parameter is an initial unknown.
+    idx = {int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")}
+    names = list(variables)
+    expected = {i + 1 for i, n in enumerate(names)
+                if variables[n].get("causality") in ("output", "calculatedParameter")}
+    assert idx == expected
+
+
+def test_fmu_matches_library_nonlinear_simulation(fmu_path, fig3, fig3_model):
+    e, _ = fig3_model
+    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    t = simulate.time_grid(300.0, 0.1)
+    lib = simulate.simulate_nonlinear(fig3, e, q0, qdot0, t, rtol=1e-10)
+    cols, _ = simulate_fmu(fmu_path, 300.0, Q_OUT + ["separation", "tension[1]", "omega1[3]", "energy", "H[3]"])
+    assert np.allclose(cols["time"], t, atol=1e-9)
+    # Issue requirement: 1e-6 relative at every communication point, relative to each signal's size.
+    pairs = [(cols[f"q[{i + 1}]"], lib.q[:, i]) for i in range(9)] + [
+        (cols["separation"], lib.separation), (cols["tension[1]"], lib.tensions[:, 0]),
+        (cols["omega1[3]"], lib.omega1[:, 2]), (cols["energy"], lib.energy), (cols["H[3]"], lib.H[:, 2])]
+    for got, ref in pairs:
+        assert np.abs(got - ref).max() <= 1e-6 * np.abs(ref).max()
+
+
+def test_small_perturbation_follows_the_fmus_own_linear_model(fmu_path, fig3, fig3_model):
+    e, _ = fig3_model
+    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    names = [f"{m}[{i},{j}]" for m in "MCK" for i in range(1, 10) for j in range(1, 10)]
+    errors = {}
+    for scale in (1.0, 0.1):
+        start = {f"dq0[{i + 1}]": scale * q0[i] for i in range(9)}
+        start.update({f"dqdot0[{i + 1}]": scale * qdot0[i] for i in range(9)})
+        cols, _ = simulate_fmu(fmu_path, 300.0, Q_OUT + names + ["separation", "eq.R[1]", "eq.R[2]", "eq.R[3]"],
+                               start)
+        M, C, K = (np.array([cols[f"{m}[{i},{j}]"][0] for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
+                   for m in "MCK")
+        X = exact_linear(M, C, K, scale * np.r_[q0, qdot0], cols["time"])
+        # The paper's quantities: body angles about x and y, and the distance between the
+        # centres (to first order in the linear model, see simulate.paper_quantities).
+        Re = np.array([cols[f"eq.R[{i}]"][0] for i in (1, 2, 3)]) if "eq.R[1]" in cols else np.asarray(e.R)
+        e_hat = Re / np.linalg.norm(Re)
+        pairs = [(X[:, i], cols[f"q[{i + 1}]"]) for i in (0, 1, 6, 7)]
+        pairs.append((X[:, 3:6] @ e_hat, cols["separation"] - np.linalg.norm(Re)))
+        errors[scale] = max(np.abs(lin - nl).max() / np.abs(lin).max() for lin, nl in pairs)
+    # The neglected terms are second order in the amplitude, so the linear model's relative
+    # error shrinks in proportion to it: Case I gives about 0.2 (the 300 s phase drift of the
+    # angles); a tenth of Case I must give about a tenth of that.
+    assert errors[0.1] < 0.15 * errors[1.0]
+    assert errors[0.1] < 0.03
+
+
+def test_linear_mode_matches_exact_solution(fmu_path, fig3, fig3_model):
+    e, lm = fig3_model
+    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    start = {"linear": True} | {f"dq0[{i + 1}]": q0[i] for i in range(9)}
+    start.update({f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)})
+    cols, _ = simulate_fmu(fmu_path, 300.0, Q_OUT, start)
+    X = exact_linear(lm.M, lm.C, lm.K, np.r_[q0, qdot0], cols["time"])
+    for i in range(9):
+        # 1e-8 of each signal's size, with a floor for the coordinates this symmetric case leaves
+        # at round-off level.
+        assert np.abs(cols[f"q[{i + 1}]"] - X[:, i]).max() <= 1e-8 * np.abs(X[:, i]).max() + 1e-14
+
+
+def test_torque_step_follows_the_linear_model_with_its_input_matrix(fmu_path, fig3_model):
+    e, lm = fig3_model
+    tau, t_on = 20.0, 10.0                   # N m about body 1's x axis, from t = 10 s
+    inp = [[0.0, 0.0], [t_on, 0.0], [t_on, tau], [200.0, tau]]
+    start = {f"dq0[{i + 1}]": 0.0 for i in range(9)} | {f"dqdot0[{i + 1}]": 0.0 for i in range(9)}
+    cols, _ = simulate_fmu(fmu_path, 200.0, Q_OUT, start, input=inp, input_names=["T1[1]"])
+    X = exact_linear(lm.M, lm.C, lm.K, np.zeros(18), cols["time"], B=lm.B_u, u=np.r_[tau, 0, 0, 0, 0, 0],
+                     t_on=t_on)
+    amp = np.abs(X[:, 0]).max()
+    assert amp > 1e-4                        # a real response: ~0.01 deg and more
+    for i in (0, 1, 6, 7):
+        assert np.abs(cols[f"q[{i + 1}]"] - X[:, i]).max() <= 0.01 * np.abs(X[:, i]).max()
+
+
+def test_get_set_state_reproduces_a_run_bit_for_bit(fmu_path):
+    out = run("state", fmu_path)
+    assert out["first"] == out["second"] == out["third"]
+    assert len(out["first"]) == 200 and out["first"][0] != out["first"][-1]
+
+
+def test_reset_restarts_cleanly(fmu_path):
+    out = run("reset", fmu_path)
+    assert out["runs"][0] == out["runs"][1]
+
+
+def test_two_instances_stay_independent(fmu_path, fig3, fig3_model):
+    e, _ = fig3_model
+    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    a = {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
+    b = {f"dq0[{i + 1}]": 0.0 for i in range(9)} | {f"dqdot0[{i + 1}]": 0.0 for i in range(9)} | {"dq0[4]": 0.2}
+    out = run("two_instances", fmu_path, {"a": a, "b": b})
+    # Stepped alternately in one process, each instance gives exactly what it gives alone.
+    assert out["a"] == out["a_alone"] and out["b"] == out["b_alone"]
+    assert not np.allclose(np.array(out["a"]), np.array(out["b"]))
+
+
+@pytest.mark.parametrize("start, message", [
+    ({"body1.mass": -1.0}, "body1.mass: must be > 0"),
+    ({"cable[2].AE": 0.0}, r"cable[2].AE: must be > 0"),
+    ({"cable[3].l0": -3.0}, r"cable[3].l0: must be > 0"),
+    ({"body2.inertia[1,2]": 5.0e4}, "body2.inertia: must be symmetric"),
+    ({"body1.inertia[1,1]": 1.0e7}, "triangle inequality"),
+    ({"spin_rate": float("nan")}, "spin_rate: all entries must be finite"),
+    ({"rtol": 0.5}, "rtol: must be a number between"),
+    ({"dq0[2]": float("inf")}, "dq0[2]: must be finite"),
+])
+def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start, message):
+    out = run("bad", fmu_path, {"start_values": start})
+    assert "fmi2ExitInitializationMode failed" in out["status"]
+    assert any(message in m and "initialisation failed" in m for m in out["log"]), out["log"]
+
+
+def test_integrator_failure_in_a_step_is_reported(fmu_path):
+    out = run("step_failure", fmu_path, {"torque": 1e300})
+    assert out["status"] == "ok" or "discard" in out["status"].lower() or "status 2" in out["status"]
+    assert any("step from t = 1.0 s failed" in m for m in out["log"]), out["log"]
+    assert np.isfinite(out["q1"]).all()
+
+
+def test_fmu_runs_in_a_fresh_venv_without_cablestation(fmu_path, tmp_path):
+    import scipy
+    env_dir = tmp_path / "venv"
+    venv.EnvBuilder(with_pip=True).create(env_dir)
+    py = env_dir / "bin" / "python"
+    pins = [f"numpy=={np.__version__}", f"scipy=={scipy.__version__}", f"fmpy=={fmpy.__version__}"]
+    subprocess.run([py, "-m", "pip", "install", "--quiet", *pins], check=True, timeout=900)
+    probe = subprocess.run([py, "-c", "import cablestation"], capture_output=True, cwd=tmp_path)
+    assert probe.returncode != 0                     # really without cablestation
+    cols, _ = simulate_fmu(fmu_path, 20.0, ["q[1]", "separation"], python=py, cwd=tmp_path)
+    ref, _ = simulate_fmu(fmu_path, 20.0, ["q[1]", "separation"])
+    assert np.array_equal(cols["separation"], ref["separation"])
