@@ -4,6 +4,8 @@ Arrays of cables have shape (N, 3) (attachments a in body-1 axes, b in body-2 ax
 Sign conventions (Fig. 2): l_i points from body 1 to body 2; F_i acts on body 1, -F_i on body 2.
 """
 
+import math
+
 import numpy as np
 
 
@@ -108,3 +110,56 @@ def _skew_rows(v):
     z = np.zeros(len(v))
     x, y, w = v.T
     return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], 1)
+
+
+def scalar_table(a, b, k, l0, damping):
+    """Per-cable tuples of plain floats for :func:`resultants_scalar`."""
+    return [(tuple(ai), tuple(bi), float(ki), float(li), float(ci))
+            for ai, bi, ki, li, ci in zip(np.asarray(a).tolist(), np.asarray(b).tolist(), k, l0, damping,
+                                          strict=True)]
+
+
+def resultants_scalar(table, A, B, R, tension_only, rates=None):
+    """F, T1, T2 as :func:`resultants` (eqs 11-15 with :func:`tensions`), on plain floats.
+
+    The same physics cable by cable: for a few cables numpy's per-call overhead costs more
+    than the arithmetic, and this form is about 2.5 times faster (benchmarks/bench_core.py).
+    ``A``, ``B`` are nested 3x3 lists; ``rates`` = (Ṙ, ω1 - AΩẑ, ω2 - BΩẑ) as 3-lists when
+    cables are damped (for dL/dt), else None.
+    """
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+    Rx, Ry, Rz = R
+    Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
+    for (ax, ay, az), (bx, by, bz), k, l0, c in table:
+        # eq 15: l = R + Bᵀ b - Aᵀ a
+        lx = Rx + b00 * bx + b10 * by + b20 * bz - (a00 * ax + a10 * ay + a20 * az)
+        ly = Ry + b01 * bx + b11 * by + b21 * bz - (a01 * ax + a11 * ay + a21 * az)
+        lz = Rz + b02 * bx + b12 * by + b22 * bz - (a02 * ax + a12 * ay + a22 * az)
+        L = math.sqrt(lx * lx + ly * ly + lz * lz)
+        t = k * (L - l0)
+        if rates is not None and c:
+            (vx, vy, vz), (p1, p2, p3), (r1, r2, r3) = rates
+            # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
+            ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
+            sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
+            dx = vx + b00 * ux + b10 * uy + b20 * uz - (a00 * sx + a10 * sy + a20 * sz)
+            dy = vy + b01 * ux + b11 * uy + b21 * uz - (a01 * sx + a11 * sy + a21 * sz)
+            dz = vz + b02 * ux + b12 * uy + b22 * uz - (a02 * sx + a12 * sy + a22 * sz)
+            t += c * (lx * dx + ly * dy + lz * dz) / L
+        if tension_only and (t <= 0.0 or L <= l0):
+            continue
+        f = t / L                                           # eq 13
+        fx, fy, fz = f * lx, f * ly, f * lz
+        Fx += fx
+        Fy += fy
+        Fz += fz
+        gx, gy, gz = a00 * fx + a01 * fy + a02 * fz, a10 * fx + a11 * fy + a12 * fz, a20 * fx + a21 * fy + a22 * fz
+        T1x += ay * gz - az * gy                            # eq 11: a × A F
+        T1y += az * gx - ax * gz
+        T1z += ax * gy - ay * gx
+        hx, hy, hz = b00 * fx + b01 * fy + b02 * fz, b10 * fx + b11 * fy + b12 * fz, b20 * fx + b21 * fy + b22 * fz
+        T2x -= by * hz - bz * hy                            # eq 12: -b × B F
+        T2y -= bz * hx - bx * hz
+        T2z -= bx * hy - by * hx
+    return [Fx, Fy, Fz], [T1x, T1y, T1z], [T2x, T2y, T2z]

@@ -29,8 +29,7 @@ def state_from_q(equilibrium, Omega, q, qdot):
 def q_from_states(equilibrium, Omega, Y):
     """q and q' (each (n, 9)) of nonlinear states Y (n, 20): the inverse of state_from_q."""
     Y = np.atleast_2d(Y)
-    A = np.array([quat_to_A(y[0:4]) for y in Y])
-    B = np.array([quat_to_A(y[13:17]) for y in Y])
+    A, B = quat_to_A(Y[:, 0:4]), quat_to_A(Y[:, 13:17])
     q = np.empty((len(Y), 9))
     qdot = np.empty((len(Y), 9))
     q[:, 0:3] = -log_rotation(A @ equilibrium.A.T)

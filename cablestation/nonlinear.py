@@ -26,6 +26,8 @@ LAYOUT = {"quat1": slice(0, 4), "omega1": slice(4, 7), "R": slice(7, 10),
           "Rdot": slice(10, 13), "quat2": slice(13, 17), "omega2": slice(17, 20)}
 NSTATE = 20
 _ONES3 = np.ones(3)
+SCALAR_MAX_CABLES = 12
+"""Up to this many cables the RHS runs cable by cable on floats (see benchmarks/bench_core.py)."""
 
 
 def _quat_rate(q, w):
@@ -60,7 +62,7 @@ class Model:
     model; set them with :meth:`set_torques` between integrations.
     """
 
-    def __init__(self, case):
+    def __init__(self, case, scalar=None):
         self.case = case
         self.a, self.b = case.a, case.b
         self.ab = cables.stack(case.a, case.b)
@@ -73,6 +75,9 @@ class Model:
         self.Omega = float(case.Omega)
         self.m = case.m
         self.set_torques(np.zeros(3), np.zeros(3))
+        # Few cables: the cable-by-cable float formulation beats numpy's per-call overhead.
+        self._table = (cables.scalar_table(case.a, case.b, self.k, self.l0, self.c)
+                       if (case.N <= SCALAR_MAX_CABLES if scalar is None else scalar) else None)
 
     def set_torques(self, T1, T2):
         """External torques on body 1 and body 2, each in its own axes [N m]."""
@@ -100,54 +105,79 @@ class Model:
     def rhs(self, t, y):
         """dy/dt at time t (s) and state y, shape (20,)."""
         s = y.tolist()
-        AB, l, L, tension, F = self.cable_state(y, s)
-        (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
         Om, m = self.Omega, self.m
-        Te1, Te2 = self._T_ext
         w1, w2 = s[4:7], s[17:20]
-        Az, Bz = AB[0:3, 2].tolist(), AB[3:6, 2].tolist()
+        if self._table is not None:
+            A, B = quat_rows(s[0:4]), quat_rows(s[13:17])
+            Az, Bz = [A[0][2], A[1][2], A[2][2]], [B[0][2], B[1][2], B[2][2]]
+        else:
+            AB, l, L, tension, F = self.cable_state(y, s)
+            Az, Bz = AB[0:3, 2].tolist(), AB[3:6, 2].tolist()
+        w1r = [w1[0] - Om * Az[0], w1[1] - Om * Az[1], w1[2] - Om * Az[2]]
+        w2r = [w2[0] - Om * Bz[0], w2[1] - Om * Bz[1], w2[2] - Om * Bz[2]]
+        if self._table is not None:
+            (F1, F2, F3), T1, T2 = cables.resultants_scalar(
+                self._table, A, B, s[7:10], self.tension_only, (s[10:13], w1r, w2r) if self.damped else None)
+        else:
+            (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
+        Te1, Te2 = self._T_ext
         x, yy, _, vx, vy, vz = s[7:13]
         return np.array(
-            _quat_rate(s[0:4], [w1[i] - Om * Az[i] for i in range(3)])
-            + _euler(self._I[0], self._Iinv[0], w1, [T1[i] + Te1[i] for i in range(3)])
+            _quat_rate(s[0:4], w1r)
+            + _euler(self._I[0], self._Iinv[0], w1, [T1[0] + Te1[0], T1[1] + Te1[1], T1[2] + Te1[2]])
             + [vx, vy, vz,
                2.0 * Om * vy + Om * Om * x - F1 / m,                    # eq 8
                -2.0 * Om * vx + Om * Om * yy - F2 / m,
                -F3 / m]
-            + _quat_rate(s[13:17], [w2[i] - Om * Bz[i] for i in range(3)])
-            + _euler(self._I[1], self._Iinv[1], w2, [T2[i] + Te2[i] for i in range(3)]))
+            + _quat_rate(s[13:17], w2r)
+            + _euler(self._I[1], self._Iinv[1], w2, [T2[0] + Te2[0], T2[1] + Te2[1], T2[2] + Te2[2]]))
 
-    def slack_events(self):
-        """Event functions L_i - l0_i (one per cable) marking the kink of a tension-only cable."""
-        def make(i):
-            def event(t, y):
-                return self.cable_state(y)[2][i] - self.l0[i]
-            return event
-        return [make(i) for i in range(self.case.N)]
+    def cable_states(self, Y):
+        """Cable lengths and tensions of many states Y (n, 20): L, t each (n, N)."""
+        A, B = quat_to_A(Y[:, 0:4]), quat_to_A(Y[:, 13:17])
+        l = Y[:, None, 7:10] + self.b @ B - self.a @ A             # eq 15, (n, N, 3)
+        L = np.sqrt(np.sum(l * l, axis=2))
+        Ldot = None
+        if self.damped:
+            w1 = Y[:, 4:7] - self.Omega * A[:, :, 2]
+            w2 = Y[:, 17:20] - self.Omega * B[:, :, 2]
+            ldot = (Y[:, None, 10:13] + np.cross(w2[:, None, :], self.b[None]) @ B
+                    - np.cross(w1[:, None, :], self.a[None]) @ A)
+            Ldot = np.sum(l * ldot, axis=2) / L
+        return L, cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
 
-    def energy(self, y):
-        """Total energy [J]: rotational + translational kinetic energy (inertial velocities)
-        plus the cables' strain energy. Conserved without damping and external torque."""
-        L = self.cable_state(y)[2]
-        w1, w2 = y[4:7], y[17:20]
-        v = y[10:13] + self.Omega * np.array([-y[8], y[7], 0.0])   # Ṙ + Ω ẑ × R
+    def energy(self, Y):
+        """Total energy [J] of states Y ((20,) or (n, 20)): rotational and translational kinetic
+        energy (inertial velocities) plus the cables' strain energy. Conserved without damping
+        and external torque."""
+        Y2 = np.atleast_2d(Y)
+        L, _ = self.cable_states(Y2)
+        w1, w2 = Y2[:, 4:7], Y2[:, 17:20]
+        v = Y2[:, 10:13] + self.Omega * np.column_stack([-Y2[:, 8], Y2[:, 7], np.zeros(len(Y2))])  # Ṙ + Ω ẑ × R
         stretch = L - self.l0
         if self.tension_only:
             stretch = np.maximum(stretch, 0.0)
-        return 0.5 * (w1 @ self.I1 @ w1 + w2 @ self.I2 @ w2 + self.m * v @ v
-                      + np.sum(self.k * stretch**2))
+        E = 0.5 * (np.sum((w1 @ self.I1) * w1, axis=1) + np.sum((w2 @ self.I2) * w2, axis=1)
+                   + self.m * np.sum(v * v, axis=1) + stretch**2 @ self.k)
+        return E if np.ndim(Y) == 2 else float(E[0])
 
-    def angular_momentum(self, t, y):
-        """Angular momentum about the system centre of mass, inertial frame [kg m²/s], shape (3,).
+    def angular_momentum(self, t, Y):
+        """Angular momentum about the system centre of mass, inertial frame [kg m²/s], of states
+        Y ((20,) or (n, 20)) at times t; shape (3,) or (n, 3).
 
         The spin frame coincides with the inertial frame at t = 0 and has turned by Ω t since.
         """
-        A, B = quat_to_A(y[0:4]), quat_to_A(y[13:17])
-        R = y[7:10]
-        v = y[10:13] + self.Omega * np.array([-R[1], R[0], 0.0])
-        H = A.T @ (self.I1 @ y[4:7]) + B.T @ (self.I2 @ y[17:20]) + self.m * np.cross(R, v)
-        c, s = np.cos(self.Omega * t), np.sin(self.Omega * t)
-        return np.array([c * H[0] - s * H[1], s * H[0] + c * H[1], H[2]])
+        Y2 = np.atleast_2d(Y)
+        A, B = quat_to_A(Y2[:, 0:4]), quat_to_A(Y2[:, 13:17])
+        R = Y2[:, 7:10]
+        v = Y2[:, 10:13] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])
+        # Aᵀ (I1 ω1) as rows: (I1 ω1)ᵀ A
+        Rxv = np.column_stack([R[:, 1] * v[:, 2] - R[:, 2] * v[:, 1], R[:, 2] * v[:, 0] - R[:, 0] * v[:, 2],
+                               R[:, 0] * v[:, 1] - R[:, 1] * v[:, 0]])
+        H = (Y2[:, None, 4:7] @ self.I1.T @ A)[:, 0] + (Y2[:, None, 17:20] @ self.I2.T @ B)[:, 0] + self.m * Rxv
+        c, s = np.cos(self.Omega * np.asarray(t, float)), np.sin(self.Omega * np.asarray(t, float))
+        out = np.column_stack([c * H[:, 0] - s * H[:, 1], s * H[:, 0] + c * H[:, 1], H[:, 2]])
+        return out if np.ndim(Y) == 2 else out[0]
 
 
 def skew_T(w):

@@ -56,8 +56,14 @@ def quat_to_A(q):
     """Transformation A (spin -> body) of quaternion q = (w, x, y, z); q need not be unit.
 
     Dividing by |q|² makes A exactly orthogonal whatever the integrator's drift of |q|.
+    q of shape (4,) gives (3, 3); (n, 4) gives (n, 3, 3).
     """
-    return np.array(quat_rows(q))
+    q = np.asarray(q, float)
+    if q.ndim == 1:
+        return np.array(quat_rows(q.tolist()))
+    if len(q) <= 16:         # few states: plain floats beat numpy's per-call overhead
+        return np.array([quat_rows(x) for x in q.tolist()]).reshape(len(q), 3, 3)
+    return np.moveaxis(np.array(quat_rows(q.T)), (0, 1), (1, 2))
 
 
 def quat_rows(q):

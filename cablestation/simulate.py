@@ -214,11 +214,9 @@ def time_grid(t_end, dt):
 def nonlinear_outputs(model, equilibrium, t, Y):
     """Response quantities of nonlinear states Y (n, 20) at times t."""
     q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
-    tensions = np.array([model.cable_state(y)[3] for y in Y])
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, 7:10], axis=1),
-                    omega1=Y[:, 4:7].copy(), omega2=Y[:, 17:20].copy(), tensions=tensions, states=Y,
-                    energy=np.array([model.energy(y) for y in Y]),
-                    H=np.array([model.angular_momentum(ti, y) for ti, y in zip(t, Y, strict=False)]))
+                    omega1=Y[:, 4:7].copy(), omega2=Y[:, 17:20].copy(), tensions=model.cable_states(Y)[1],
+                    states=Y, energy=model.energy(Y), H=model.angular_momentum(t, Y))
 
 
 def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):

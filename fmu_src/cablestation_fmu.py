@@ -72,6 +72,7 @@ class CableStation(Fmi2Slave):
         self.t = 0.0
         self.failed = None
         self.out = {}
+        self._stale = set()
         self._register_all()
 
     # ----------------------------------------------------------------- variables
@@ -102,8 +103,11 @@ class CableStation(Fmi2Slave):
 
     def _out(self, causality, name, key, index, unit, description):
         out = self.out
+        group = "invariants" if key in ("energy", "H") else "motion"
 
         def get():
+            if group in self._stale:
+                self._compute(group)
             return float(out[key][index]) if key in out else math.nan
         self._reg(Real, name, causality, unit, description, get)
 
@@ -283,16 +287,27 @@ class CableStation(Fmi2Slave):
             return False
 
     def _outputs(self):
+        """Outputs are computed when first read after a step, the invariants separately."""
+        self._stale = {"motion", "invariants"}
+
+    def _compute(self, group):
+        self._stale.discard(group)
         if self.linear:
-            q, qdot = self.x[None, :9], self.x[None, 9:]
-            r = _simulate.linear_outputs(self.lm, np.array([self.t]), q, qdot)
-            y = _coords.state_from_q(self.eq, self.case.Omega, q[0], qdot[0])
-            energy, H = self.model.energy(y), self.model.angular_momentum(self.t, y)
+            q, qdot = self.x[:9], self.x[9:]
+            y = _coords.state_from_q(self.eq, self.case.Omega, q, qdot)
         else:
-            r = _simulate.nonlinear_outputs(self.model, self.eq, np.array([self.t]), self.prop.y[None, :])
-            energy, H = r.energy[0], r.H[0]
-        self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
-                        omega2=r.omega2[0], tension=r.tensions[0], energy=[energy], H=H)
+            y = self.prop.y
+        if group == "invariants":
+            self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
+            return
+        if self.linear:
+            r = _simulate.linear_outputs(self.lm, np.array([self.t]), q[None, :], qdot[None, :])
+            self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
+                            omega2=r.omega2[0], tension=r.tensions[0])
+        else:
+            q, qdot = _coords.q_from_states(self.eq, self.case.Omega, y[None, :])
+            self.out.update(q=q[0], qdot=qdot[0], separation=[float(np.linalg.norm(y[7:10]))], omega1=y[4:7],
+                            omega2=y[17:20], tension=self.model.cable_states(y[None, :])[1][0])
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):

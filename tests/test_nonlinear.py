@@ -126,3 +126,24 @@ def test_bad_tolerance_and_broken_state_raise_clear_errors(fig3):
     prop = simulate.Propagator(Model(fig3), 0.0, y, 1e-8, simulate.state_scale(e, fig3.Omega))
     with pytest.raises(SimulationError, match="state at t = 0 s: all components must be finite"):
         prop.advance(1.0)
+
+
+@pytest.mark.parametrize("tension_only, damping", [(True, 0.0), (False, 0.0), (True, 3000.0), (False, 3000.0)])
+def test_scalar_and_vectorised_right_hand_sides_agree(tension_only, damping):
+    # Two formulations of eqs 1-15: cable by cable on floats (few cables) and numpy over all
+    # cables (many). States include stretched, slack and shortening cables.
+    case = dataclasses.replace(general_case(tension_only), damping=np.full(4, damping))
+    e = eqm.solve(case)
+    rng = np.random.default_rng(3)
+    scalar, vector = Model(case, scalar=True), Model(case, scalar=False)
+    scalar.set_torques([1.0, -2.0, 3.0], [0.5, 0.0, -1.0])
+    vector.set_torques([1.0, -2.0, 3.0], [0.5, 0.0, -1.0])
+    slack_seen = False
+    for _ in range(20):
+        q = rng.normal(0, 1, 9) * np.r_[0.02, 0.02, 0.02, 0.6, 0.3, 0.3, 0.02, 0.02, 0.02]
+        qdot = rng.normal(0, 1, 9) * np.r_[0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01]
+        y = coords.state_from_q(e, case.Omega, q, qdot)
+        slack_seen |= bool(np.any(vector.cable_state(y)[3] == 0))
+        ref = vector.rhs(0.0, y)
+        assert_allclose(scalar.rhs(0.0, y), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    assert slack_seen or not tension_only
