@@ -3,8 +3,9 @@
 import argparse
 import sys
 
-from cablestation.errors import CablestationError
-from cablestation.fmu import build
+from cablestation.caseio import load_case
+from cablestation.errors import CablestationError, CaseError
+from cablestation.fmu import build, write_reference
 
 
 def main(argv=None):
@@ -13,13 +14,23 @@ def main(argv=None):
     p.add_argument("-o", "--out", default="dist/CableStation.fmu", help="output FMU path")
     p.add_argument("--scenario", default="default",
                    help="scenario giving the start values of dq0, dqdot0 (default: the case's first)")
+    p.add_argument("--with-reference", action="store_true",
+                   help="also write <Model>_ref.csv, _in.csv, _ref.opt and ReadMe.txt (FMI cross-check layout)")
     args = p.parse_args(argv)
     try:
         path = build(args.case, args.out, scenario=args.scenario)
+        print(f"wrote {path}")
+        if args.with_reference:
+            scenario = args.scenario
+            if scenario == "default":
+                scenario = next(iter(load_case(args.case).scenarios), None)
+            if scenario is None:
+                raise CaseError(["--with-reference: the case has no scenario to take initial conditions from"])
+            for f in write_reference(path, args.case, scenario):
+                print(f"wrote {f}")
     except CablestationError as exc:
         print(f"build_fmu: error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {path}")
     return 0
 
 

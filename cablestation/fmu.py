@@ -73,6 +73,58 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     return out
 
 
+REFERENCE_OUTPUTS = ("separation", "q[1]", "q[2]", "q[3]", "q[4]", "q[7]", "q[8]", "q[9]", "omega1[3]", "tension[1]")
+
+
+def reference_input(t):
+    """The torque history of the reference files: slow sinusoids about body x [N m], (n, 6)."""
+    u = np.zeros((len(t), 6))
+    u[:, 0] = 20.0 * np.sin(2 * np.pi * t / 60.0)
+    u[:, 3] = -10.0 * np.cos(2 * np.pi * t / 45.0)
+    return u
+
+
+def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, step=0.1, rtol=DEFAULT_RTOL):
+    """Files for a compliance or cross-check run, in the FMI cross-check layout, beside the FMU:
+    <Model>_ref.csv (from the library, not the FMU), <Model>_in.csv, <Model>_ref.opt, ReadMe.txt.
+
+    The FMU's start values must be the scenario's (``build(..., scenario=scenario)``).
+    """
+    case = load_case(case) if isinstance(case, (str, Path)) else case
+    fmu_path = Path(fmu_path)
+    model_name = fmu_path.stem
+    e = eqm.solve(case)
+    q0, qdot0 = simulate.initial_q(e, case.scenario(scenario))
+    t = simulate.time_grid(stop_time, step)
+    u = reference_input(t)
+    r = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol, torques=u)
+    columns = {"separation": r.separation, "omega1[3]": r.omega1[:, 2], "tension[1]": r.tensions[:, 0]}
+    columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
+    folder = fmu_path.parent
+    _write_csv(folder / f"{model_name}_ref.csv", t, {k: columns[k] for k in REFERENCE_OUTPUTS})
+    _write_csv(folder / f"{model_name}_in.csv", t, {"T1[1]": u[:, 0], "T2[1]": u[:, 3]})
+    (folder / f"{model_name}_ref.opt").write_text(
+        f"StartTime,0.0\nStopTime,{stop_time!r}\nStepSize,{step!r}\nRelTol,{rtol!r}\n")
+    (folder / "ReadMe.txt").write_text(
+        f"{model_name}.fmu: case {case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
+        f"{model_name}_ref.csv: reference outputs computed by the cablestation library (not by the FMU)\n"
+        f"  with DOP853 at rtol {rtol}, inputs held constant over each communication step.\n"
+        f"{model_name}_in.csv: the torque inputs T1[1], T2[1] [N m] at each communication point.\n"
+        f"{model_name}_ref.opt: start time, stop time, communication step, relative tolerance.\n"
+        "Check: simulate the FMU with these inputs and options, then compare with\n"
+        "fmpy.util.validate_result(result, reference) (0 means no outliers).\n")
+    return [folder / f"{model_name}{s}" for s in ("_ref.csv", "_in.csv", "_ref.opt")] + [folder / "ReadMe.txt"]
+
+
+def _write_csv(path, t, columns):
+    names = ["time", *columns]
+    data = np.column_stack([t, *columns.values()])
+    with open(path, "w") as f:
+        f.write(",".join(f'"{n}"' for n in names) + "\n")
+        for row in data:
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+
+
 def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=None, start_time=0.0):
     """Run the FMU with fmpy's co-simulation master; returns (result, log messages).
 

@@ -220,16 +220,35 @@ def nonlinear_outputs(model, equilibrium, t, Y):
 
 
 def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):
-    """Nonlinear response at times t (from t[0] = 0) from deviation q0 and rates qdot0.
+    """Nonlinear response at times t (from t[0]) from deviation q0 and rates qdot0.
 
-    ``torques`` (2, 3), optional constant external torques on the bodies (body axes) [N m].
+    ``torques``: external torques on the bodies (body axes) [N m], either constant, shape (2, 3),
+    or a history of shape (len(t), 6) = (T1, T2) held from each t[k] to t[k+1], as a
+    co-simulation master applies inputs at communication points. With a history the
+    integrator lands on every t[k] and restarts wherever the torques change.
     """
     model = Model(case)
+    history = None
     if torques is not None:
-        model.set_torques(*np.asarray(torques, float))
+        torques = np.asarray(torques, float)
+        if torques.shape == (2, 3):
+            model.set_torques(*torques)
+        elif torques.shape == (len(t), 6):
+            history = torques
+        else:
+            raise CaseError([f"torques: expected shape (2, 3) or ({len(t)}, 6), got {torques.shape}"])
     y0 = coords.state_from_q(equilibrium, case.Omega, q0, qdot0)
     prop = Propagator(model, t[0], y0, rtol, state_scale(equilibrium, case.Omega))
-    Y = prop.run(t)
+    if history is None:
+        Y = prop.run(t)
+    else:
+        Y = np.empty((len(t), len(y0)))
+        Y[0] = y0
+        for k in range(1, len(t)):
+            if k == 1 or not np.array_equal(history[k - 1], history[k - 2]):
+                model.set_torques(history[k - 1, :3], history[k - 1, 3:])
+                prop.restart()
+            Y[k] = prop.advance(t[k])
     r = nonlinear_outputs(model, equilibrium, np.asarray(t), Y)
     return Response(**{**r.__dict__, "nfev": prop.total_nfev})
 

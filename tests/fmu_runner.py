@@ -93,6 +93,27 @@ def simulate(path, args):
     return {"columns": {n: res[n] for n in res.dtype.names}, "log": log}
 
 
+def crosscheck(path, args):
+    """Simulate the FMU as a cross-check tool would, from the files beside it, and validate."""
+    from pathlib import Path
+
+    from fmpy import simulate_fmu
+    from fmpy.util import read_csv, validate_result
+
+    fmu = Path(path)
+    opt = dict(line.split(",") for line in (fmu.parent / f"{fmu.stem}_ref.opt").read_text().split())
+    reference = read_csv(str(fmu.parent / f"{fmu.stem}_ref.csv"))
+    inputs = read_csv(str(fmu.parent / f"{fmu.stem}_in.csv"))
+    stop = float(opt["StopTime"])
+    result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop, step_size=float(opt["StepSize"]),
+                          output_interval=float(opt["StepSize"]), input=inputs, output=list(reference.dtype.names[1:]))
+    deviation = {}
+    for name in reference.dtype.names[1:]:
+        deviation[name] = float(np.abs(result[name] - reference[name]).max() / np.abs(reference[name]).max())
+    return {"rel_out": float(validate_result(result, reference, stop_time=stop)), "end": float(result["time"][-1]),
+            "stop": stop, "deviation": deviation}
+
+
 def state(path, args):
     """get/set and serialised FMU state reproduce a run bit for bit."""
     names = ["q[1]", "q[4]", "q[9]", "separation", "tension[1]"]

@@ -230,3 +230,30 @@ def test_fmu_runs_in_a_fresh_venv_without_cablestation(fmu_path, tmp_path):
     cols, _ = simulate_fmu(fmu_path, 20.0, ["q[1]", "separation"], python=py, cwd=tmp_path)
     ref, _ = simulate_fmu(fmu_path, 20.0, ["q[1]", "separation"])
     assert np.array_equal(cols["separation"], ref["separation"])
+
+
+def test_reference_files_validate_with_fmpy(tmp_path):
+    from cablestation.fmu import build, write_reference
+    path = build("fig3", tmp_path / "CableStation.fmu", scenario="case1")
+    files = write_reference(path, "fig3", "case1")
+    assert all(f.exists() for f in files)
+    header = files[0].read_text().splitlines()[0].split(",")
+    assert header[0] == '"time"' and len(header) <= 11
+    out = run("crosscheck", path)
+    assert out["end"] == pytest.approx(out["stop"])
+    assert out["rel_out"] == 0.0
+    # and beyond fmpy's band check: the FMU reproduces the library's run with a torque input
+    assert max(out["deviation"].values()) < 1e-6, out["deviation"]
+
+
+def test_second_checker_fmutool_finds_no_problem(fmu_path):
+    # fmu-manipulation-toolbox's checker: XML schema conformity and FMI-2 semantic checks.
+    import shutil
+    tool = shutil.which("fmutool") or str(Path(sys.executable).with_name("fmutool"))
+    if not Path(tool).exists():
+        pytest.skip("fmutool (fmu-manipulation-toolbox) is not installed")
+    proc = subprocess.run([tool, "-input", str(fmu_path), "-check"], capture_output=True, text=True, timeout=300)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert "seems to be compliant with FMI-2.0" in text and "No semantic error" in text, text
+    assert "ERROR" not in text, text
