@@ -257,3 +257,32 @@ def test_second_checker_fmutool_finds_no_problem(fmu_path):
     assert proc.returncode == 0, text
     assert "seems to be compliant with FMI-2.0" in text and "No semantic error" in text, text
     assert "ERROR" not in text, text
+
+
+def test_c_host_with_preloaded_libpython(fmu_path, tmp_path):
+    # The README's host notes, checked: a C host (tests/c_host/host.c) runs the FMU when
+    # libpython is preloaded and numpy/scipy are on PYTHONPATH; PYTHONMALLOC=malloc keeps the
+    # interpreter's clean-up at exit from crashing the host.
+    import shutil
+    import sysconfig
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    libpython = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME") or "")
+    if not gcc or not libpython.is_file():
+        pytest.skip("needs a C compiler and a shared libpython")
+    host = tmp_path / "host"
+    subprocess.run([gcc, "-O1", "-o", str(host), str(Path(__file__).parent / "c_host" / "host.c"), "-ldl"],
+                   check=True)
+    unzipdir = tmp_path / "fmu"
+    zipfile.ZipFile(fmu_path).extractall(unzipdir)
+    md = fmpy.read_model_description(str(fmu_path))
+    vr = next(v.valueReference for v in md.modelVariables if v.name == "separation")
+    import site
+    env = {"PATH": "/usr/bin:/bin", "LD_PRELOAD": str(libpython), "PYTHONHOME": sys.base_prefix,
+           "PYTHONPATH": ":".join(site.getsitepackages()), "PYTHONMALLOC": "malloc"}
+    proc = subprocess.run([str(host), str(unzipdir / "binaries" / "linux64" / "CableStation.so"), md.guid,
+                           (unzipdir / "resources").as_uri(), str(vr), "100"],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr
+    separation = float(proc.stdout.split()[-1])
+    ref, _ = simulate_fmu(fmu_path, 10.0, ["separation"])
+    assert separation == pytest.approx(ref["separation"][-1], rel=1e-12)
