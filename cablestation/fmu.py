@@ -20,7 +20,16 @@ from .caseio import load_case
 
 CORE_MODULES = ("__init__", "errors", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
                 "coords", "simulate")
-SLAVE_SOURCE = Path(__file__).resolve().parent.parent / "fmu_src" / "cablestation_fmu.py"
+def _slave_source():
+    """fmu_src/cablestation_fmu.py: installed as cablestation.fmu_src, or beside the package in a checkout."""
+    checkout = Path(__file__).resolve().parent.parent / "fmu_src" / "cablestation_fmu.py"
+    if checkout.is_file():
+        return checkout
+    from importlib import resources
+    return Path(str(resources.files("cablestation.fmu_src").joinpath("cablestation_fmu.py")))
+
+
+SLAVE_SOURCE = _slave_source()
 DEFAULT_RTOL = 1e-10
 
 
