@@ -11,7 +11,7 @@ from . import equilibrium as eqm
 from . import linear, simulate
 from .case import Q_NAMES
 from .caseio import load_case
-from .errors import CablestationError
+from .errors import CablestationError, CaseError
 
 
 def _equilibrium_dict(e):
@@ -82,37 +82,190 @@ def cmd_simulate(args):
 FT = 0.3048
 
 
-def cmd_demo(args):
-    """The paper's Fig. 3 case end to end: equilibrium, modes, Cases I and II, linear vs nonlinear."""
-    import time
-    start = time.perf_counter()
-    case = load_case("fig3")
+def _say(msg):
+    print(msg, flush=True)
+
+
+def _comparison_lines(diff):
+    out = []
+    for key, (mx, rms) in diff.items():
+        if key == "distance":
+            out.append(f"    distance: max {mx / FT:.4f} ft, RMS {rms / FT:.4f} ft ({mx:.4f} m, {rms:.4f} m)")
+        else:
+            out.append(f"    {key}: max {np.degrees(mx):.4f} deg, RMS {np.degrees(rms):.4f} deg")
+    return out
+
+
+def cmd_modes(args):
+    from . import studies
+    case = load_case(args.case)
+    lm = linear.linearize(case)
+    modes, rows = studies.mode_table(lm)
+    print(f"Modes of {case.name} (linear model, eq 87)")
+    print("  mode  frequency [rad/s]  period [s]  dominant motion (share of modal kinetic energy)")
+    for i, (w, period, text) in enumerate(rows, 1):
+        print(f"  {i:4d}  {w:17.6f}  {period:10.2f}  {text}")
+    print(f"  + {modes.rigid_count} zero eigenvalues: the rigid turn of the whole system about z; "
+          + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
+    if args.plot:
+        from . import plots
+        print(f"wrote {plots.mode_shapes(args.plot, lm, rows, title=f'{case.name}: mode shapes')}")
+
+
+def cmd_compare(args):
+    case = load_case(args.case)
     e = eqm.solve(case)
-    print(f"[1/3] {case.description}")
-    print(f"      equilibrium: R_e = {e.separation:.4f} m = {e.separation / FT:.3f} ft (paper: 190.68 ft), "
-          f"angles {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad, {e.iterations} Newton iteration(s)")
-    print(f"      cable tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N")
+    sc = case.scenario(args.scenario)
+    t = simulate.time_grid(args.t_end if args.t_end is not None else sc.t_end, args.dt)
+    q0, qdot0 = simulate.initial_q(e, sc)
+    nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
+    li = simulate.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
+    diff = simulate.compare(nl, li, e)
+    if args.json:
+        print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in diff.items()}, indent=2))
+    else:
+        print(f"{case.name} {args.scenario}: linear minus nonlinear over {t[-1]:g} s "
+              "(distance between centres; angles about body x, y; z angles from the CM line)")
+        print("\n".join(_comparison_lines(diff)))
+    if args.plot:
+        from . import plots
+        path = plots.time_responses(args.plot, nl, li, e, f"{case.name} {args.scenario}: {sc.description}")
+        print(f"wrote {path}")
+
+
+def parse_range(text):
+    """'A:B:N' -> N values from A to B."""
+    try:
+        a, b, n = text.split(":")
+        a, b, n = float(a), float(b), int(n)
+    except ValueError:
+        raise CaseError([f"--spin-rates: expected A:B:N (from, to, count), got {text!r}"]) from None
+    if not (np.isfinite(a) and np.isfinite(b) and n >= 2):
+        raise CaseError([f"--spin-rates: need finite A, B and N >= 2, got {text!r}"])
+    values = np.linspace(a, b, n)
+    if np.any(values == 0):
+        raise CaseError(["--spin-rates: 0 is not a spinning equilibrium; leave it out of the range"])
+    return values
+
+
+def cmd_campbell(args):
+    from . import studies
+    case = load_case(args.case)
+    result = studies.campbell(case, parse_range(args.spin_rates))
+    print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate [rad/s]")
+    for W, row, g, u in zip(result.spin_rates, result.frequencies, result.growth, result.unstable, strict=True):
+        if np.all(np.isnan(row)):
+            print(f"  {W:9.5f}  no equilibrium")
+            continue
+        freqs = " ".join(f"{w:8.4f}" for w in row if np.isfinite(w))
+        print(f"  {W:9.5f}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
+    ranges = _runs(result.spin_rates, result.unstable)
+    print("unstable spin-rate ranges: " + (", ".join(f"{a:.5g}..{b:.5g} rad/s" for a, b in ranges) or "none"))
+    if args.plot:
+        from . import plots
+        print(f"wrote {plots.campbell(args.plot, result, nominal=case.Omega, title=f'{case.name}: Campbell diagram')}")
+
+
+def _runs(x, mask):
+    """(first, last) x of each run of True in mask."""
+    out, start = [], None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = x[i]
+        if not m and start is not None:
+            out.append((start, x[i - 1]))
+            start = None
+    if start is not None:
+        out.append((start, x[-1]))
+    return out
+
+
+def cmd_validity(args):
+    from . import studies
+    case = load_case(args.case)
+    vm = studies.validity_map(case, args.scenario)
+    _print_validity(vm)
+    if args.plot:
+        from . import plots
+        print(f"wrote {plots.validity(args.plot, vm, title=f'{case.name}: where the linear model holds')}")
+
+
+def _print_validity(vm):
+    print("      angular sweep (rates scaled, R at R_e): largest angle [deg] -> relative angle error")
+    for amp, err in zip(vm.angular_amplitude, vm.angular_error, strict=True):
+        print(f"        {np.degrees(amp):8.3f} deg -> {100 * err:7.2f} %")
+    print(f"      radial sweep (rates kept; R - R_e in % of the stretch {vm.stretch / FT:.3f} ft) "
+          "-> distance, angle errors")
+    for f, d, a in sorted(zip(vm.radial_fraction, vm.radial_distance_error, vm.radial_angle_error, strict=True)):
+        print(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
+    for name, (f, d, a) in vm.marks.items():
+        print(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error {100 * d:.1f} %, "
+              f"angle error {100 * a:.1f} %")
+
+
+def cmd_demo(args):
+    """The paper's Fig. 3 case end to end: FMU, equilibrium, modes, Cases I and II (FMU against
+    the linear model), validity map and Campbell diagram, with figures."""
+    import time
+    from pathlib import Path
+
+    from . import fmu, plots, studies
+    start = time.perf_counter()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    case = load_case("fig3")
+    _say(f"cablestation demo: {case.description}; figures go to {out.resolve()}/")
+    _say("[1/6] building the FMU ...")
+    fmu_path = fmu.build(case, out / "CableStation.fmu")
+    _say(f"      wrote {fmu_path}")
+    _say("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
+    e = eqm.solve(case)
+    _say(f"      R_e = {e.separation / FT:.3f} ft = {e.separation:.4f} m (paper: 190.68 ft); "
+         f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} iteration(s)")
+    _say(f"      tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N "
+         f"({', '.join(f'{t / 4.4482216152605:.1f}' for t in e.tensions)} lbf)")
     lm = linear.linearize(case, e)
-    modes = lm.modes()
-    print("[2/3] modes of the linear model (eq 87)")
-    print("      mode  freq [rad/s]  period [s]  dominant")
-    for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant, strict=True), 1):
-        print(f"      {i:4d}  {w:12.5f}  {2 * np.pi / w:10.2f}  {dom}")
-    print(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
-          + ("UNSTABLE" if modes.unstable else "stable (no eigenvalue with positive real part)"))
-    print("[3/3] linear against nonlinear, 300 s (Figs 4-5): max |difference| (RMS)")
-    for name in ("case1", "case2"):
+    modes, rows = studies.mode_table(lm)
+    _say("[3/6] modes of the linear model (eq 87)")
+    _say("      mode  freq [rad/s]  period [s]  dominant motion")
+    for i, (w, period, text) in enumerate(rows, 1):
+        _say(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
+    _say(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
+         + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"))
+    plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
+    _say("[4/6] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model")
+    outputs = [f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
+    for name, label in (("case1", "Case I (Fig. 4)"), ("case2", "Case II (Fig. 5)")):
         sc = case.scenario(name)
         q0, qdot0 = simulate.initial_q(e, sc)
-        t = simulate.time_grid(sc.t_end, 0.1)
-        nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=1e-10)
+        start_values = {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
+        res, _ = fmu.run(fmu_path, stop_time=sc.t_end, step=0.1, outputs=outputs, start_values=start_values)
+        t = np.asarray(res["time"])
+        q = np.column_stack([res[f"q[{i}]"] for i in range(1, 10)])
+        qd = np.column_stack([res[f"qdot[{i}]"] for i in range(1, 10)])
+        nl = simulate.Response(model="nonlinear", t=t, q=q, qdot=qd, separation=np.asarray(res["separation"]),
+                               omega1=None, omega2=None, tensions=None)
         li = simulate.simulate_linear(lm, q0, qdot0, t)
-        d = simulate.compare(nl, li, e)
-        dist = d["distance"]
-        ang = max(v[0] for k, v in d.items() if k != "distance")
-        print(f"      {name}: distance {dist[0] / FT:.4f} ft ({dist[1] / FT:.4f}); "
-              f"largest angle difference {np.degrees(ang):.3f} deg")
-    print(f"done in {time.perf_counter() - start:.1f} s")
+        diff = simulate.compare(nl, li, e)
+        dist, ang = diff["distance"][0], max(v[0] for k, v in diff.items() if k != "distance")
+        _say(f"      {label}: R starts at {sc.separation / FT:.2f} ft; linear - nonlinear: distance max "
+             f"{dist / FT:.4f} ft, angles max {np.degrees(ang):.4f} deg")
+        for line in _comparison_lines(diff):
+            _say("  " + line)
+        plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
+    _say("[5/6] validity map: the linear model's error as the initial perturbation grows")
+    vm = studies.validity_map(case, "case1")
+    _print_validity(vm)
+    plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
+    _say("[6/6] Campbell diagram: modal frequencies against spin rate")
+    cb = studies.campbell(case, np.linspace(0.01, 0.9, 60))
+    ranges = _runs(cb.spin_rates, cb.unstable)
+    _say("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
+         + (f"; no equilibrium from {min(cb.failed):.4g} rad/s (the cables' centrifugal limit)" if cb.failed else ""))
+    plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
+    figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png")
+    _say(f"figures: {', '.join(str(out / f) for f in figures)}")
+    _say(f"done in {time.perf_counter() - start:.1f} s")
 
 
 def _fmt(v):
@@ -139,7 +292,31 @@ def build_parser():
     s.add_argument("--rtol", type=float, default=1e-10, help="integrator relative tolerance")
     s.add_argument("--out", help="CSV file (default: standard output)")
     s.set_defaults(func=cmd_simulate)
-    s = sub.add_parser("demo", help="the paper's Fig. 3 case end to end")
+    s = sub.add_parser("compare", help="linear against nonlinear for a scenario (Figs 4-5 quantities)")
+    s.add_argument("case")
+    s.add_argument("--scenario", required=True)
+    s.add_argument("--t-end", type=float, default=None)
+    s.add_argument("--dt", type=float, default=0.1)
+    s.add_argument("--rtol", type=float, default=1e-10)
+    s.add_argument("--plot", help="PNG file for the time responses")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_compare)
+    s = sub.add_parser("modes", help="modal table and mode shapes of the linear model")
+    s.add_argument("case")
+    s.add_argument("--plot", help="PNG file for the mode shapes")
+    s.set_defaults(func=cmd_modes)
+    s = sub.add_parser("campbell", help="modal frequencies against spin rate, unstable ranges marked")
+    s.add_argument("case")
+    s.add_argument("--spin-rates", required=True, help="A:B:N in rad/s")
+    s.add_argument("--plot", help="PNG file")
+    s.set_defaults(func=cmd_campbell)
+    s = sub.add_parser("validity", help="the linear model's error against perturbation size")
+    s.add_argument("case")
+    s.add_argument("--scenario", default="case1", help="scenario whose rates are swept (default case1)")
+    s.add_argument("--plot", help="PNG file")
+    s.set_defaults(func=cmd_validity)
+    s = sub.add_parser("demo", help="the paper's Fig. 3 case end to end, with figures")
+    s.add_argument("--out", default="cablestation-demo", help="output folder (default cablestation-demo/)")
     s.set_defaults(func=cmd_demo)
     return p
 
