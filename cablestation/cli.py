@@ -209,6 +209,13 @@ def cmd_demo(args):
     import time
     from pathlib import Path
 
+    try:
+        import fmpy  # noqa: F401
+        import matplotlib  # noqa: F401
+        import pythonfmu  # noqa: F401
+    except ImportError as exc:
+        raise CaseError([f"demo: needs the demo extras ({exc.name} is missing): "
+                         "pip install 'cablestation[demo]'"]) from None
     from . import fmu, plots, studies
     start = time.perf_counter()
     out = Path(args.out)

@@ -24,37 +24,34 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     a = simulate.paper_quantities(nonlinear, equilibrium)
     b = simulate.paper_quantities(linear_response, equilibrium)
     t = nonlinear.t
-    panels = [("distance", "distance between centres [m]", 1.0),
-              ("phi1", "station angle about x [deg]", np.degrees(1)),
-              ("phi2", "station angle about y [deg]", np.degrees(1)),
-              ("psi1", "station z angle from CM line [deg]", np.degrees(1)),
-              ("theta1", "counterweight angle about x [deg]", np.degrees(1)),
-              ("theta2", "counterweight angle about y [deg]", np.degrees(1)),
-              ("psi2", "counterweight z angle from CM line [deg]", np.degrees(1))]
-    fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
-    axes = axes.ravel()
-    for ax, (key, label, scale) in zip(axes, panels, strict=False):
-        ax.plot(t, a[key] * scale, color="C0", lw=1.2, label="nonlinear")
-        ax.plot(t, b[key] * scale, color="C3", lw=1.0, ls="--", label="linear (eq 87)")
-        ax.set_ylabel(label, fontsize=9)
-    ax = axes[0]
-    sec = ax.secondary_yaxis("right", functions=(lambda m: m / FT, lambda f: f * FT))
-    sec.set_ylabel("[ft]")
-    axes[0].legend(loc="upper right", fontsize=8)
-    diff = simulate.compare(nonlinear, linear_response, equilibrium)
-    ax = axes[7]
-    ax.axis("off")
-    lines = ["max |linear - nonlinear| (RMS):"]
-    for key, (mx, rms) in diff.items():
-        if key == "distance":
-            lines.append(f"  distance  {mx:.4f} m ({rms:.4f}) = {mx / FT:.4f} ft")
-        else:
-            lines.append(f"  {key:<9} {np.degrees(mx):.3f} deg ({np.degrees(rms):.3f})")
-    ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9, transform=ax.transAxes)
-    for ax in axes[5:7]:
+    deg = np.degrees(1.0)
+    fig, axes = plt.subplots(4, 2, figsize=(11, 10.5))
+    zoom = t >= t[-1] - 60.0
+    for ax, sel, label in ((axes[0, 0], slice(None), "whole run"), (axes[0, 1], zoom, "last 60 s")):
+        ax.plot(t[sel], a["distance"][sel], color="C0", lw=1.0, label="nonlinear")
+        ax.plot(t[sel], b["distance"][sel], color="C3", lw=1.0, ls="--", label="linear (eq 87)")
+        ax.set_ylabel("distance between centres [m]", fontsize=9)
+        ax.set_title(f"distance, {label}", fontsize=9)
+        sec = ax.secondary_yaxis("right", functions=(lambda m: m / FT, lambda f: f * FT))
+        sec.set_ylabel("[ft]", fontsize=9)
+    axes[0, 0].legend(loc="lower left", fontsize=8)
+    rows = [("phi1", "theta1", "angle about body x"), ("phi2", "theta2", "angle about body y"),
+            ("psi1", "psi2", "z angle from the CM line")]
+    for r, (k1, k2, what) in enumerate(rows, start=1):
+        for c, (key, body) in enumerate(((k1, "station"), (k2, "counterweight"))):
+            ax = axes[r, c]
+            ax.plot(t, a[key] * deg, color="C0", lw=1.0)
+            ax.plot(t, b[key] * deg, color="C3", lw=1.0, ls="--")
+            ax.set_ylabel(f"{body} [deg]", fontsize=9)
+            ax.set_title(f"{body}: {what}", fontsize=9)
+    for ax in axes[3]:
         ax.set_xlabel("time [s]")
+    diff = simulate.compare(nonlinear, linear_response, equilibrium)
+    parts = [f"distance {diff['distance'][0]:.4f} m = {diff['distance'][0] / FT:.4f} ft"]
+    parts += [f"{k} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.text(0.5, 0.005, "max |linear - nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -77,13 +74,20 @@ def mode_shapes(path, lm, rows, title="Mode shapes of the linear model"):
             continue
         v = modes.shapes[:, k] * weight
         v = v / v[np.argmax(np.abs(v))]
-        ax.bar(range(9), v.real, color=["C0"] * 3 + ["C2"] * 3 + ["C1"] * 3)
+        # Gyroscopic modes are complex: bar = |v| with the sign of its in-phase part; hatched
+        # bars move in quadrature (a quarter period apart) with the largest component.
+        height = np.abs(v) * np.where(v.real < 0, -1.0, 1.0)
+        bars = ax.bar(range(9), height, color=["C0"] * 3 + ["C2"] * 3 + ["C1"] * 3)
+        for bar, comp in zip(bars, v, strict=True):
+            if abs(comp) > 1e-3 and abs(comp.real) < 0.5 * abs(comp):
+                bar.set_hatch("///")
+                bar.set_alpha(0.6)
         ax.set_xticks(range(9), Q_NAMES, rotation=60, fontsize=8)
         w, period, text = rows[k]
         ax.set_title(f"mode {k + 1}: {w:.4f} rad/s, T = {period:.1f} s", fontsize=9)
         ax.set_ylim(-1.1, 1.1)
-    fig.suptitle(title + " (blue: station angles, green: r, orange: counterweight angles; "
-                 "bars scaled by sqrt(M_ii))", fontsize=10)
+    fig.suptitle(title + " (blue: station angles, green: r, orange: counterweight angles; bars scaled by "
+                 "sqrt(M_ii); hatched: in quadrature)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -105,8 +109,9 @@ def campbell(path, result, nominal=None, title="Campbell diagram"):
             ax.axvspan((lo + W[i]) / 2, (W[i] + hi) / 2, color="red", alpha=0.15, lw=0)
         ax.plot([], [], color="red", alpha=0.3, lw=8, label="unstable (Re λ > 0)")
     if result.failed:
-        lo = min(result.failed)
-        ax.axvspan(lo, W.max(), color="grey", alpha=0.2, lw=0, label="no equilibrium (centrifugal limit)")
+        solved = W[np.isfinite(result.separation)]
+        lo = solved.max() if len(solved) else W.min()
+        ax.axvspan(lo, W.max(), color="grey", alpha=0.3, lw=0, label="no equilibrium (centrifugal limit)")
     ok = np.isfinite(result.frequencies)
     if ok.any():
         mid = result.frequencies[: max(1, len(W) // 2)]
