@@ -8,6 +8,8 @@ measured in this one run: against the library stepping to each 0.1 s point witho
 free run sampled by dense output.
 """
 
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -41,6 +43,11 @@ def main():
         fmu = best_of(lambda: simulate_fmu(str(path), stop_time=300.0, step_size=0.1, output_interval=0.1,
                                            output=outputs))
         init = best_of(lambda: simulate_fmu(str(path), stop_time=0.1, step_size=0.1, output=outputs))
+        cold = subprocess.run([sys.executable, "-c", (
+            "import time; t0 = time.perf_counter(); from fmpy import simulate_fmu; "
+            f"simulate_fmu({str(path)!r}, stop_time=300.0, step_size=0.1, output_interval=0.1, output={outputs!r}); "
+            "print(time.perf_counter() - t0)")], capture_output=True, text=True, check=True)
+        cold = float(cold.stdout.split()[-1])
 
     def stepped():
         model = Model(case)
@@ -51,8 +58,9 @@ def main():
     lib_stepped = best_of(stepped)
     lib_free = best_of(lambda: simulate.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=1e-10))
     print("CableStation FMU, Case I, 300 s, 0.1 s steps, rtol 1e-10, through fmpy.simulate_fmu")
-    print(f"  FMU run:                                  {fmu:.3f} s   (target <= 1 s)")
-    print(f"    of which instantiation + initialisation: {init:.3f} s (Python, numpy, scipy imports)")
+    print(f"  FMU run, warm (modules already imported): {fmu:.3f} s   (target <= 1 s)")
+    print(f"  FMU run, cold (fresh process, incl. imports of fmpy, numpy, scipy): {cold:.3f} s")
+    print(f"    a 0.1 s run, warm: {init:.3f} s (instantiation and initialisation)")
     print(f"  library, stepping to each 0.1 s point:    {lib_stepped:.3f} s   FMU / library = {fmu / lib_stepped:.2f}")
     print(f"  library, free run + dense output:         {lib_free:.3f} s   FMU / library = {fmu / lib_free:.2f}"
           "   (target <= 1.5)")

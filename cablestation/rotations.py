@@ -5,6 +5,8 @@ body components, ``{V}_1 = [A]{V}_s`` (eq 9). Quaternions ``(w, x, y, z)`` descr
 active rotation ``C = A^T`` that carries spin-frame axes onto body axes.
 """
 
+import math
+
 import numpy as np
 
 
@@ -109,14 +111,30 @@ def expm_skew(v):
 
 
 def log_rotation(Rm):
-    """Rotation vectors v with exp(ṽ) = Rm, for Rm of shape (..., 3, 3); returns (..., 3)."""
+    """Rotation vectors v with exp(ṽ) = Rm, for Rm of shape (..., 3, 3); returns (..., 3).
+
+    Angles near π are out of scope (the outputs are small rotations from equilibrium).
+    """
     Rm = np.asarray(Rm, float)
+    if Rm.ndim == 3 and len(Rm) <= 16:      # few matrices: plain floats beat numpy's overhead
+        return np.array([_log_one(m) for m in Rm.tolist()]).reshape(len(Rm), 3)
+    if Rm.ndim == 2:
+        return np.array(_log_one(Rm.tolist()))
     vee = 0.5 * np.stack([Rm[..., 2, 1] - Rm[..., 1, 2],
                           Rm[..., 0, 2] - Rm[..., 2, 0],
                           Rm[..., 1, 0] - Rm[..., 0, 1]], axis=-1)
     s = np.sqrt(np.sum(vee * vee, axis=-1))
     c = 0.5 * (np.trace(Rm, axis1=-2, axis2=-1) - 1.0)
     angle = np.arctan2(s, c)
-    # angle / sin(angle), series near zero; angles near π are out of scope for the outputs.
+    # angle / sin(angle), with its series near zero
     factor = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 1.0 + angle**2 / 6.0)
     return vee * factor[..., None]
+
+
+def _log_one(m):
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
+    x, y, z = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    s = math.sqrt(x * x + y * y + z * z)
+    angle = math.atan2(s, 0.5 * (m00 + m11 + m22 - 1.0))
+    f = angle / s if s > 1e-12 else 1.0 + angle * angle / 6.0
+    return [f * x, f * y, f * z]

@@ -40,3 +40,15 @@ def test_quaternion_round_trip_and_normalisation():
 def test_log_inverts_exp():
     v = np.array([[0.2, -0.1, 0.4], [1e-9, 0, 0], [0, 0, 0]])
     assert_allclose(rot.log_rotation(np.array([rot.expm_skew(x) for x in v])), v, atol=1e-15)
+
+
+def test_log_rotation_batch_paths_agree():
+    rng = np.random.default_rng(1)
+    v = rng.normal(0, 0.5, (40, 3))
+    mats = np.array([rot.expm_skew(x) for x in v])
+    assert_allclose(rot.log_rotation(mats), v, atol=1e-13)          # numpy path (n > 16)
+    assert_allclose(rot.log_rotation(mats[:5]), v[:5], atol=1e-13)  # float path
+    assert_allclose(rot.log_rotation(mats[0]), v[0], atol=1e-13)
+    q = np.array([rot.A_to_quat(m.T) for m in mats])
+    assert_allclose(rot.quat_to_A(q), np.transpose(mats, (0, 2, 1)), atol=1e-14)
+    assert_allclose(rot.quat_to_A(q[:3]), np.transpose(mats[:3], (0, 2, 1)), atol=1e-14)
