@@ -3,9 +3,8 @@
 import argparse
 import sys
 
-from cablestation.caseio import load_case
-from cablestation.errors import CablestationError, CaseError
-from cablestation.fmu import build, write_reference
+from cablestation.errors import CablestationError
+from cablestation.fmu import build
 
 
 def main(argv=None):
@@ -18,19 +17,11 @@ def main(argv=None):
                    help="also write <Model>_ref.csv, _in.csv, _ref.opt and ReadMe.txt (FMI cross-check layout)")
     args = p.parse_args(argv)
     try:
-        path = build(args.case, args.out, scenario=args.scenario)
-        print(f"wrote {path}")
-        if args.with_reference:
-            scenario = args.scenario
-            if scenario == "default":
-                scenario = next(iter(load_case(args.case).scenarios), None)
-            if scenario is None:
-                raise CaseError(["--with-reference: the case has no scenario to take initial conditions from"])
-            for f in write_reference(path, args.case, scenario):
-                print(f"wrote {f}")
+        path = build(args.case, args.out, scenario=args.scenario, with_reference=args.with_reference)
     except CablestationError as exc:
         print(f"build_fmu: error: {exc}", file=sys.stderr)
         return 2
+    print(f"wrote {path}" + (" and its reference files beside it" if args.with_reference else ""))
     return 0
 
 

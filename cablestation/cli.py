@@ -279,6 +279,16 @@ def _fmt(v):
     return "  ".join(f"{x: .6e}" for x in v)
 
 
+def _run_args(s):
+    """The arguments of a time response: case, scenario, span, output interval, tolerance."""
+    s.add_argument("case")
+    s.add_argument("--scenario", required=True)
+    s.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's)")
+    s.add_argument("--dt", type=float, default=0.1, help="output interval [s]")
+    s.add_argument("--rtol", type=float, default=1e-10, help="integrator relative tolerance")
+    return s
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="cablestation", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -290,21 +300,11 @@ def build_parser():
     s.add_argument("case")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_linearize)
-    s = sub.add_parser("simulate", help="time response of a scenario, as CSV")
-    s.add_argument("case")
-    s.add_argument("--scenario", required=True)
+    s = _run_args(sub.add_parser("simulate", help="time response of a scenario, as CSV"))
     s.add_argument("--model", choices=["nonlinear", "linear"], default="nonlinear")
-    s.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's)")
-    s.add_argument("--dt", type=float, default=0.1, help="output interval [s]")
-    s.add_argument("--rtol", type=float, default=1e-10, help="integrator relative tolerance")
     s.add_argument("--out", help="CSV file (default: standard output)")
     s.set_defaults(func=cmd_simulate)
-    s = sub.add_parser("compare", help="linear against nonlinear for a scenario (Figs 4-5 quantities)")
-    s.add_argument("case")
-    s.add_argument("--scenario", required=True)
-    s.add_argument("--t-end", type=float, default=None)
-    s.add_argument("--dt", type=float, default=0.1)
-    s.add_argument("--rtol", type=float, default=1e-10)
+    s = _run_args(sub.add_parser("compare", help="linear against nonlinear for a scenario (Figs 4-5 quantities)"))
     s.add_argument("--plot", help="PNG file for the time responses")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_compare)

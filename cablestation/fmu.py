@@ -17,6 +17,7 @@ import numpy as np
 from . import equilibrium as eqm
 from . import simulate
 from .caseio import load_case
+from .errors import CaseError
 
 CORE_MODULES = ("__init__", "errors", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
                 "coords", "simulate")
@@ -47,11 +48,12 @@ def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
             "damping": case.damping.tolist(), "dq0": q0.tolist(), "dqdot0": qdot0.tolist(), "rtol": rtol}
 
 
-def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEFAULT_RTOL):
+def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEFAULT_RTOL, with_reference=False):
     """Build CableStation.fmu for ``case`` (bundled name, path or Case); returns the FMU's path.
 
     ``scenario`` sets the start values of dq0, dqdot0: a scenario name, ``"default"`` (the
-    case's first scenario, or zeros if it has none) or None (zeros).
+    case's first scenario, or zeros if it has none) or None (zeros). ``with_reference`` also
+    writes the cross-check files of :func:`write_reference` for that scenario.
     """
     from pythonfmu import FmuBuilder
 
@@ -79,6 +81,10 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
                                      canGetAndSetFMUstate=True, canSerializeFMUstate=True)
     if Path(built).resolve() != out.resolve():
         shutil.move(built, out)
+    if with_reference:
+        if scenario is None:
+            raise CaseError(["--with-reference: the case has no scenario to take initial conditions from"])
+        write_reference(out, case, scenario, rtol=rtol)
     return out
 
 

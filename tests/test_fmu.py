@@ -233,9 +233,13 @@ def test_fmu_runs_in_a_fresh_venv_without_cablestation(fmu_path, tmp_path):
 
 
 def test_reference_files_validate_with_fmpy(tmp_path):
-    from cablestation.fmu import build, write_reference
-    path = build("fig3", tmp_path / "CableStation.fmu", scenario="case1")
-    files = write_reference(path, "fig3", "case1")
+    # As a user would: the build script with --with-reference, then a cross-check run.
+    path = tmp_path / "CableStation.fmu"
+    script = Path(__file__).resolve().parent.parent / "build_fmu.py"
+    subprocess.run([sys.executable, str(script), "fig3", "-o", str(path), "--with-reference"], check=True,
+                   capture_output=True)
+    files = [tmp_path / f for f in ("CableStation_ref.csv", "CableStation_in.csv", "CableStation_ref.opt",
+                                    "ReadMe.txt")]
     assert all(f.exists() for f in files)
     header = files[0].read_text().splitlines()[0].split(",")
     assert header[0] == '"time"' and len(header) <= 11
