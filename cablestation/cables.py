@@ -56,22 +56,6 @@ def resultants(ab, AB, F):
     return F.sum(axis=0).tolist(), T1, T2
 
 
-def forces(case, A, B, R):
-    """Static cable state at attitudes A, B and separation R.
-
-    Returns
-    -------
-    l : ndarray (N, 3)   cable vectors [m]
-    L : ndarray (N,)     lengths [m]
-    t : ndarray (N,)     tensions [N]
-    F : ndarray (N, 3)   forces on body 1, spin frame [N] (eq 13)
-    """
-    l = vectors(stack(case.a, case.b), np.vstack([A, B]), R)
-    L = np.sqrt(np.sum(l * l, axis=1))
-    t = tensions(case.k, case.l0, L, case.tension_only)
-    return l, L, t, l * (t / L)[:, None]
-
-
 def force_partials(a, b, k, l0, A, B, P, Q, l, L):
     """Partials of F_i, T_1i, T_2i with respect to φ, R, θ, summed over cables (eqs 54-67).
 
