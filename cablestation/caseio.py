@@ -7,10 +7,11 @@ cases live in ``cablestation/cases/*.toml`` and load by name.
 import tomllib
 from importlib import resources
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
-from .case import Body, Case, Scenario
+from .case import Body, Case, Scenario, validate
 from .errors import CaseError
 
 # Each unit key, its SI default and the dimensionality it must have.
@@ -67,18 +68,22 @@ def load_case(name_or_path):
 
 
 def case_from_dict(data, source="case"):
-    """Build a Case from the parsed TOML structure; see :func:`load_case`."""
+    """Build a Case from the parsed TOML structure; see :func:`load_case`.
+
+    Values are checked as written (in the file's units, so messages quote them so) and then
+    converted to SI; every problem found is reported at once.
+    """
     problems = []
     _unknown(problems, "", data, TOP_KEYS)
     factor = _unit_factors(problems, data.get("units", {}))
 
-    def number(where, value, unit):
+    def number(where, value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             problems.append(f"{where}: expected a number, got {value!r}")
             return np.nan
-        return float(value) * factor.get(unit, np.nan)
+        return float(value)
 
-    def array(where, value, shape, unit):
+    def array(where, value, shape):
         try:
             arr = np.array(value, dtype=float)
             if isinstance(value, str) or any(isinstance(v, bool) for v in np.ravel(np.array(value, dtype=object))):
@@ -89,13 +94,13 @@ def case_from_dict(data, source="case"):
         if arr.shape != shape:
             problems.append(f"{where}: wrong shape; expected {shape} instead of {arr.shape}")
             return np.full(shape, np.nan)
-        return arr * factor.get(unit, np.nan)
+        return arr
 
-    def required(table, key, where):
+    def required(table, key, where, shape=()):
         if key not in table:
             problems.append(f"{where}{key}: missing")
-            return None
-        return table[key]
+            return np.full(shape, np.nan) if shape else np.nan
+        return array(where + key, table[key], shape) if shape else number(where + key, table[key])
 
     name = data.get("name", Path(source).stem)
     bodies = []
@@ -103,36 +108,28 @@ def case_from_dict(data, source="case"):
         table = data.get(key)
         if not isinstance(table, dict):
             problems.append(f"{key}: missing table [{key}]")
-            bodies.append(None)
-            continue
+            table = {}
         _unknown(problems, f"{key}.", table, BODY_KEYS)
-        mass = required(table, "mass", f"{key}.")
-        inertia = required(table, "inertia", f"{key}.")
-        bodies.append(Body(mass=number(f"{key}.mass", mass, "mass") if mass is not None else np.nan,
-                           inertia=array(f"{key}.inertia", inertia, (3, 3), "inertia")
-                           if inertia is not None else np.full((3, 3), np.nan)))
+        bodies.append((required(table, "mass", f"{key}."), required(table, "inertia", f"{key}.", (3, 3))))
     cable_list = data.get("cable")
     if not isinstance(cable_list, list) or not cable_list:
         problems.append("cable: at least one [[cable]] table is needed")
         cable_list = []
-    a, b, AE, l0, damping = [], [], [], [], []
-    for i, cab in enumerate(cable_list, start=1):
+    cab = {"a": [], "b": [], "AE": [], "l0": [], "damping": []}
+    for i, table in enumerate(cable_list, start=1):
         where = f"cable[{i}]."
-        if not isinstance(cab, dict):
+        if not isinstance(table, dict):
             problems.append(f"cable[{i}]: expected a table")
-            continue
-        _unknown(problems, where, cab, CABLE_KEYS)
-        for store, key, shape, unit in ((a, "a", (3,), "length"), (b, "b", (3,), "length"),
-                                        (AE, "AE", (), "force"), (l0, "l0", (), "length")):
-            value = required(cab, key, where)
-            store.append(array(where + key, value, shape, unit) if value is not None else np.full(shape, np.nan))
-        damping.append(number(where + "damping", cab.get("damping", 0.0), "force") / factor["velocity"]
-                       if "velocity" in factor else np.nan)
-    Omega = number("spin_rate", required(data, "spin_rate", ""), "rate") if "spin_rate" in data else np.nan
+            table = {}
+        _unknown(problems, where, table, CABLE_KEYS)
+        for key, shape in (("a", (3,)), ("b", (3,)), ("AE", ()), ("l0", ())):
+            cab[key].append(required(table, key, where, shape))
+        cab["damping"].append(number(where + "damping", table.get("damping", 0.0)))
+    Omega = required(data, "spin_rate", "")
     tension_only = data.get("tension_only", True)
     if not isinstance(tension_only, bool):
         problems.append(f"tension_only: expected true or false, got {tension_only!r}")
-    scenarios = {}
+    raw_scenarios = {}
     scen_tables = data.get("scenario", {})
     if not isinstance(scen_tables, dict):
         problems.append("scenario: expected tables [scenario.NAME]")
@@ -143,29 +140,42 @@ def case_from_dict(data, source="case"):
             problems.append(f"scenario.{sname}: expected a table")
             continue
         _unknown(problems, where, table, SCENARIO_KEYS)
-        per_q = np.array([factor.get("angle", np.nan)] * 3 + [factor.get("length", np.nan)] * 3
-                         + [factor.get("angle", np.nan)] * 3)
-        rates = array(where + "rates", table.get("rates", [0.0] * 9), (9,), "one") * per_q / factor.get("time", np.nan)
-        dq = array(where + "dq", table.get("dq", [0.0] * 9), (9,), "one") * per_q
-        sep = table.get("separation")
-        sep = number(where + "separation", sep, "length") if sep is not None else None
-        t_end = number(where + "t_end", table.get("t_end", 300.0), "time")
-        for label, arr in (("rates", rates), ("dq", dq)):
-            if problems == [] and not np.all(np.isfinite(arr)):
+        sc = {k: array(where + k, table.get(k, [0.0] * 9), (9,)) for k in ("rates", "dq")}
+        sc["separation"] = number(where + "separation", table["separation"]) if "separation" in table else None
+        sc["t_end"] = number(where + "t_end", table.get("t_end", 300.0))
+        for label in ("rates", "dq"):
+            if not np.all(np.isfinite(sc[label])) and f"{where}{label}" not in " ".join(problems):
                 problems.append(f"{where}{label}: all entries must be finite")
-        if sep is not None and not (np.isfinite(sep) and sep > 0):
-            problems.append(f"{where}separation: must be a finite length > 0, got {sep}")
-        if not (np.isfinite(t_end) and t_end > 0):
-            problems.append(f"{where}t_end: must be a finite time > 0, got {t_end}")
-        scenarios[sname] = Scenario(dq=dq, rates=rates, separation=sep, t_end=t_end,
-                                    description=str(table.get("description", "")))
+        if sc["separation"] is not None and not sc["separation"] > 0:
+            problems.append(f"{where}separation: must be a finite length > 0, got {sc['separation']}")
+        if not (np.isfinite(sc["t_end"]) and sc["t_end"] > 0):
+            problems.append(f"{where}t_end: must be a finite time > 0, got {sc['t_end']}")
+        sc["description"] = str(table.get("description", ""))
+        raw_scenarios[sname] = sc
+    # The physical checks (signs, symmetry, definiteness, triangle inequality, zero lengths)
+    # do not change under positive unit factors: run them on the values as written.
+    raw = SimpleNamespace(body1=Body(*bodies[0]), body2=Body(*bodies[1]), Omega=Omega,
+                          **{k: np.array(v, dtype=float) for k, v in cab.items()})
+    reported = {p.split(":")[0] for p in problems}
+    problems += [p for p in validate(raw) if p.split(":")[0] not in reported and "finite, got nan" not in p]
     if problems:
         raise CaseError(problems, source)
+
+    def si(x, unit):
+        return x * factor[unit]
+
+    per_q = np.array([factor["angle"]] * 3 + [factor["length"]] * 3 + [factor["angle"]] * 3)
+    scenarios = {
+        n: Scenario(dq=sc["dq"] * per_q, rates=sc["rates"] * per_q / factor["time"],
+                    separation=None if sc["separation"] is None else si(sc["separation"], "length"),
+                    t_end=si(sc["t_end"], "time"), description=sc["description"])
+        for n, sc in raw_scenarios.items()}
     try:
-        return Case(name=str(name), body1=bodies[0], body2=bodies[1], a=np.array(a), b=np.array(b),
-                    AE=np.array(AE), l0=np.array(l0), damping=np.array(damping), Omega=Omega,
-                    tension_only=tension_only, scenarios=scenarios,
-                    description=str(data.get("description", "")))
+        return Case(name=str(name), body1=Body(si(bodies[0][0], "mass"), si(bodies[0][1], "inertia")),
+                    body2=Body(si(bodies[1][0], "mass"), si(bodies[1][1], "inertia")),
+                    a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
+                    damping=raw.damping * factor["force"] / factor["velocity"], Omega=si(Omega, "rate"),
+                    tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")))
     except CaseError as exc:
         raise CaseError(exc.problems, source) from None
 
@@ -188,19 +198,20 @@ def _unit_factors(problems, units):
         text = units.get(key, default)
         if not isinstance(text, str):
             problems.append(f"units.{key}: expected a unit name, got {text!r}")
+            factor[key] = 1.0
             continue
         try:
             q = ureg.Quantity(1.0, text)
         except Exception as exc:  # pint raises several unrelated types for bad names
             problems.append(f"units.{key}: unknown unit {text!r} ({type(exc).__name__})")
+            factor[key] = 1.0   # placeholder, so that the other fields are still checked
             continue
         if q.dimensionality != ureg.Quantity(1.0, UNIT_KEYS[key][0]).dimensionality:
             problems.append(f"units.{key}: {text!r} is not a unit of {key} (its dimension is "
                             f"{q.dimensionality}, expected {dim or 'dimensionless angle'})")
+            factor[key] = 1.0
             continue
         factor[key] = float(q.to_base_units().magnitude) if key != "angle" else float(q.to("rad").magnitude)
-    if "angle" in factor and "time" in factor:
-        factor["rate"] = factor["angle"] / factor["time"]
-    if "length" in factor and "time" in factor:
-        factor["velocity"] = factor["length"] / factor["time"]
+    factor["rate"] = factor["angle"] / factor["time"]
+    factor["velocity"] = factor["length"] / factor["time"]
     return factor

@@ -26,7 +26,8 @@ def cmd_equilibrium(args):
     if args.json:
         print(json.dumps(_equilibrium_dict(e), indent=2))
         return
-    print(f"Equilibrium of {case.name} ({e.iterations} Newton iterations, scaled residual {e.residual_norm:.1e})")
+    its = f"{e.iterations} Newton iteration" + ("" if e.iterations == 1 else "s")
+    print(f"Equilibrium of {case.name} ({its}, scaled residual {e.residual_norm:.1e})")
     print(f"  phi    [rad]  {_fmt(e.phi)}")
     print(f"  R      [m]    {_fmt(e.R)}")
     print(f"  theta  [rad]  {_fmt(e.theta)}")
@@ -184,6 +185,8 @@ def cmd_validity(args):
     from . import studies
     case = load_case(args.case)
     vm = studies.validity_map(case, args.scenario)
+    print(f"Validity map of {case.name}: the linear model's error against the nonlinear model over 300 s "
+          "(largest |difference| / largest nonlinear excursion)")
     _print_validity(vm)
     if args.plot:
         from . import plots
@@ -228,7 +231,8 @@ def cmd_demo(args):
     _say("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = eqm.solve(case)
     _say(f"      R_e = {e.separation / FT:.3f} ft = {e.separation:.4f} m (paper: 190.68 ft); "
-         f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} iteration(s)")
+         f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} Newton iteration"
+         + ("" if e.iterations == 1 else "s"))
     _say(f"      tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N "
          f"({', '.join(f'{t / 4.4482216152605:.1f}' for t in e.tensions)} lbf)")
     lm = linear.linearize(case, e)
@@ -290,7 +294,9 @@ def _run_args(s):
 
 
 def build_parser():
+    from . import __version__
     p = argparse.ArgumentParser(prog="cablestation", description=__doc__)
+    p.add_argument("--version", action="version", version=f"cablestation {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("equilibrium", help="solve the steady-spin equilibrium (eqs 26-29)")
     s.add_argument("case", help="bundled case name (e.g. fig3) or path to a TOML case file")

@@ -156,6 +156,7 @@ def solve(case, p0=None, tol=1e-12, max_iter=30):
     Converged when the scaled residual ``|f| / (m Ω² |R|) <= tol``; else ConvergenceError.
     """
     history = []
+    _check_centrifugal_limit(case)
     if p0 is None:
         p = start_point(case)
         p[3] = _stretch_x(case, p, history)
@@ -176,6 +177,21 @@ def solve(case, p0=None, tol=1e-12, max_iter=30):
     else:
         raise ConvergenceError(f"{case.name}: the set of slack cables does not settle", history, p)
     return _result(case, p, active, history)
+
+
+def _check_centrifugal_limit(case):
+    """No steady spin exists once m Ω² reaches the cables' axial stiffness: the stretch needed
+    to hold the centripetal force grows without bound. Raise a plain ConvergenceError then."""
+    p = start_point(case)
+    l = cables.vectors(cables.stack(case.a, case.b), np.vstack([np.eye(3), np.eye(3)]), p[3:6])
+    u = l[:, 0] / np.linalg.norm(l, axis=1)
+    k_axial = float(np.sum(case.k * u**2))          # dF_x/dx at the unstretched start (eq 54)
+    mW2 = case.m * case.Omega**2
+    if mW2 >= k_axial:
+        raise ConvergenceError(
+            f"{case.name}: no equilibrium: m Omega^2 = {mW2:.6g} N/m reaches the cables' axial stiffness "
+            f"{k_axial:.6g} N/m (centrifugal limit |Omega| < {np.sqrt(k_axial / case.m):.6g} rad/s, "
+            f"spin_rate is {abs(case.Omega):.6g} rad/s)", [], p)
 
 
 def _stretch_x(case, p, history, iterations=50):

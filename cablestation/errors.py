@@ -26,7 +26,8 @@ class ConvergenceError(CablestationError, RuntimeError):
         self.history = history
         self.last_iterate = last_iterate
         lines = "\n".join(f"  iteration {i}: residual {r:.3e}" for i, r in history)
-        super().__init__(f"{message}\n{lines}\n  last iterate: {list(last_iterate)}")
+        last = ", ".join(f"{float(v):.6g}" for v in last_iterate)
+        super().__init__(f"{message}\n{lines}\n  last iterate: [{last}]")
 
 
 class SimulationError(CablestationError, RuntimeError):

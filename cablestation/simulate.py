@@ -207,7 +207,7 @@ def time_grid(t_end, dt):
     if not (np.isfinite(dt) and 0 < dt <= t_end):
         raise CaseError([f"dt: must be a finite time in (0, t_end], got {dt}"])
     n = int(np.floor(t_end / dt + 1e-9))
-    t = np.arange(n + 1) * dt
+    t = np.round(np.arange(n + 1) * dt, 12)      # 0.3, not 0.30000000000000004
     return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
 
 

@@ -83,13 +83,18 @@ def test_zero_length_cable():
 
 
 def test_all_problems_are_collected_at_once():
+    # Syntax-level and value-level problems together, values quoted as written (file units).
+    data = modified(body1__mass=-140000.0, cable__0__l0=0.0, units__force="kilopondz", extra=1, spin_rate=None)
+    data["body2"]["intertia"] = data["body2"].pop("inertia")
     with pytest.raises(CaseError) as info:
-        case_from_dict(modified(body1__mass=-1.0, cable__0__l0=0.0, units__force="kg", extra=1), "bad.toml")
+        case_from_dict(data, "bad.toml")
     msg = str(info.value)
     assert msg.startswith("bad.toml: ")
-    for part in ("units.force", "extra: unknown key"):
-        assert part in msg
-    assert len(info.value.problems) >= 2
+    for part in ("units.force: unknown unit 'kilopondz'", "extra: unknown key", "body2.intertia: unknown key",
+                 "body2.inertia: missing", "spin_rate: missing", "body1.mass: must be > 0, got -140000.0",
+                 "cable[1].l0: must be > 0, got 0.0"):
+        assert part in msg, part
+    assert "nan" not in msg
 
 
 def test_errors_name_the_file(tmp_path):

@@ -98,3 +98,11 @@ def test_non_convergence_raises_with_history():
         eqm.solve(general_case(), max_iter=2)
     assert len(info.value.history) >= 3 and len(info.value.last_iterate) == 9
     assert "iteration 2: residual" in str(info.value)
+
+
+def test_beyond_the_centrifugal_limit_there_is_no_equilibrium(fig3):
+    # m Omega^2 >= 4k: no stretch can hold the centripetal force (the limit is sqrt(4k/m)).
+    limit = np.sqrt(4 * fig3.k[0] / fig3.m)
+    with pytest.raises(ConvergenceError, match=r"no equilibrium: m Omega\^2 .*centrifugal limit"):
+        eqm.solve(dataclasses.replace(fig3, Omega=1.01 * limit))
+    assert eqm.solve(dataclasses.replace(fig3, Omega=0.95 * limit)).separation > 5 * eqm.solve(fig3).separation
