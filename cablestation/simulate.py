@@ -77,6 +77,8 @@ class Propagator:
         if y is not None:
             self.y = np.array(y, dtype=float)
             self._g = None
+        if self._solver is not None:
+            self.nfev += self._solver.nfev
         self._solver = None
 
     def _new_solver(self, t_bound):
