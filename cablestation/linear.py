@@ -80,7 +80,8 @@ class LinearModel:
         weight = np.abs(vec_k) ** 2 * np.diag(self.M)[:, None]
         dominant = tuple(self.q_names[j] for j in np.argmax(weight, axis=0))
         return Modes(eigenvalues=lam, frequencies=lam_k.imag, damping_rates=-lam_k.real,
-                     shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()))
+                     shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()),
+                     growth=float(lam.real[~rigid].max()))
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,8 @@ class Modes:
     ``eigenvalues`` all 18; ``frequencies`` [rad/s] ascending, one per oscillatory mode (Im λ > 0,
     rigid drift excluded); ``shapes`` (9, n) the q-part of each mode; ``dominant`` the coordinate
     with the largest share of each mode's kinetic energy; ``unstable`` whether any eigenvalue
-    has a positive real part; ``rigid_count`` the number of zero eigenvalues (the drift about z).
+    has a positive real part; ``rigid_count`` the number of zero eigenvalues (the drift about z);
+    ``growth`` the largest real part of the others [1/s].
     """
 
     eigenvalues: np.ndarray
@@ -100,6 +102,7 @@ class Modes:
     dominant: tuple
     unstable: bool
     rigid_count: int
+    growth: float = 0.0
 
     def distinct_frequencies(self, rtol=1e-6):
         """The distinct positive modal frequencies [rad/s], ascending."""

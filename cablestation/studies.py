@@ -84,9 +84,7 @@ def campbell(case, spin_rates):
         modes = linear.linearize(c, e).modes()
         w = modes.frequencies[:8]
         freqs[i, :len(w)] = w
-        lam = modes.eigenvalues
-        rigid = np.abs(lam) < 1e-6 * np.abs(lam).max()
-        growth[i] = lam.real[~rigid].max()
+        growth[i] = modes.growth
         unstable[i] = modes.unstable
         sep[i] = e.separation
     return Campbell(spin_rates, freqs, growth, unstable, sep, tuple(failed))
