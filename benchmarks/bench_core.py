@@ -11,7 +11,7 @@ import timeit
 
 import numpy as np
 
-from cablestation import coords, simulate
+from cablestation import coords, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case
@@ -45,13 +45,13 @@ def main():
     t = best(lambda: eqm.solve(fig3), 20)
     print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms)")
     e = eqm.solve(fig3)
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     y0 = coords.state_from_q(e, fig3.Omega, q0, qdot0)
-    grid = simulate.time_grid(300.0, 0.1)
+    grid = responses.time_grid(300.0, 0.1)
 
     def integrate(rtol):
-        prop = simulate.Propagator(Model(fig3), 0.0, y0, rtol, simulate.state_scale(e, fig3.Omega))
-        return prop.run(grid), prop.total_nfev
+        prop = propagator.Propagator(Model(fig3), 0.0, y0, rtol, propagator.tolerance_scale(fig3, e, y0))
+        return prop.run(grid), prop.nfev
 
     walls = []
     for _ in range(5):
@@ -62,19 +62,19 @@ def main():
     print(f"  Case I, 300 s, rtol 1e-10 (outputs every 0.1 s): {min(walls):.3f} s, {nfev10} rhs evaluations"
           f"   (target <= 0.3 s)")
     err = np.abs(Y10 - Y13)
-    scale = simulate.state_scale(e, fig3.Omega)
+    scale = propagator.tolerance_scale(fig3, e, y0)
     d_omega = max(err[:, 4:7].max(), err[:, 17:20].max())
     d_quat = max(err[:, 0:4].max(), err[:, 13:17].max())
     print(f"  accuracy against rtol 1e-13: max |dR| = {err[:, 7:10].max():.2e} m, "
           f"max |d omega| = {d_omega:.2e} rad/s, max |d quaternion| = {d_quat:.2e}, "
           f"max scaled error = {(err / scale).max():.2e}")
     t0 = time.perf_counter()
-    prop = simulate.Propagator(Model(fig3), 0.0, y0, 1e-10, simulate.state_scale(e, fig3.Omega))
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, propagator.tolerance_scale(fig3, e, y0))
     for tk in grid[1:]:
         prop.advance(tk)
     t_adv = time.perf_counter() - t0
     print(f"  Case I stepped to each 0.1 s point without passing it (as the FMU does): {t_adv:.3f} s, "
-          f"{prop.total_nfev} rhs evaluations; {t_adv / min(walls):.1f}x the free run")
+          f"{prop.nfev} rhs evaluations; {t_adv / min(walls):.1f}x the free run")
 
 
 if __name__ == "__main__":

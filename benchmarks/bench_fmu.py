@@ -16,7 +16,7 @@ from pathlib import Path
 
 from fmpy import simulate_fmu
 
-from cablestation import coords, simulate
+from cablestation import coords, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.caseio import load_case
 from cablestation.fmu import build
@@ -35,8 +35,8 @@ def best_of(f, n=3):
 def main():
     case = load_case("fig3")
     e = eqm.solve(case)
-    q0, qdot0 = simulate.initial_q(e, case.scenario("case1"))
-    grid = simulate.time_grid(300.0, 0.1)
+    q0, qdot0 = responses.initial_q(e, case.scenario("case1"))
+    grid = responses.time_grid(300.0, 0.1)
     outputs = ["q[1]", "q[2]", "q[4]", "q[7]", "separation", "tension[1]"]
     with tempfile.TemporaryDirectory() as tmp:
         path = build(case, Path(tmp) / "CableStation.fmu", scenario="case1")
@@ -51,12 +51,12 @@ def main():
 
     def stepped():
         model = Model(case)
-        prop = simulate.Propagator(model, 0.0, coords.state_from_q(e, case.Omega, q0, qdot0), 1e-10,
-                                   simulate.state_scale(e, case.Omega))
+        y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+        prop = propagator.Propagator(model, 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0))
         for tk in grid[1:]:
             prop.advance(tk)
     lib_stepped = best_of(stepped)
-    lib_free = best_of(lambda: simulate.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=1e-10))
+    lib_free = best_of(lambda: responses.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=1e-10))
     print("CableStation FMU, Case I, 300 s, 0.1 s steps, rtol 1e-10, through fmpy.simulate_fmu")
     print(f"  FMU run, warm (modules already imported): {fmu:.3f} s   (target <= 1 s)")
     print(f"  FMU run, cold (fresh process, incl. imports of fmpy, numpy, scipy): {cold:.3f} s")

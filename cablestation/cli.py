@@ -8,7 +8,7 @@ import sys
 import numpy as np
 
 from . import equilibrium as eqm
-from . import linear, simulate
+from . import linear, responses
 from .case import Q_NAMES
 from .caseio import load_case
 from .errors import CablestationError, CaseError
@@ -59,12 +59,12 @@ def cmd_simulate(args):
     case = load_case(args.case)
     scenario = case.scenario(args.scenario)
     e = eqm.solve(case)
-    t = simulate.time_grid(args.t_end if args.t_end is not None else scenario.t_end, args.dt)
-    q0, qdot0 = simulate.initial_q(e, scenario)
+    t = responses.time_grid(args.t_end if args.t_end is not None else scenario.t_end, args.dt)
+    q0, qdot0 = responses.initial_q(e, scenario)
     if args.model == "linear":
-        r = simulate.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
+        r = responses.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
     else:
-        r = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
+        r = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
     header = (["time", "separation"] + list(Q_NAMES) + [f"omega1_{i}" for i in (1, 2, 3)]
               + [f"omega2_{i}" for i in (1, 2, 3)] + [f"tension_{i}" for i in range(1, case.N + 1)])
     table = np.column_stack([r.t, r.separation, r.q, r.omega1, r.omega2, r.tensions])
@@ -117,11 +117,11 @@ def cmd_compare(args):
     case = load_case(args.case)
     e = eqm.solve(case)
     sc = case.scenario(args.scenario)
-    t = simulate.time_grid(args.t_end if args.t_end is not None else sc.t_end, args.dt)
-    q0, qdot0 = simulate.initial_q(e, sc)
-    nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
-    li = simulate.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
-    diff = simulate.compare(nl, li, e)
+    t = responses.time_grid(args.t_end if args.t_end is not None else sc.t_end, args.dt)
+    q0, qdot0 = responses.initial_q(e, sc)
+    nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
+    li = responses.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
+    diff = responses.compare(nl, li, e)
     if args.json:
         print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in diff.items()}, indent=2))
     else:
@@ -248,16 +248,16 @@ def cmd_demo(args):
     outputs = [f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
     for name, label in (("case1", "Case I (Fig. 4)"), ("case2", "Case II (Fig. 5)")):
         sc = case.scenario(name)
-        q0, qdot0 = simulate.initial_q(e, sc)
+        q0, qdot0 = responses.initial_q(e, sc)
         start_values = {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
         res, _ = fmu.run(fmu_path, stop_time=sc.t_end, step=0.1, outputs=outputs, start_values=start_values)
         t = np.asarray(res["time"])
         q = np.column_stack([res[f"q[{i}]"] for i in range(1, 10)])
         qd = np.column_stack([res[f"qdot[{i}]"] for i in range(1, 10)])
-        nl = simulate.Response(model="nonlinear", t=t, q=q, qdot=qd, separation=np.asarray(res["separation"]),
+        nl = responses.Response(model="nonlinear", t=t, q=q, qdot=qd, separation=np.asarray(res["separation"]),
                                omega1=None, omega2=None, tensions=None)
-        li = simulate.simulate_linear(lm, q0, qdot0, t)
-        diff = simulate.compare(nl, li, e)
+        li = responses.simulate_linear(lm, q0, qdot0, t)
+        diff = responses.compare(nl, li, e)
         dist, ang = diff["distance"][0], max(v[0] for k, v in diff.items() if k != "distance")
         _say(f"      {label}: R starts at {sc.separation / FT:.2f} ft; linear - nonlinear: distance max "
              f"{dist / FT:.4f} ft, angles max {np.degrees(ang):.4f} deg")

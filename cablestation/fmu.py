@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from . import equilibrium as eqm
-from . import simulate
+from . import responses
 from .caseio import load_case
 from .errors import CaseError
 
 CORE_MODULES = ("__init__", "errors", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-                "coords", "simulate")
+                "coords", "propagator", "responses")
 def _slave_source():
     """fmu_src/cablestation_fmu.py: installed as cablestation.fmu_src, or beside the package in a checkout."""
     checkout = Path(__file__).resolve().parent.parent / "fmu_src" / "cablestation_fmu.py"
@@ -38,7 +38,7 @@ def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
     """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
     e = eqm.solve(case)
     if scenario is not None:
-        q0, qdot0 = simulate.initial_q(e, case.scenario(scenario))
+        q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
     else:
         q0, qdot0 = np.zeros(9), np.zeros(9)
     return {"name": case.name, "Omega": case.Omega, "tension_only": bool(case.tension_only),
@@ -109,10 +109,10 @@ def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, st
     fmu_path = Path(fmu_path)
     model_name = fmu_path.stem
     e = eqm.solve(case)
-    q0, qdot0 = simulate.initial_q(e, case.scenario(scenario))
-    t = simulate.time_grid(stop_time, step)
+    q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
+    t = responses.time_grid(stop_time, step)
     u = reference_input(t)
-    r = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol, torques=u)
+    r = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol, torques=u)
     columns = {"separation": r.separation, "omega1[3]": r.omega1[:, 2], "tension[1]": r.tensions[:, 0]}
     columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
     folder = fmu_path.parent

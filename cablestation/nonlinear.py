@@ -17,6 +17,8 @@ Quaternions integrate the attitudes without Euler-angle singularities; the RHS d
 |q|² so the attitude matrices stay orthogonal whatever the integrator does to |q|.
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from . import cables
@@ -24,6 +26,8 @@ from .rotations import quat_rows, quat_to_A
 
 LAYOUT = {"quat1": slice(0, 4), "omega1": slice(4, 7), "R": slice(7, 10),
           "Rdot": slice(10, 13), "quat2": slice(13, 17), "omega2": slice(17, 20)}
+SLICES = SimpleNamespace(**LAYOUT)
+"""The state layout by attribute: ``y[SLICES.R]``."""
 NSTATE = 20
 _ONES3 = np.ones(3)
 SCALAR_MAX_CABLES = 12

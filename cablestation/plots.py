@@ -3,7 +3,7 @@ Campbell diagram and the validity map. Each function writes one PNG and returns 
 
 import numpy as np
 
-from . import simulate
+from . import responses
 from .case import Q_NAMES
 
 FT = 0.3048
@@ -21,8 +21,8 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     """Distance between the centres, body angles about x and y and z-axis angles from the line
     through the centres, linear against nonlinear (the quantities of the paper's Figs 4-5)."""
     plt = _plt()
-    a = simulate.paper_quantities(nonlinear, equilibrium)
-    b = simulate.paper_quantities(linear_response, equilibrium)
+    a = responses.paper_quantities(nonlinear, equilibrium)
+    b = responses.paper_quantities(linear_response, equilibrium)
     t = nonlinear.t
     deg = np.degrees(1.0)
     fig, axes = plt.subplots(4, 2, figsize=(11, 10.5))
@@ -46,7 +46,7 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
             ax.set_title(f"{body}: {what}", fontsize=9)
     for ax in axes[3]:
         ax.set_xlabel("time [s]")
-    diff = simulate.compare(nonlinear, linear_response, equilibrium)
+    diff = responses.compare(nonlinear, linear_response, equilibrium)
     parts = [f"distance {diff['distance'][0]:.4f} m = {diff['distance'][0] / FT:.4f} ft"]
     parts += [f"{k} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)

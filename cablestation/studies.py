@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import equilibrium as eqm
-from . import linear, simulate
+from . import linear, responses
 from .case import Q_NAMES
 
 MOTION = {"phi1": "station roll", "phi2": "station pitch", "phi3": "station yaw",
@@ -115,8 +115,8 @@ class ValidityMap:
 def relative_errors(nonlinear, linear_response, equilibrium):
     """(distance error, angle error): each the largest |linear - nonlinear| over the run divided
     by the largest nonlinear excursion of that kind (paper quantities, Figs 4-5)."""
-    a = simulate.paper_quantities(nonlinear, equilibrium)
-    b = simulate.paper_quantities(linear_response, equilibrium)
+    a = responses.paper_quantities(nonlinear, equilibrium)
+    b = responses.paper_quantities(linear_response, equilibrium)
     Re = equilibrium.separation
     dist = np.abs(b["distance"] - a["distance"]).max() / max(np.abs(a["distance"] - Re).max(), 1e-300)
     names = ("phi1", "phi2", "theta1", "theta2")
@@ -132,13 +132,13 @@ def validity_map(case, scenario="case1", t_end=300.0, dt=0.5, rtol=1e-9,
     e = eqm.solve(case)
     lm = linear.linearize(case, e)
     sc = case.scenario(scenario)
-    t = simulate.time_grid(t_end, dt)
+    t = responses.time_grid(t_end, dt)
     stretch = e.separation - float(eqm.start_point(case)[3])      # R_e minus the unstretched separation
     e_hat = np.asarray(e.R) / e.separation
 
     def run(q0, qdot0):
-        nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
-        li = simulate.simulate_linear(lm, q0, qdot0, t)
+        nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
+        li = responses.simulate_linear(lm, q0, qdot0, t)
         return relative_errors(nl, li, e)
 
     ang_amp, ang_err = [], []
@@ -156,7 +156,7 @@ def validity_map(case, scenario="case1", t_end=300.0, dt=0.5, rtol=1e-9,
     marked = {}
     for name in marks:
         if name in case.scenarios:
-            q0, qdot0 = simulate.initial_q(e, case.scenario(name))
+            q0, qdot0 = responses.initial_q(e, case.scenario(name))
             f = float(q0[3:6] @ e_hat / stretch)
             d, a, _ = run(q0, qdot0)
             marked[name] = (f, d, a)

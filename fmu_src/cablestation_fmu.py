@@ -22,7 +22,8 @@ _core = importlib.import_module(CORE_PACKAGE)
 _case = importlib.import_module(CORE_PACKAGE + ".case")
 _eqm = importlib.import_module(CORE_PACKAGE + ".equilibrium")
 _linear = importlib.import_module(CORE_PACKAGE + ".linear")
-_simulate = importlib.import_module(CORE_PACKAGE + ".simulate")
+_responses = importlib.import_module(CORE_PACKAGE + ".responses")
+_propagator = importlib.import_module(CORE_PACKAGE + ".propagator")
 _coords = importlib.import_module(CORE_PACKAGE + ".coords")
 _nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
 np = importlib.import_module("numpy")
@@ -237,17 +238,16 @@ class CableStation(Fmi2Slave):
                           body2=_case.Body(float(p["body2.mass"]), p["body2.inertia"].copy()),
                           a=p["a"].copy(), b=p["b"].copy(), AE=p["AE"].copy(), l0=p["l0"].copy(),
                           damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only)
-        rtol = _simulate.check_tolerance(float(p["rtol"]))
+        rtol = _propagator.check_tolerance(float(p["rtol"]))
         e = _eqm.solve(case)
         lm = _linear.linearize(case, e)
         self.case, self.eq, self.lm = case, e, lm
         self.model = _nonlinear.Model(case)
         y0 = _coords.state_from_q(e, case.Omega, p["dq0"], p["dqdot0"])
-        self.prop = _simulate.Propagator(self.model, self.t, y0, rtol, _simulate.state_scale(e, case.Omega))
+        self.prop = _propagator.Propagator(self.model, self.t, y0, rtol, _propagator.tolerance_scale(case, e, y0))
         self.x = np.r_[p["dq0"], p["dqdot0"]]
         self._lin_maps = {}
-        self._applied = (self.T1.copy(), self.T2.copy())
-        self.model.set_torques(self.T1, self.T2)
+        self.prop.set_input(self.T1, self.T2)
         self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
                         M=lm.M, C=lm.C, K=lm.K)
         if e.slack:
@@ -264,20 +264,14 @@ class CableStation(Fmi2Slave):
             if not (step_size > 0 and math.isfinite(step_size)):
                 raise _core.SimulationError(f"communication step size must be > 0, got {step_size}")
             t1 = current_time + step_size
-            changed = not (np.array_equal(self._applied[0], self.T1) and np.array_equal(self._applied[1], self.T2))
-            if not (np.all(np.isfinite(self.T1)) and np.all(np.isfinite(self.T2))):
-                raise _core.SimulationError(f"inputs T1 = {self.T1.tolist()}, T2 = {self.T2.tolist()} must be finite")
-            if changed:
-                self._applied = (self.T1.copy(), self.T2.copy())
-                self.model.set_torques(self.T1, self.T2)
-                self.prop.restart()      # the right-hand side jumps: no history carried across
             if self.linear:
                 key = round(step_size, 15)
                 if key not in self._lin_maps:
-                    self._lin_maps[key] = _simulate.linear_propagator(self.lm, step_size)
+                    self._lin_maps[key] = _responses.linear_propagator(self.lm, step_size)
                 Phi, Gam = self._lin_maps[key]
                 self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
             else:
+                self.prop.set_input(self.T1, self.T2)   # restarts the integrator if they changed
                 self.prop.advance(t1)
             self.t = t1
             self._outputs()
@@ -301,7 +295,7 @@ class CableStation(Fmi2Slave):
             self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
             return
         if self.linear:
-            r = _simulate.linear_outputs(self.lm, np.array([self.t]), q[None, :], qdot[None, :])
+            r = _responses.linear_outputs(self.lm, np.array([self.t]), q[None, :], qdot[None, :])
             self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
                             omega2=r.omega2[0], tension=r.tensions[0])
         else:
@@ -313,22 +307,15 @@ class CableStation(Fmi2Slave):
     def _get_fmu_state(self):
         if self.failed or not hasattr(self, "prop"):
             return {"t": self.t, "failed": self.failed}
-        # Restart the live integrator too, so that continuing from here and continuing from a
-        # restored copy of this state take exactly the same steps (bit for bit).
-        self.prop.restart()
-        return {"t": self.t, "y": self.prop.y.tolist(), "h": self.prop.h, "x": self.x.tolist(),
-                "T1": self.T1.tolist(), "T2": self.T2.tolist(), "applied": [a.tolist() for a in self._applied],
-                "failed": self.failed}
+        return {"t": self.t, "prop": self.prop.save(), "x": self.x.tolist(), "T1": self.T1.tolist(),
+                "T2": self.T2.tolist(), "failed": self.failed}
 
     def _set_fmu_state(self, state):
         self.t, self.failed = state["t"], state["failed"]
-        if "y" not in state:
+        if "prop" not in state:
             return
         self.T1[:], self.T2[:] = state["T1"], state["T2"]
-        self._applied = tuple(np.array(a) for a in state["applied"])
-        self.model.set_torques(*self._applied)
-        self.prop.restart(self.t, np.array(state["y"]))
-        self.prop.h = state["h"]
+        self.prop.restore(state["prop"])
         self.x = np.array(state["x"])
         self._outputs()
 

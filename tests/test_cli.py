@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cablestation import equilibrium as eqm
-from cablestation import linear, simulate
+from cablestation import linear, responses
 from cablestation.cli import main
 
 from conftest import FT
@@ -64,7 +64,7 @@ def test_compare_reports_max_and_rms(capsys, tmp_path):
                            str(tmp_path / "c.png"))
     data = json.loads(out[:out.rindex("}") + 1])
     assert code == 0 and (tmp_path / "c.png").stat().st_size > 10_000
-    assert set(data) == set(simulate.PAPER_QUANTITIES)
+    assert set(data) == set(responses.PAPER_QUANTITIES)
     assert data["distance"]["max"] / FT < 0.05 and data["distance"]["rms"] <= data["distance"]["max"]
 
 
@@ -93,9 +93,9 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
     assert float(found["Case I"]) < 0.05 and float(angles["Case I"]) < 0.1
     assert float(found["Case II"]) > 1.0
     lm = linear.linearize(fig3, e)
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
-    t = simulate.time_grid(300.0, 0.1)
-    lib = simulate.compare(simulate.simulate_nonlinear(fig3, e, q0, qdot0, t),
-                           simulate.simulate_linear(lm, q0, qdot0, t), e)
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
+    t = responses.time_grid(300.0, 0.1)
+    lib = responses.compare(responses.simulate_nonlinear(fig3, e, q0, qdot0, t),
+                           responses.simulate_linear(lm, q0, qdot0, t), e)
     assert float(found["Case I"]) == pytest.approx(lib["distance"][0] / FT, abs=1e-4)
     assert "case2: R - R_e = -100.0 % of the stretch" in out

@@ -13,7 +13,7 @@ import pytest
 from scipy.linalg import expm
 
 from cablestation import equilibrium as eqm
-from cablestation import linear, simulate
+from cablestation import linear, responses
 
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -106,9 +106,9 @@ def test_model_description_is_complete(fmu_path, fig3):
 
 def test_fmu_matches_library_nonlinear_simulation(fmu_path, fig3, fig3_model):
     e, _ = fig3_model
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
-    t = simulate.time_grid(300.0, 0.1)
-    lib = simulate.simulate_nonlinear(fig3, e, q0, qdot0, t, rtol=1e-10)
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
+    t = responses.time_grid(300.0, 0.1)
+    lib = responses.simulate_nonlinear(fig3, e, q0, qdot0, t, rtol=1e-10)
     cols, _ = simulate_fmu(fmu_path, 300.0, Q_OUT + ["separation", "tension[1]", "omega1[3]", "energy", "H[3]"])
     assert np.allclose(cols["time"], t, atol=1e-9)
     # Issue requirement: 1e-6 relative at every communication point, relative to each signal's size.
@@ -121,7 +121,7 @@ def test_fmu_matches_library_nonlinear_simulation(fmu_path, fig3, fig3_model):
 
 def test_small_perturbation_follows_the_fmus_own_linear_model(fmu_path, fig3, fig3_model):
     e, _ = fig3_model
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     names = [f"{m}[{i},{j}]" for m in "MCK" for i in range(1, 10) for j in range(1, 10)]
     errors = {}
     for scale in (1.0, 0.1):
@@ -133,7 +133,7 @@ def test_small_perturbation_follows_the_fmus_own_linear_model(fmu_path, fig3, fi
                    for m in "MCK")
         X = exact_linear(M, C, K, scale * np.r_[q0, qdot0], cols["time"])
         # The paper's quantities: body angles about x and y, and the distance between the
-        # centres (to first order in the linear model, see simulate.paper_quantities).
+        # centres (to first order in the linear model, see responses.paper_quantities).
         Re = np.array([cols[f"eq.R[{i}]"][0] for i in (1, 2, 3)]) if "eq.R[1]" in cols else np.asarray(e.R)
         e_hat = Re / np.linalg.norm(Re)
         pairs = [(X[:, i], cols[f"q[{i + 1}]"]) for i in (0, 1, 6, 7)]
@@ -148,7 +148,7 @@ def test_small_perturbation_follows_the_fmus_own_linear_model(fmu_path, fig3, fi
 
 def test_linear_mode_matches_exact_solution(fmu_path, fig3, fig3_model):
     e, lm = fig3_model
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     start = {"linear": True} | {f"dq0[{i + 1}]": q0[i] for i in range(9)}
     start.update({f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)})
     cols, _ = simulate_fmu(fmu_path, 300.0, Q_OUT, start)
@@ -186,7 +186,7 @@ def test_reset_restarts_cleanly(fmu_path):
 
 def test_two_instances_stay_independent(fmu_path, fig3, fig3_model):
     e, _ = fig3_model
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     a = {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
     b = {f"dq0[{i + 1}]": 0.0 for i in range(9)} | {f"dqdot0[{i + 1}]": 0.0 for i in range(9)} | {"dq0[4]": 0.2}
     out = run("two_instances", fmu_path, {"a": a, "b": b})

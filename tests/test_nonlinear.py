@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from cablestation import SimulationError, coords, simulate
+from cablestation import SimulationError, coords, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.nonlinear import Model
 
@@ -13,7 +13,7 @@ from conftest import general_case
 
 def run(case, q0, qdot0, t_end=600.0, dt=1.0, rtol=1e-12):
     e = eqm.solve(case)
-    return e, simulate.simulate_nonlinear(case, e, q0, qdot0, simulate.time_grid(t_end, dt), rtol=rtol)
+    return e, responses.simulate_nonlinear(case, e, q0, qdot0, responses.time_grid(t_end, dt), rtol=rtol)
 
 
 def drift(x):
@@ -26,7 +26,7 @@ def test_fig3_conserves_energy_and_angular_momentum(fig3, scenario):
     # Case II starts with the cables at l0 and lets them go slack: energy is still conserved,
     # which checks the handling of the kink at l = l0 too.
     e = eqm.solve(fig3)
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario(scenario))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario(scenario))
     _, r = run(fig3, q0, qdot0)
     assert drift(r.energy) < 1e-9
     assert drift(r.H) < 1e-9
@@ -53,7 +53,7 @@ def test_equilibrium_is_a_steady_state_of_the_nonlinear_model():
 
 def test_results_do_not_depend_on_cable_order(fig3):
     e = eqm.solve(fig3)
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     order = [2, 0, 3, 1]
     shuffled = dataclasses.replace(fig3, a=fig3.a[order], b=fig3.b[order], AE=fig3.AE[order],
                                    l0=fig3.l0[order], damping=fig3.damping[order])
@@ -76,12 +76,15 @@ def test_results_do_not_depend_on_turning_the_layout_about_the_spin_axis():
     y1[0:4] = A_to_quat(quat_to_A(y0[0:4]) @ Rz.T)
     y1[13:17] = A_to_quat(quat_to_A(y0[13:17]) @ Rz.T)
     y1[7:10], y1[10:13] = Rz @ y0[7:10], Rz @ y0[10:13]
-    t = simulate.time_grid(100.0, 1.0)
+    t = responses.time_grid(100.0, 1.0)
     out = []
+    # One atol for both: the turn is a symmetry, not a perturbation, and the scale is the same
+    # for every component of R, Ṙ, ω and the quaternions, so it is invariant under the turn.
+    scale = propagator.tolerance_scale(case, e, y0)
     for y in (y0, y1):
         model = Model(case)
-        Y = simulate.Propagator(model, 0.0, y, 1e-11, simulate.state_scale(e, case.Omega)).run(t)
-        out.append(simulate.nonlinear_outputs(model, e, t, Y))
+        Y = propagator.Propagator(model, 0.0, y, 1e-11, scale).run(t)
+        out.append(responses.nonlinear_outputs(model, e, t, Y))
     assert_allclose(out[1].separation, out[0].separation, rtol=1e-9)
     assert_allclose(out[1].omega1, out[0].omega1, atol=1e-9)
     assert_allclose(out[1].tensions, out[0].tensions, rtol=1e-7)
@@ -91,13 +94,13 @@ def test_results_do_not_depend_on_turning_the_layout_about_the_spin_axis():
 def test_accuracy_improves_with_tolerance_through_slack_phases(fig3):
     # Case II, pulled 0.5 m shorter still: the cables go slack and taut many times in 40 s.
     e = eqm.solve(fig3)
-    q0, qdot0 = simulate.initial_q(e, fig3.scenario("case2"))
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case2"))
     q0[3] -= 0.5
     y0 = coords.state_from_q(e, fig3.Omega, q0, qdot0)
     t = np.linspace(0, 40, 81)
     runs = {}
     for rtol in (1e-9, 1e-11, 1e-13):
-        prop = simulate.Propagator(Model(fig3), 0.0, y0, rtol, simulate.state_scale(e, fig3.Omega))
+        prop = propagator.Propagator(Model(fig3), 0.0, y0, rtol, propagator.tolerance_scale(fig3, e, y0))
         runs[rtol] = prop.run(t)
         assert prop.events > 10
     err9 = np.abs(runs[1e-9] - runs[1e-13]).max()
@@ -108,7 +111,7 @@ def test_accuracy_improves_with_tolerance_through_slack_phases(fig3):
 def test_damping_dissipates_energy(fig3):
     damped = dataclasses.replace(fig3, damping=np.full(4, 2000.0))
     e = eqm.solve(damped)
-    q0, qdot0 = simulate.initial_q(e, damped.scenario("case1"))
+    q0, qdot0 = responses.initial_q(e, damped.scenario("case1"))
     _, r = run(damped, q0, qdot0, t_end=200.0)
     dE = np.diff(r.energy)
     assert np.all(dE <= 1e-9 * r.energy[0]) and r.energy[-1] < r.energy[0] - 1.0
@@ -120,12 +123,11 @@ def test_bad_tolerance_and_broken_state_raise_clear_errors(fig3):
     e = eqm.solve(fig3)
     from cablestation import CaseError
     with pytest.raises(CaseError, match="rtol: must be a number between"):
-        simulate.simulate_nonlinear(fig3, e, np.zeros(9), np.zeros(9), [0.0, 1.0], rtol=float("nan"))
+        responses.simulate_nonlinear(fig3, e, np.zeros(9), np.zeros(9), [0.0, 1.0], rtol=float("nan"))
     y = coords.state_from_q(e, fig3.Omega, np.zeros(9), np.zeros(9))
     y[7:10] = np.nan
-    prop = simulate.Propagator(Model(fig3), 0.0, y, 1e-8, simulate.state_scale(e, fig3.Omega))
     with pytest.raises(SimulationError, match="state at t = 0 s: all components must be finite"):
-        prop.advance(1.0)
+        propagator.Propagator(Model(fig3), 0.0, y, 1e-8, np.ones(20))
 
 
 @pytest.mark.parametrize("tension_only, damping", [(True, 0.0), (False, 0.0), (True, 3000.0), (False, 3000.0)])

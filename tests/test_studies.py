@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cablestation import coords, linear, simulate, studies
+from cablestation import coords, linear, propagator, studies
 from cablestation import equilibrium as eqm
 from cablestation.case import Body
 from cablestation.nonlinear import Model
@@ -32,8 +32,8 @@ def test_predicted_instability_grows_at_the_predicted_rate_in_the_nonlinear_mode
     x0 = 1e-7 * v / np.abs(v[:9]).max()
     t = np.linspace(0.0, 150.0, 151)
     model = Model(case)
-    prop = simulate.Propagator(model, 0.0, coords.state_from_q(e, case.Omega, x0[:9], x0[9:]), 1e-12,
-                               simulate.state_scale(e, case.Omega))
+    y0 = coords.state_from_q(e, case.Omega, x0[:9], x0[9:])
+    prop = propagator.Propagator(model, 0.0, y0, 1e-12, propagator.tolerance_scale(case, e, y0))
     q, _ = coords.q_from_states(e, case.Omega, prop.run(t))
     amp = np.abs(q @ v[:9])                              # projection on the unstable shape
     late = t > 50                                         # after the other modes' transients

@@ -1,0 +1,175 @@
+"""Time responses of the nonlinear and the linear model from one initial condition, and the
+comparison of Figs 4-5.
+
+The nonlinear model is integrated by :class:`cablestation.propagator.Propagator`; the linear
+model (eq 87) by its exact one-step maps.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import coords
+from .errors import CaseError
+from .nonlinear import SLICES, Model
+from .propagator import Propagator, tolerance_scale
+
+
+def initial_q(equilibrium, scenario):
+    """(q0, qdot0) of a scenario: dq, with R moved to ``separation`` along R_e if given."""
+    q0 = np.array(scenario.dq, dtype=float)
+    if scenario.separation is not None:
+        Re = np.asarray(equilibrium.R)
+        q0[3:6] += (scenario.separation - equilibrium.separation) * Re / np.linalg.norm(Re)
+    return q0, np.array(scenario.rates, dtype=float)
+
+
+@dataclass(frozen=True)
+class Response:
+    """A time response with the CLI's CSV quantities (SI, radians).
+
+    ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
+    axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` |R|; ``omega1``, ``omega2``
+    absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
+    carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)).
+    """
+
+    model: str
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    separation: np.ndarray
+    omega1: np.ndarray
+    omega2: np.ndarray
+    tensions: np.ndarray
+    states: np.ndarray = None
+    energy: np.ndarray = None
+    H: np.ndarray = None
+    nfev: int = 0
+
+
+def time_grid(t_end, dt):
+    """0, dt, 2 dt, ..., t_end (t_end included)."""
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise CaseError([f"t_end: must be a finite time > 0, got {t_end}"])
+    if not (np.isfinite(dt) and 0 < dt <= t_end):
+        raise CaseError([f"dt: must be a finite time in (0, t_end], got {dt}"])
+    n = int(np.floor(t_end / dt + 1e-9))
+    t = np.round(np.arange(n + 1) * dt, 12)      # 0.3, not 0.30000000000000004
+    return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
+
+
+def nonlinear_outputs(model, equilibrium, t, Y):
+    """Response quantities of nonlinear states Y (n, 20) at times t."""
+    q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
+    S = SLICES
+    return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
+                    omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(), tensions=model.cable_states(Y)[1],
+                    states=Y, energy=model.energy(Y), H=model.angular_momentum(t, Y))
+
+
+def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):
+    """Nonlinear response at times t (from t[0]) from deviation q0 and rates qdot0.
+
+    ``torques``: external torques on the bodies (body axes) [N m], either constant, shape (2, 3),
+    or a history of shape (len(t), 6) = (T1, T2) held from each t[k] to t[k+1], as a
+    co-simulation master applies inputs at communication points. With a history the
+    integrator lands on every t[k] and restarts wherever the torques change.
+    """
+    model = Model(case)
+    history = None
+    if torques is not None:
+        torques = np.asarray(torques, float)
+        if torques.shape == (2, 3):
+            model.set_torques(*torques)
+        elif torques.shape == (len(t), 6):
+            history = torques
+        else:
+            raise CaseError([f"torques: expected shape (2, 3) or ({len(t)}, 6), got {torques.shape}"])
+    y0 = coords.state_from_q(equilibrium, case.Omega, q0, qdot0)
+    prop = Propagator(model, t[0], y0, rtol, tolerance_scale(case, equilibrium, y0))
+    if history is None:
+        Y = prop.run(t)
+    else:
+        Y = np.empty((len(t), len(y0)))
+        Y[0] = y0
+        for k in range(1, len(t)):
+            prop.set_input(history[k - 1, :3], history[k - 1, 3:])
+            Y[k] = prop.advance(t[k])
+    r = nonlinear_outputs(model, equilibrium, np.asarray(t), Y)
+    return Response(**{**r.__dict__, "nfev": prop.nfev})
+
+
+def linear_propagator(lm, dt):
+    """Exact one-step maps of the linear model over dt: x(t + dt) = Φ x(t) + Γ u (u constant)."""
+    A, B = lm.state_matrices()
+    n, m = A.shape[0], B.shape[1]
+    big = np.zeros((n + m, n + m))
+    big[:n, :n], big[:n, n:] = A * dt, B * dt
+    from scipy.linalg import expm
+
+    E = expm(big)
+    return E[:n, :n], E[:n, n:]
+
+
+def simulate_linear(lm, q0, qdot0, t, torques=None):
+    """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3))."""
+    t = np.asarray(t, float)
+    u = np.zeros(6) if torques is None else np.asarray(torques, float).ravel()
+    X = np.empty((len(t), 18))
+    X[0] = np.r_[q0, qdot0]
+    maps = {}
+    for i in range(1, len(t)):
+        dt = round(t[i] - t[i - 1], 12)
+        if dt not in maps:
+            maps[dt] = linear_propagator(lm, dt)
+        Phi, Gam = maps[dt]
+        X[i] = Phi @ X[i - 1] + Gam @ u
+    return linear_outputs(lm, t, X[:, :9], X[:, 9:])
+
+
+def linear_outputs(lm, t, q, qdot):
+    """Response quantities of the linear model (eqs 72-74 for ω, first-order tensions)."""
+    e, Om = lm.equilibrium, lm.case.Omega
+    W1, W2 = Om * e.A[:, 2], Om * e.B[:, 2]
+    omega1 = W1 + qdot[:, 0:3] + np.cross(W1, q[:, 0:3])       # eq 74
+    omega2 = W2 + qdot[:, 6:9] + np.cross(W2, q[:, 6:9])
+    return Response(model="linear", t=t, q=q, qdot=qdot,
+                    separation=np.linalg.norm(np.asarray(e.R) + q[:, 3:6], axis=1),
+                    omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
+
+
+PAPER_QUANTITIES = ("distance", "phi1", "phi2", "psi1", "theta1", "theta2", "psi2")
+"""What Figs 4-5 plot: distance between the centres, body angles about x and y, and z-axis
+angles psi measured from the line through the centres of mass."""
+
+
+def paper_quantities(response, equilibrium):
+    """The quantities of Figs 4-5 of a response, dict name -> (n,) [m, rad].
+
+    In the linear model the distance is taken to first order, |R_e| + ê·r (ê = R_e/|R_e|):
+    the rigid drift about z adds ê⊥·r terms that a naive |R_e + r| would turn into spurious
+    stretch. The z-axis angles are each body's rotation about the spin axis minus the
+    azimuth of R (exact atan2 in the nonlinear model, first order in the linear one).
+    """
+    Re = np.asarray(equilibrium.R)
+    e_hat = Re / np.linalg.norm(Re)
+    perp = np.cross([0.0, 0.0, 1.0], e_hat)
+    q = response.q
+    if response.model == "linear":
+        distance = np.linalg.norm(Re) + q[:, 3:6] @ e_hat
+        azimuth = q[:, 3:6] @ perp / np.hypot(Re[0], Re[1])
+    else:
+        distance = response.separation
+        R = Re + q[:, 3:6]
+        azimuth = np.arctan2(R @ perp, R @ np.r_[e_hat[:2], 0.0] / np.hypot(*e_hat[:2]))
+    spin1, spin2 = equilibrium.A[:, 2], equilibrium.B[:, 2]
+    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "psi1": q[:, 0:3] @ spin1 - azimuth,
+            "theta1": q[:, 6], "theta2": q[:, 7], "psi2": q[:, 6:9] @ spin2 - azimuth}
+
+
+def compare(nonlinear, linear_response, equilibrium):
+    """Max and RMS differences, linear minus nonlinear, per paper quantity: dict name -> (max, rms)."""
+    a = paper_quantities(nonlinear, equilibrium)
+    b = paper_quantities(linear_response, equilibrium)
+    return {k: (float(np.abs(b[k] - a[k]).max()), float(np.sqrt(np.mean((b[k] - a[k]) ** 2)))) for k in a}

@@ -1,0 +1,112 @@
+"""The propagator: natural steps with dense output, inputs, failures, save/restore, tolerances."""
+
+import numpy as np
+import pytest
+
+from cablestation import SimulationError, coords, propagator, responses
+from cablestation import equilibrium as eqm
+from cablestation.nonlinear import SLICES, Model
+
+
+def start(case, scenario="case1"):
+    e = eqm.solve(case)
+    q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
+    y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+    return e, y0, propagator.tolerance_scale(case, e, y0)
+
+
+def test_sampling_does_not_change_the_trajectory(fig3):
+    # The solver steps at its own size whatever times are asked for, so 1 ms communication
+    # points and a free run with 1 s outputs read the same steps' interpolants.
+    e, y0, scale = start(fig3, "case2")
+    free = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    Y = free.run(np.arange(0.0, 21.0, 1.0))
+    fine = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    for t in np.arange(1, 20001) * 1e-3:
+        y = fine.advance(t)
+        if abs(t - round(t)) < 1e-12:
+            np.testing.assert_allclose(y, Y[int(round(t))], rtol=0, atol=1e-13)
+    assert fine.events == free.events > 0
+    assert fine.nfev == free.nfev
+
+
+def test_advance_rejects_going_back_and_lands_on_each_point(fig3):
+    e, y0, scale = start(fig3)
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    y = prop.advance(1.5)
+    assert prop.t == 1.5 and np.array_equal(prop.advance(1.5), y)
+    with pytest.raises(SimulationError, match=r"cannot go back in time: asked for t = 1.2 s, the state is at t = 1.5"):
+        prop.advance(1.2)
+
+
+class FailsAfter(Model):
+    """The model, with a right-hand side that becomes non-finite after t_fail."""
+
+    def __init__(self, case, t_fail):
+        super().__init__(case)
+        self.t_fail = t_fail
+
+    def rhs(self, t, y):
+        return super().rhs(t, y) * (np.nan if t > self.t_fail else 1.0)
+
+
+def test_a_failed_advance_leaves_the_last_good_point(fig3):
+    e, y0, scale = start(fig3)
+    good = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    y12 = good.run([0.0, 1.2])[-1]
+    prop = propagator.Propagator(FailsAfter(fig3, 1.5), 0.0, y0, 1e-10, scale)
+    np.testing.assert_allclose(prop.advance(1.2), y12, rtol=0, atol=1e-14)
+    with pytest.raises(SimulationError, match="integration failed"):
+        prop.advance(3.0)
+    assert prop.t == 1.2
+    np.testing.assert_allclose(prop.y, y12, rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(prop.advance(1.2), prop.y)
+
+
+def test_save_and_restore_continue_bit_for_bit(fig3):
+    e, y0, scale = start(fig3, "case2")
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    prop.advance(7.3)
+    saved = prop.save()
+    prop.set_input([1.0, 0.0, 0.0], [0.0, -2.0, 0.0])
+    a = prop.run(np.linspace(7.3, 30.0, 50))
+    prop.restore(saved)
+    assert prop.t == 7.3
+    prop.set_input([1.0, 0.0, 0.0], [0.0, -2.0, 0.0])
+    b = prop.run(np.linspace(7.3, 30.0, 50))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_set_input_checks_and_restarts_only_on_change(fig3):
+    e, y0, scale = start(fig3)
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    prop.advance(1.0)
+    solver = prop._solver
+    prop.set_input([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    assert prop._solver is solver                    # unchanged input: same integration
+    prop.set_input([0.0, 0.0, 5.0], [0.0, 0.0, 0.0])
+    assert prop._solver is None                      # new input: restart at the current point
+    with pytest.raises(SimulationError, match="inputs T1, T2: expected two finite 3-vectors"):
+        prop.set_input([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+
+def test_rtol_means_what_it_reads_over_3000_s(fig3):
+    # Issue 9: at rtol 1e-10, Case I's separation over 3000 s within 1e-8 m of a 1e-13 run
+    # (the scaling of Rdot by Omega |R| left it at 8.2e-7 m).
+    e, y0, scale = start(fig3)
+    t = np.arange(0.0, 3000.5, 0.5)
+    sep = {}
+    for rtol in (1e-10, 1e-13):
+        Y = propagator.Propagator(Model(fig3), 0.0, y0, rtol, scale).run(t)
+        sep[rtol] = np.linalg.norm(Y[:, SLICES.R], axis=1)
+    assert np.abs(sep[1e-10] - sep[1e-13]).max() <= 1e-8
+
+
+def test_tolerance_scale_follows_the_perturbation(fig3):
+    e, y0, scale = start(fig3)
+    S = SLICES
+    # Case I: R starts 0.08 m off R_e at rest; the rates are 0.1 deg/s = 1.745e-3 rad/s.
+    assert scale[S.R][0] == pytest.approx(abs(fig3.scenario("case1").separation - e.separation), rel=1e-12)
+    assert scale[S.omega1][0] == pytest.approx(np.linalg.norm(np.deg2rad([0.1, 0.1, 0.1])), rel=1e-9)
+    # Rdot: amplitude times the axial frequency, not Omega |R| = 6.1 m/s
+    assert scale[S.Rdot][0] < 0.1 < fig3.Omega * e.separation
