@@ -12,15 +12,31 @@ from .errors import CaseError
 
 Q_NAMES = ("phi1", "phi2", "phi3", "r1", "r2", "r3", "theta1", "theta2", "theta3")
 """Names of the linear model's coordinates q = (φ', r, θ') (eq 80)."""
+Q_PHI, Q_R, Q_THETA = slice(0, 3), slice(3, 6), slice(6, 9)
+"""The blocks of q (and of the equilibrium's p = (φ, R, θ), eq 28): body 1's rotation, the
+translation, body 2's rotation."""
+
+
+def _read_only(value):
+    """A read-only float copy of value, or value itself if it is not numeric (validation reports it)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        return value
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True)
 class Body:
     """A rigid body: mass [kg] and inertia tensor (dyadic) about its centre of mass in body axes
-    [kg m²], shape (3, 3)."""
+    [kg m²], shape (3, 3). The inertia is held as a read-only copy; :class:`Case` validates it."""
 
     mass: float
     inertia: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "inertia", _read_only(self.inertia))
 
 
 @dataclass(frozen=True)
@@ -40,6 +56,10 @@ class Scenario:
         equilibrium direction of R; dq's translational part is added on top.
     t_end : float
         Default end time [s].
+    description : str
+        A line saying what the scenario shows.
+
+    Raises CaseError naming each invalid field; ``dq`` and ``rates`` are held as read-only copies.
     """
 
     dq: np.ndarray
@@ -48,13 +68,33 @@ class Scenario:
     t_end: float = 300.0
     description: str = ""
 
+    def __post_init__(self):
+        problems = []
+        for name in ("dq", "rates"):
+            arr = _finite_array(problems, name, getattr(self, name), (9,))
+            if arr is not None:
+                object.__setattr__(self, name, _read_only(arr))
+        if self.separation is not None:
+            sep = _finite_array(problems, "separation", self.separation, ())
+            if sep is not None and not sep > 0:
+                problems.append(f"separation: must be a length > 0 m, got {float(sep)}")
+        t_end = _finite_array(problems, "t_end", self.t_end, ())
+        if t_end is not None and not t_end > 0:
+            problems.append(f"t_end: must be a time > 0 s, got {float(t_end)}")
+        if not isinstance(self.description, str):
+            problems.append(f"description: expected a string, got {self.description!r}")
+        if problems:
+            raise CaseError(problems, source="Scenario")
+
 
 @dataclass(frozen=True)
 class Case:
     """Two bodies joined by N cables, spinning at Omega about z (Fig. 2).
 
     Attachment points ``a`` (body 1 axes) and ``b`` (body 2 axes) have shape (N, 3) [m];
-    ``AE`` [N], ``l0`` [m] and axial ``damping`` [N s/m] have shape (N,).
+    ``AE`` [N], ``l0`` [m] and axial ``damping`` [N s/m] (default zeros) have shape (N,);
+    ``Omega`` is the spin rate [rad/s]. Validated on construction (CaseError lists every
+    problem); the arrays, the bodies' inertias included, are read-only afterwards.
     """
 
     name: str
@@ -65,9 +105,9 @@ class Case:
     AE: np.ndarray
     l0: np.ndarray
     Omega: float
-    damping: np.ndarray = None
+    damping: np.ndarray | None = None
     tension_only: bool = True
-    scenarios: dict = field(default_factory=dict)
+    scenarios: dict[str, Scenario] = field(default_factory=dict)
     description: str = ""
 
     def __post_init__(self):
@@ -82,22 +122,22 @@ class Case:
             object.__setattr__(self, name, arr)
 
     @property
-    def N(self):
+    def N(self) -> int:
         """Number of cables."""
         return len(self.l0)
 
     @property
-    def k(self):
+    def k(self) -> np.ndarray:
         """Axial stiffnesses k_i = A_i E_i / l0_i [N/m] (eq 13), shape (N,)."""
         return self.AE / self.l0
 
     @property
-    def m(self):
+    def m(self) -> float:
         """Reduced mass m = m1 m2 / (m1 + m2) [kg] (eq 8)."""
         m1, m2 = self.body1.mass, self.body2.mass
         return m1 * m2 / (m1 + m2)
 
-    def scenario(self, name):
+    def scenario(self, name: str) -> Scenario:
         """The named scenario; raises CaseError naming the known ones."""
         try:
             return self.scenarios[name]
@@ -165,6 +205,9 @@ def validate(case):
     if damping is not None:
         for i in np.flatnonzero(damping < 0):
             problems.append(f"cable[{i + 1}].damping: must be >= 0, got {damping[i]}")
+    if not isinstance(getattr(case, "scenarios", {}), dict) or not all(
+            isinstance(s, Scenario) for s in getattr(case, "scenarios", {}).values()):
+        problems.append("scenarios: expected a dict of name -> Scenario")
     if a is not None and b is not None and not problems:
         x0 = unstretched_x(a, b, np.asarray(case.l0, float))
         if not x0 > 0:

@@ -1,9 +1,12 @@
 """Case files (TOML): read, check every field, convert the declared units exactly to SI.
 
-This is the one place where units are converted. Unit names are parsed by pint; the bundled
-cases live in ``cablestation/cases/*.toml`` and load by name.
+This is the one place where units are converted. Unit names are parsed by pint, which is
+imported only when a file declares a unit other than SI (it costs ~0.4 s of start-up); the
+bundled cases live in ``cablestation/cases/*.toml`` and load by name.
 """
 
+import difflib
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -35,19 +38,44 @@ def _registry():
     global _ureg
     if _ureg is None:
         import pint
-        _ureg = pint.UnitRegistry()
+        try:
+            # pint's own cache of its parsed definitions (in the user's cache folder) cuts the
+            # registry's set-up from ~0.3 s to ~0.03 s; without a writable cache folder, parse.
+            _ureg = pint.UnitRegistry(cache_folder=":auto:")
+        except OSError:
+            _ureg = pint.UnitRegistry()
     return _ureg
 
 
-def bundled_cases():
-    """Names of the cases shipped with the package."""
+def bundled_cases() -> list[str]:
+    """Names of the cases shipped with the package.
+
+    Returns
+    -------
+    list of str
+        Sorted names, each loadable with :func:`load_case`.
+    """
     return sorted(p.name[:-5] for p in resources.files("cablestation.cases").iterdir() if p.name.endswith(".toml"))
 
 
-def load_case(name_or_path):
+def load_case(name_or_path: "str | Path") -> Case:
     """Load a case from a bundled name (e.g. ``"fig3"``) or a TOML file path.
 
-    Raises CaseError naming the file, each bad field and the reason, all problems at once.
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A name from :func:`bundled_cases`, or the path of a TOML case file (see the README's
+        "Case files").
+
+    Returns
+    -------
+    Case
+        The validated case, converted exactly to SI.
+
+    Raises
+    ------
+    CaseError
+        Naming the file, each bad field and the reason, all problems at once.
     """
     path = Path(name_or_path)
     if not path.suffix and name_or_path in bundled_cases():
@@ -67,14 +95,31 @@ def load_case(name_or_path):
     return case_from_dict(data, source)
 
 
-def case_from_dict(data, source="case"):
+def case_from_dict(data: dict, source: str = "case") -> Case:
     """Build a Case from the parsed TOML structure; see :func:`load_case`.
 
     Values are checked as written (in the file's units, so messages quote them so) and then
     converted to SI; every problem found is reported at once.
+
+    Parameters
+    ----------
+    data : dict
+        The TOML document as ``tomllib`` parses it.
+    source : str
+        What to call the data in messages (the file name).
+
+    Returns
+    -------
+    Case
+
+    Raises
+    ------
+    CaseError
+        Every problem at once, each naming the field and quoting the value as written.
     """
     problems = []
-    _unknown(problems, "", data, TOP_KEYS)
+    typos = set()                       # "where.key" of required keys for which a typo was reported
+    _unknown(problems, "", data, TOP_KEYS, typos)
     factor = _unit_factors(problems, data.get("units", {}))
 
     def number(where, value):
@@ -98,7 +143,8 @@ def case_from_dict(data, source="case"):
 
     def required(table, key, where, shape=()):
         if key not in table:
-            problems.append(f"{where}{key}: missing")
+            if where + key not in typos:
+                problems.append(f"{where}{key}: missing")
             return np.full(shape, np.nan) if shape else np.nan
         return array(where + key, table[key], shape) if shape else number(where + key, table[key])
 
@@ -109,7 +155,7 @@ def case_from_dict(data, source="case"):
         if not isinstance(table, dict):
             problems.append(f"{key}: missing table [{key}]")
             table = {}
-        _unknown(problems, f"{key}.", table, BODY_KEYS)
+        _unknown(problems, f"{key}.", table, BODY_KEYS, typos)
         bodies.append((required(table, "mass", f"{key}."), required(table, "inertia", f"{key}.", (3, 3))))
     cable_list = data.get("cable")
     if not isinstance(cable_list, list) or not cable_list:
@@ -121,7 +167,7 @@ def case_from_dict(data, source="case"):
         if not isinstance(table, dict):
             problems.append(f"cable[{i}]: expected a table")
             table = {}
-        _unknown(problems, where, table, CABLE_KEYS)
+        _unknown(problems, where, table, CABLE_KEYS, typos)
         for key, shape in (("a", (3,)), ("b", (3,)), ("AE", ()), ("l0", ())):
             cab[key].append(required(table, key, where, shape))
         cab["damping"].append(number(where + "damping", table.get("damping", 0.0)))
@@ -139,7 +185,7 @@ def case_from_dict(data, source="case"):
         if not isinstance(table, dict):
             problems.append(f"scenario.{sname}: expected a table")
             continue
-        _unknown(problems, where, table, SCENARIO_KEYS)
+        _unknown(problems, where, table, SCENARIO_KEYS, typos)
         sc = {k: array(where + k, table.get(k, [0.0] * 9), (9,)) for k in ("rates", "dq")}
         sc["separation"] = number(where + "separation", table["separation"]) if "separation" in table else None
         sc["t_end"] = number(where + "t_end", table.get("t_end", 300.0))
@@ -156,8 +202,13 @@ def case_from_dict(data, source="case"):
     # do not change under positive unit factors: run them on the values as written.
     raw = SimpleNamespace(body1=Body(*bodies[0]), body2=Body(*bodies[1]), Omega=Omega,
                           **{k: np.array(v, dtype=float) for k, v in cab.items()})
-    reported = {p.split(":")[0] for p in problems}
-    problems += [p for p in validate(raw) if p.split(":")[0] not in reported and "finite, got nan" not in p]
+    # Fields already reported (missing, mistyped, malformed) hold NaN placeholders: leave out
+    # what validate() says about them, under either of its names (cable[2].l0 or cable.l0).
+    def field_of(text):
+        return re.sub(r"\[\d+\]", "", text.split(":")[0])
+
+    reported = {field_of(p) for p in problems} | {field_of(k) for k in typos}
+    problems += [p for p in validate(raw) if field_of(p) not in reported and "finite, got nan" not in p]
     if problems:
         raise CaseError(problems, source)
 
@@ -180,10 +231,16 @@ def case_from_dict(data, source="case"):
         raise CaseError(exc.problems, source) from None
 
 
-def _unknown(problems, where, table, allowed):
+def _unknown(problems, where, table, allowed, typos=None):
+    """Report each key of ``table`` not in ``allowed``; a key close to an allowed one that is
+    absent is reported as its typo (one message, and ``typos`` records the intended key)."""
     for key in table:
         if key not in allowed:
-            problems.append(f"{where}{key}: unknown key (allowed: {', '.join(sorted(allowed))})")
+            close = difflib.get_close_matches(key, [k for k in allowed if k not in table], n=1, cutoff=0.5)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            problems.append(f"{where}{key}: unknown key ({hint}allowed: {', '.join(sorted(allowed))})")
+            if close and typos is not None:
+                typos.add(where + close[0])
 
 
 def _unit_factors(problems, units):
@@ -192,7 +249,6 @@ def _unit_factors(problems, units):
         problems.append("units: expected a table [units]")
         units = {}
     _unknown(problems, "units.", units, set(UNIT_KEYS))
-    ureg = _registry()
     factor = {"one": 1.0}
     for key, (default, dim) in UNIT_KEYS.items():
         text = units.get(key, default)
@@ -200,6 +256,10 @@ def _unit_factors(problems, units):
             problems.append(f"units.{key}: expected a unit name, got {text!r}")
             factor[key] = 1.0
             continue
+        if text == default:             # SI as spelled here: exactly 1, no need for pint
+            factor[key] = 1.0
+            continue
+        ureg = _registry()
         try:
             q = ureg.Quantity(1.0, text)
         except Exception as exc:  # pint raises several unrelated types for bad names

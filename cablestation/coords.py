@@ -7,37 +7,39 @@ are each body's angular velocity relative to the spin frame in its own axes, ω 
 
 import numpy as np
 
-from .nonlinear import NSTATE
+from .case import Q_PHI, Q_R, Q_THETA
+from .nonlinear import SLICES
 from .rotations import A_to_quat, expm_skew, log_rotation, quat_to_A
 
 
 def state_from_q(equilibrium, Omega, q, qdot):
-    """Nonlinear state y (20,) for a deviation q (9,) and rates qdot (9,) from equilibrium."""
+    """Nonlinear state y (20,) for a deviation q (9,) [rad, m] and rates qdot (9,) [rad/s, m/s]
+    from equilibrium."""
     q, qdot = np.asarray(q, float), np.asarray(qdot, float)
-    A = expm_skew(-q[0:3]) @ equilibrium.A
-    B = expm_skew(-q[6:9]) @ equilibrium.B
-    y = np.empty(NSTATE)
-    y[0:4] = A_to_quat(A)
-    y[4:7] = Omega * A[:, 2] + qdot[0:3]
-    y[7:10] = np.asarray(equilibrium.R) + q[3:6]
-    y[10:13] = qdot[3:6]
-    y[13:17] = A_to_quat(B)
-    y[17:20] = Omega * B[:, 2] + qdot[6:9]
+    A = expm_skew(-q[Q_PHI]) @ equilibrium.A
+    B = expm_skew(-q[Q_THETA]) @ equilibrium.B
+    y = np.empty(SLICES.size)
+    y[SLICES.quat1] = A_to_quat(A)
+    y[SLICES.omega1] = Omega * A[:, 2] + qdot[Q_PHI]
+    y[SLICES.R] = np.asarray(equilibrium.R) + q[Q_R]
+    y[SLICES.Rdot] = qdot[Q_R]
+    y[SLICES.quat2] = A_to_quat(B)
+    y[SLICES.omega2] = Omega * B[:, 2] + qdot[Q_THETA]
     return y
 
 
 def q_from_states(equilibrium, Omega, Y):
     """q and q' (each (n, 9)) of nonlinear states Y (n, 20): the inverse of state_from_q."""
     Y = np.atleast_2d(Y)
-    A, B = quat_to_A(Y[:, 0:4]), quat_to_A(Y[:, 13:17])
+    A, B = quat_to_A(Y[:, SLICES.quat1]), quat_to_A(Y[:, SLICES.quat2])
     q = np.empty((len(Y), 9))
     qdot = np.empty((len(Y), 9))
-    q[:, 0:3] = -log_rotation(A @ equilibrium.A.T)
-    q[:, 3:6] = Y[:, 7:10] - np.asarray(equilibrium.R)
-    q[:, 6:9] = -log_rotation(B @ equilibrium.B.T)
-    qdot[:, 0:3] = Y[:, 4:7] - Omega * A[:, :, 2]
-    qdot[:, 3:6] = Y[:, 10:13]
-    qdot[:, 6:9] = Y[:, 17:20] - Omega * B[:, :, 2]
+    q[:, Q_PHI] = -log_rotation(A @ equilibrium.A.T)
+    q[:, Q_R] = Y[:, SLICES.R] - np.asarray(equilibrium.R)
+    q[:, Q_THETA] = -log_rotation(B @ equilibrium.B.T)
+    qdot[:, Q_PHI] = Y[:, SLICES.omega1] - Omega * A[:, :, 2]
+    qdot[:, Q_R] = Y[:, SLICES.Rdot]
+    qdot[:, Q_THETA] = Y[:, SLICES.omega2] - Omega * B[:, :, 2]
     return q, qdot
 
 
@@ -49,7 +51,8 @@ def qddot(model, y):
     """
     dy = model.rhs(0.0, y)
     Om = model.Omega
-    W1 = Om * quat_to_A(y[0:4])[:, 2]
-    W2 = Om * quat_to_A(y[13:17])[:, 2]
-    return np.concatenate([dy[4:7] + np.cross(y[4:7] - W1, W1), dy[10:13],
-                           dy[17:20] + np.cross(y[17:20] - W2, W2)])
+    W1 = Om * quat_to_A(y[SLICES.quat1])[:, 2]
+    W2 = Om * quat_to_A(y[SLICES.quat2])[:, 2]
+    w1, w2 = y[SLICES.omega1], y[SLICES.omega2]
+    return np.concatenate([dy[SLICES.omega1] + np.cross(w1 - W1, W1), dy[SLICES.Rdot],
+                           dy[SLICES.omega2] + np.cross(w2 - W2, W2)])

@@ -254,7 +254,7 @@ def _result(case, p, active, history):
     L = np.sqrt(np.sum(l * l, axis=1))
     t = np.where(active, case.k * (L - case.l0), 0.0)
     norm = history[-1][1]
-    for arr in (p, t, L):
+    for arr in (p, A, B, t, L):
         arr.setflags(write=False)
     return Equilibrium(p=p, A=A, B=B, tensions=t, lengths=L, slack=tuple(int(i) for i in np.flatnonzero(~active)),
                        iterations=len(history) - 1, residual_norm=norm, history=tuple(history))

@@ -19,6 +19,12 @@ class CaseError(CablestationError, ValueError):
         super().__init__(msg)
 
 
+class InputError(CablestationError, ValueError):
+    """An input that is not a case is invalid: a tolerance, a time grid, an initial state, a
+    torque history, a command-line option, an output path or a missing optional package. The
+    message names the input, what was expected and what was given."""
+
+
 class ConvergenceError(CablestationError, RuntimeError):
     """Newton-Raphson did not converge; ``history`` holds (iteration, residual norm) pairs."""
 

@@ -5,12 +5,14 @@ q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3): small rotations about e
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import block_diag
 
 from . import equilibrium as eqm
-from .case import Q_NAMES
+from .case import Q_NAMES, Case
+from .equilibrium import Equilibrium
 from .rotations import S_matrix, skew
 
 
@@ -32,6 +34,14 @@ def cable_jacobians(case, equilibrium):
     return G
 
 
+class StateSpace(NamedTuple):
+    """First-order form x' = state_matrix x + input_matrix u of the linear model, x = (q, q'),
+    u = (T1, T2) [N m]: state_matrix (18, 18) [1/s, 1/s²], input_matrix (18, 6) [SI]."""
+
+    state_matrix: np.ndarray
+    input_matrix: np.ndarray
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """M q'' + C q' + K q = B_u u (eq 87 with torque inputs), K = K_d + K_c.
@@ -40,8 +50,8 @@ class LinearModel:
     changes; ``unit`` (N, 3) are the equilibrium cable directions.
     """
 
-    case: object
-    equilibrium: object
+    case: Case
+    equilibrium: Equilibrium
     M: np.ndarray
     C: np.ndarray
     K: np.ndarray
@@ -52,12 +62,12 @@ class LinearModel:
     unit: np.ndarray
     q_names: tuple = Q_NAMES
 
-    def state_matrices(self):
-        """First-order form x' = A x + B u with x = (q, q'); A (18, 18), B (18, 6)."""
+    def state_space(self) -> StateSpace:
+        """The first-order form x' = F x + G_u u of eq 87 with x = (q, q'); see :class:`StateSpace`."""
         Minv = np.linalg.inv(self.M)
-        A = np.block([[np.zeros((9, 9)), np.eye(9)], [-Minv @ self.K, -Minv @ self.C]])
-        B = np.vstack([np.zeros((9, 6)), Minv @ self.B_u])
-        return A, B
+        F = np.block([[np.zeros((9, 9)), np.eye(9)], [-Minv @ self.K, -Minv @ self.C]])
+        G_u = np.vstack([np.zeros((9, 6)), Minv @ self.B_u])
+        return StateSpace(F, G_u)
 
     def tensions(self, q, qdot):
         """Cable tensions to first order in q, q' [N]; q, qdot shape (..., 9) -> (..., N)."""
@@ -69,8 +79,7 @@ class LinearModel:
 
     def modes(self):
         """Modal analysis; see :class:`Modes`."""
-        A, _ = self.state_matrices()
-        lam, vec = np.linalg.eig(A)
+        lam, vec = np.linalg.eig(self.state_space().state_matrix)
         scale = np.abs(lam).max()
         rigid = np.abs(lam) < 1e-6 * scale
         unstable = bool(np.any((lam.real > 1e-7 * scale) & ~rigid))

@@ -1,6 +1,7 @@
 """The nonlinear equations of motion (eqs 1-15) in the spin frame, and their invariants.
 
-State layout (20 numbers), defined once in :data:`LAYOUT`:
+State layout (20 numbers), defined once in :data:`SLICES` (slice a state as ``y[SLICES.R]``,
+a stack of states as ``Y[:, SLICES.R]``):
 
 ==========  =====  ===============================================================
 name        size   meaning
@@ -17,18 +18,29 @@ Quaternions integrate the attitudes without Euler-angle singularities; the RHS d
 |q|² so the attitude matrices stay orthogonal whatever the integrator does to |q|.
 """
 
-from types import SimpleNamespace
+from typing import NamedTuple
 
 import numpy as np
 
 from . import cables
 from .rotations import quat_rows, quat_to_A
 
-LAYOUT = {"quat1": slice(0, 4), "omega1": slice(4, 7), "R": slice(7, 10),
-          "Rdot": slice(10, 13), "quat2": slice(13, 17), "omega2": slice(17, 20)}
-SLICES = SimpleNamespace(**LAYOUT)
-"""The state layout by attribute: ``y[SLICES.R]``."""
-NSTATE = 20
+
+class StateLayout(NamedTuple):
+    """Where each part of the nonlinear state sits (see the module's table); ``size`` = 20."""
+
+    quat1: slice = slice(0, 4)
+    omega1: slice = slice(4, 7)
+    R: slice = slice(7, 10)
+    Rdot: slice = slice(10, 13)
+    quat2: slice = slice(13, 17)
+    omega2: slice = slice(17, 20)
+    size: int = 20
+
+
+SLICES = StateLayout()
+"""The state layout by name: ``y[SLICES.R]``, ``Y[:, SLICES.omega1]``."""
+NSTATE = SLICES.size
 _ONES3 = np.ones(3)
 SCALAR_MAX_CABLES = 12
 """Up to this many cables the RHS runs cable by cable on floats (see benchmarks/bench_core.py)."""
@@ -88,21 +100,23 @@ class Model:
         self.T_ext = np.array([T1, T2], dtype=float)
         self._T_ext = self.T_ext.tolist()
 
-    def cable_state(self, y, s=None):
-        """AB = [A; B] (6, 3), cable vectors l (N, 3), lengths L, tensions t and forces F at
-        state y (``s`` = y.tolist() if the caller has it)."""
+    def cable_forces(self, y, s=None):
+        """Everything about the cables at one state y (20,): AB = [A; B] (6, 3), cable vectors
+        l (N, 3) [m], lengths L (N,) [m], tensions t (N,) [N] and forces F = t l / L (N, 3) [N]
+        (eqs 13-15); ``s`` = y.tolist() if the caller has it. For many states, see
+        :meth:`cable_tensions`."""
         if s is None:
             s = y.tolist()
-        AB = np.array(quat_rows(s[0:4]) + quat_rows(s[13:17]))
-        l = cables.vectors(self.ab, AB, y[7:10])                  # eq 15
+        AB = np.array(quat_rows(s[SLICES.quat1]) + quat_rows(s[SLICES.quat2]))
+        l = cables.vectors(self.ab, AB, y[SLICES.R])                  # eq 15
         # A zero length gives NaN here; the integration driver checks every result it returns.
         L = np.sqrt((l * l) @ _ONES3)
         Ldot = None
         if self.damped:
             Om = self.Omega
-            W = np.vstack([skew_T(y[4:7] - Om * AB[0:3, 2]) @ AB[0:3],
-                           skew_T(y[17:20] - Om * AB[3:6, 2]) @ AB[3:6]])
-            Ldot = np.einsum("ij,ij->i", l, y[10:13] + self.ab @ W) / L
+            W = np.vstack([skew_T(y[SLICES.omega1] - Om * AB[0:3, 2]) @ AB[0:3],
+                           skew_T(y[SLICES.omega2] - Om * AB[3:6, 2]) @ AB[3:6]])
+            Ldot = np.einsum("ij,ij->i", l, y[SLICES.Rdot] + self.ab @ W) / L
         t = cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
         return AB, l, L, t, l * (t / L)[:, None]
 
@@ -110,42 +124,43 @@ class Model:
         """dy/dt at time t (s) and state y, shape (20,)."""
         s = y.tolist()
         Om, m = self.Omega, self.m
-        w1, w2 = s[4:7], s[17:20]
+        w1, w2 = s[SLICES.omega1], s[SLICES.omega2]
         if self._table is not None:
-            A, B = quat_rows(s[0:4]), quat_rows(s[13:17])
+            A, B = quat_rows(s[SLICES.quat1]), quat_rows(s[SLICES.quat2])
             Az, Bz = [A[0][2], A[1][2], A[2][2]], [B[0][2], B[1][2], B[2][2]]
         else:
-            AB, l, L, tension, F = self.cable_state(y, s)
+            AB, l, L, tension, F = self.cable_forces(y, s)
             Az, Bz = AB[0:3, 2].tolist(), AB[3:6, 2].tolist()
         w1r = [w1[0] - Om * Az[0], w1[1] - Om * Az[1], w1[2] - Om * Az[2]]
         w2r = [w2[0] - Om * Bz[0], w2[1] - Om * Bz[1], w2[2] - Om * Bz[2]]
         if self._table is not None:
             (F1, F2, F3), T1, T2 = cables.resultants_scalar(
-                self._table, A, B, s[7:10], self.tension_only, (s[10:13], w1r, w2r) if self.damped else None)
+                self._table, A, B, s[SLICES.R], self.tension_only, (s[SLICES.Rdot], w1r, w2r) if self.damped else None)
         else:
             (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
         Te1, Te2 = self._T_ext
-        x, yy, _, vx, vy, vz = s[7:13]
+        x, yy, _ = s[SLICES.R]
+        vx, vy, vz = s[SLICES.Rdot]
         return np.array(
-            _quat_rate(s[0:4], w1r)
+            _quat_rate(s[SLICES.quat1], w1r)
             + _euler(self._I[0], self._Iinv[0], w1, [T1[0] + Te1[0], T1[1] + Te1[1], T1[2] + Te1[2]])
             + [vx, vy, vz,
                2.0 * Om * vy + Om * Om * x - F1 / m,                    # eq 8
                -2.0 * Om * vx + Om * Om * yy - F2 / m,
                -F3 / m]
-            + _quat_rate(s[13:17], w2r)
+            + _quat_rate(s[SLICES.quat2], w2r)
             + _euler(self._I[1], self._Iinv[1], w2, [T2[0] + Te2[0], T2[1] + Te2[1], T2[2] + Te2[2]]))
 
-    def cable_states(self, Y):
-        """Cable lengths and tensions of many states Y (n, 20): L, t each (n, N)."""
-        A, B = quat_to_A(Y[:, 0:4]), quat_to_A(Y[:, 13:17])
-        l = Y[:, None, 7:10] + self.b @ B - self.a @ A             # eq 15, (n, N, 3)
+    def cable_tensions(self, Y):
+        """Cable lengths L [m] and tensions t [N], each (n, N), of many states Y (n, 20) (eqs 13-15)."""
+        A, B = quat_to_A(Y[:, SLICES.quat1]), quat_to_A(Y[:, SLICES.quat2])
+        l = Y[:, None, SLICES.R] + self.b @ B - self.a @ A             # eq 15, (n, N, 3)
         L = np.sqrt(np.sum(l * l, axis=2))
         Ldot = None
         if self.damped:
-            w1 = Y[:, 4:7] - self.Omega * A[:, :, 2]
-            w2 = Y[:, 17:20] - self.Omega * B[:, :, 2]
-            ldot = (Y[:, None, 10:13] + np.cross(w2[:, None, :], self.b[None]) @ B
+            w1 = Y[:, SLICES.omega1] - self.Omega * A[:, :, 2]
+            w2 = Y[:, SLICES.omega2] - self.Omega * B[:, :, 2]
+            ldot = (Y[:, None, SLICES.Rdot] + np.cross(w2[:, None, :], self.b[None]) @ B
                     - np.cross(w1[:, None, :], self.a[None]) @ A)
             Ldot = np.sum(l * ldot, axis=2) / L
         return L, cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
@@ -155,9 +170,10 @@ class Model:
         energy (inertial velocities) plus the cables' strain energy. Conserved without damping
         and external torque."""
         Y2 = np.atleast_2d(Y)
-        L, _ = self.cable_states(Y2)
-        w1, w2 = Y2[:, 4:7], Y2[:, 17:20]
-        v = Y2[:, 10:13] + self.Omega * np.column_stack([-Y2[:, 8], Y2[:, 7], np.zeros(len(Y2))])  # Ṙ + Ω ẑ × R
+        L, _ = self.cable_tensions(Y2)
+        w1, w2 = Y2[:, SLICES.omega1], Y2[:, SLICES.omega2]
+        R = Y2[:, SLICES.R]
+        v = Y2[:, SLICES.Rdot] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])  # Ṙ + Ω ẑ × R
         stretch = L - self.l0
         if self.tension_only:
             stretch = np.maximum(stretch, 0.0)
@@ -172,13 +188,14 @@ class Model:
         The spin frame coincides with the inertial frame at t = 0 and has turned by Ω t since.
         """
         Y2 = np.atleast_2d(Y)
-        A, B = quat_to_A(Y2[:, 0:4]), quat_to_A(Y2[:, 13:17])
-        R = Y2[:, 7:10]
-        v = Y2[:, 10:13] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])
+        A, B = quat_to_A(Y2[:, SLICES.quat1]), quat_to_A(Y2[:, SLICES.quat2])
+        R = Y2[:, SLICES.R]
+        v = Y2[:, SLICES.Rdot] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])
         # Aᵀ (I1 ω1) as rows: (I1 ω1)ᵀ A
         Rxv = np.column_stack([R[:, 1] * v[:, 2] - R[:, 2] * v[:, 1], R[:, 2] * v[:, 0] - R[:, 0] * v[:, 2],
                                R[:, 0] * v[:, 1] - R[:, 1] * v[:, 0]])
-        H = (Y2[:, None, 4:7] @ self.I1.T @ A)[:, 0] + (Y2[:, None, 17:20] @ self.I2.T @ B)[:, 0] + self.m * Rxv
+        H = ((Y2[:, None, SLICES.omega1] @ self.I1.T @ A)[:, 0] + (Y2[:, None, SLICES.omega2] @ self.I2.T @ B)[:, 0]
+             + self.m * Rxv)
         c, s = np.cos(self.Omega * np.asarray(t, float)), np.sin(self.Omega * np.asarray(t, float))
         out = np.column_stack([c * H[:, 0] - s * H[:, 1], s * H[:, 0] + c * H[:, 1], H[:, 2]])
         return out if np.ndim(Y) == 2 else out[0]

@@ -251,7 +251,7 @@ class Propagator:
 
     def _gap(self, y):
         """l_i - l0_i of every cable (the slack events), shape (N,)."""
-        return self.model.cable_state(y)[2] - self.model.l0
+        return self.model.cable_forces(y)[2] - self.model.l0
 
     def _step(self):
         """One accepted step of the solver; sets _step_span = (t_old, t_new, dense output)."""

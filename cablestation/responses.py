@@ -64,7 +64,7 @@ def nonlinear_outputs(model, equilibrium, t, Y):
     q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
     S = SLICES
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
-                    omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(), tensions=model.cable_states(Y)[1],
+                    omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(), tensions=model.cable_tensions(Y)[1],
                     states=Y, energy=model.energy(Y), H=model.angular_momentum(t, Y))
 
 
@@ -102,7 +102,7 @@ def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None
 
 def linear_propagator(lm, dt):
     """Exact one-step maps of the linear model over dt: x(t + dt) = Φ x(t) + Γ u (u constant)."""
-    A, B = lm.state_matrices()
+    A, B = lm.state_space()
     n, m = A.shape[0], B.shape[1]
     big = np.zeros((n + m, n + m))
     big[:n, :n], big[:n, n:] = A * dt, B * dt

@@ -301,7 +301,7 @@ class CableStation(Fmi2Slave):
         else:
             q, qdot = _coords.q_from_states(self.eq, self.case.Omega, y[None, :])
             self.out.update(q=q[0], qdot=qdot[0], separation=[float(np.linalg.norm(y[7:10]))], omega1=y[4:7],
-                            omega2=y[17:20], tension=self.model.cable_states(y[None, :])[1][0])
+                            omega2=y[17:20], tension=self.model.cable_tensions(y[None, :])[1][0])
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):

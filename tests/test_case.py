@@ -90,11 +90,21 @@ def test_all_problems_are_collected_at_once():
         case_from_dict(data, "bad.toml")
     msg = str(info.value)
     assert msg.startswith("bad.toml: ")
-    for part in ("units.force: unknown unit 'kilopondz'", "extra: unknown key", "body2.intertia: unknown key",
-                 "body2.inertia: missing", "spin_rate: missing", "body1.mass: must be > 0, got -140000.0",
-                 "cable[1].l0: must be > 0, got 0.0"):
+    for part in ("units.force: unknown unit 'kilopondz'", "extra: unknown key",
+                 "body2.intertia: unknown key (did you mean 'inertia'?", "spin_rate: missing",
+                 "body1.mass: must be > 0, got -140000.0", "cable[1].l0: must be > 0, got 0.0"):
         assert part in msg, part
-    assert "nan" not in msg
+    assert "nan" not in msg and "body2.inertia: missing" not in msg     # the typo is reported once
+
+
+def test_a_typo_gives_one_message_per_key():
+    data = modified()
+    for cable in data["cable"][:3]:
+        cable["lo"] = cable.pop("l0")
+    with pytest.raises(CaseError) as info:
+        case_from_dict(data, "typo.toml")
+    assert info.value.problems == [f"cable[{i}].lo: unknown key (did you mean 'l0'? allowed: AE, a, b, damping, l0)"
+                                   for i in (1, 2, 3)]
 
 
 def test_errors_name_the_file(tmp_path):

@@ -108,7 +108,7 @@ def test_fig3_modes(fig3):
 
 def test_input_matrix_maps_body_torques(fig3):
     lm = linear.linearize(fig3)
-    A, B = lm.state_matrices()
+    B = lm.state_space().input_matrix
     u = np.array([1.0, 2.0, 3.0, -4.0, 5.0, -6.0])
     qdd = (B @ u)[9:]
     assert_allclose(lm.M @ qdd, np.r_[u[:3], 0, 0, 0, u[3:]], atol=1e-12)

@@ -6,7 +6,8 @@ from numpy.testing import assert_allclose
 
 from cablestation import SimulationError, coords, propagator, responses
 from cablestation import equilibrium as eqm
-from cablestation.nonlinear import Model
+from cablestation.case import Q_R
+from cablestation.nonlinear import SLICES, Model
 
 from conftest import general_case
 
@@ -40,7 +41,7 @@ def test_general_case_conserves_energy_and_angular_momentum():
     qdot0 = np.array([0.002, -0.001, 0.001, 0.01, 0.02, -0.01, -0.002, 0.001, 0.0])
     _, r = run(case, q0, qdot0)
     assert drift(r.energy) < 1e-9 and drift(r.H) < 1e-9
-    assert np.abs(r.q[:, 3:6]).max() > 0.05                 # it really moved
+    assert np.abs(r.q[:, Q_R]).max() > 0.05                 # it really moved
 
 
 def test_equilibrium_is_a_steady_state_of_the_nonlinear_model():
@@ -73,9 +74,9 @@ def test_results_do_not_depend_on_turning_the_layout_about_the_spin_axis():
     Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     from cablestation.rotations import A_to_quat, quat_to_A
     y1 = y0.copy()
-    y1[0:4] = A_to_quat(quat_to_A(y0[0:4]) @ Rz.T)
-    y1[13:17] = A_to_quat(quat_to_A(y0[13:17]) @ Rz.T)
-    y1[7:10], y1[10:13] = Rz @ y0[7:10], Rz @ y0[10:13]
+    for quat in (SLICES.quat1, SLICES.quat2):
+        y1[quat] = A_to_quat(quat_to_A(y0[quat]) @ Rz.T)
+    y1[SLICES.R], y1[SLICES.Rdot] = Rz @ y0[SLICES.R], Rz @ y0[SLICES.Rdot]
     t = responses.time_grid(100.0, 1.0)
     out = []
     # One atol for both: the turn is a symmetry, not a perturbation, and the scale is the same
@@ -125,7 +126,7 @@ def test_bad_tolerance_and_broken_state_raise_clear_errors(fig3):
     with pytest.raises(CaseError, match="rtol: must be a number between"):
         responses.simulate_nonlinear(fig3, e, np.zeros(9), np.zeros(9), [0.0, 1.0], rtol=float("nan"))
     y = coords.state_from_q(e, fig3.Omega, np.zeros(9), np.zeros(9))
-    y[7:10] = np.nan
+    y[SLICES.R] = np.nan
     with pytest.raises(SimulationError, match="state at t = 0 s: all components must be finite"):
         propagator.Propagator(Model(fig3), 0.0, y, 1e-8, np.ones(20))
 
@@ -145,7 +146,7 @@ def test_scalar_and_vectorised_right_hand_sides_agree(tension_only, damping):
         q = rng.normal(0, 1, 9) * np.r_[0.02, 0.02, 0.02, 0.6, 0.3, 0.3, 0.02, 0.02, 0.02]
         qdot = rng.normal(0, 1, 9) * np.r_[0.01, 0.01, 0.01, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01]
         y = coords.state_from_q(e, case.Omega, q, qdot)
-        slack_seen |= bool(np.any(vector.cable_state(y)[3] == 0))
+        slack_seen |= bool(np.any(vector.cable_forces(y)[3] == 0))
         ref = vector.rhs(0.0, y)
         assert_allclose(scalar.rhs(0.0, y), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     assert slack_seen or not tension_only

@@ -23,8 +23,7 @@ def test_predicted_instability_grows_at_the_predicted_rate_in_the_nonlinear_mode
     lm = linear.linearize(case, e)
     modes = lm.modes()
     assert modes.unstable
-    A, _ = lm.state_matrices()
-    lam, vec = np.linalg.eig(A)
+    lam, vec = np.linalg.eig(lm.state_space().state_matrix)
     k = np.argmax(lam.real)
     sigma = lam[k].real
     assert abs(lam[k].imag) < 1e-9 and sigma > 0.01        # a divergence (real eigenvalue)
