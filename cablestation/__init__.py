@@ -1,8 +1,29 @@
-"""cablestation: dynamics of a spinning space station tied to a counterweight by elastic cables."""
+"""cablestation: dynamics of a spinning space station tied to a counterweight by elastic cables.
+
+Start with ``import cablestation as cs``: ``cs.load_case("fig3")`` reads a case, and
+``cs.Station(case)`` gives its equilibrium, linear model, modes and time responses (see
+:mod:`cablestation.api`). The facade is imported on first use, so that ``import cablestation``
+(and the command line's start-up) does not pay for scipy; the case reader likewise, so that the
+core the FMU carries (case, errors, physics, models) imports without it.
+"""
 
 from .case import Q_NAMES, Body, Case, Scenario
-from .errors import CablestationError, CaseError, ConvergenceError, SimulationError
+from .errors import CablestationError, CaseError, ConvergenceError, InputError, SimulationError
 
-__all__ = ["Body", "Case", "Scenario", "Q_NAMES", "CablestationError", "CaseError",
-           "ConvergenceError", "SimulationError"]
+_LAZY = {"Station": "api", "TimeResponse": "api", "Comparison": "api", "load_case": "caseio",
+         "bundled_cases": "caseio"}
+
+__all__ = ["Station", "TimeResponse", "Comparison", "load_case", "bundled_cases", "Body", "Case", "Scenario",
+           "Q_NAMES", "CablestationError", "CaseError", "InputError", "ConvergenceError", "SimulationError"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))

@@ -47,8 +47,8 @@ def times(value, name="t"):
     steps = np.diff(t)
     if np.any(steps <= 0):
         k = int(np.flatnonzero(steps <= 0)[0])
-        raise InputError(f"{name}: times must be strictly increasing; {name}[{k + 1}] = {t[k + 1]!r} "
-                         f"follows {name}[{k}] = {t[k]!r}")
+        raise InputError(f"{name}: times must be strictly increasing; {name}[{k + 1}] = {float(t[k + 1])!r} s "
+                         f"follows {name}[{k}] = {float(t[k])!r} s")
     return t
 
 

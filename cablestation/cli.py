@@ -1,17 +1,76 @@
-"""The ``cablestation`` command: thin, prints what the layers return (SI units, radians)."""
+"""The ``cablestation`` command: thin, prints what the layers return (SI units, radians).
+
+Data go to standard output, messages (``wrote FILE``, progress, errors) to standard error, so
+``cablestation compare fig3 --scenario case1 --json | jq`` always parses. Every error is one
+line ``cablestation: error: ...`` and exit status 2; nothing prints a traceback. Modules are
+imported by the command that needs them, so that short commands start fast.
+"""
 
 import argparse
-import csv
 import json
+import os
 import sys
+from pathlib import Path
 
-import numpy as np
+from .errors import CablestationError, InputError
 
-from . import equilibrium as eqm
-from . import linear, responses
-from .case import Q_NAMES
-from .caseio import load_case
-from .errors import CablestationError, CaseError
+DESCRIPTION = """\
+Dynamics of a spinning space station tied to a counterweight by elastic cables.
+
+Give a case (the bundled 'fig3', the paper's example, or your own TOML file) and ask for its
+steady spin (equilibrium), its linear model and modes, a time response of a scenario, or the
+linear model against the nonlinear one. 'cablestation demo' runs the paper's case end to end.
+Output is SI (m, kg, N, s) and radians."""
+
+EPILOG = """\
+examples:
+  cablestation equilibrium fig3
+  cablestation scenarios fig3
+  cablestation compare fig3 --scenario case2 --plot case2.png
+  cablestation simulate fig3 --scenario case1 --t-end 60 --out case1.csv
+  cablestation build-fmu fig3 -o CableStation.fmu"""
+
+FT = 0.3048
+
+
+def _say(msg):
+    """A progress or status message: standard error, at once."""
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _wrote(path):
+    _say(f"wrote {path}")
+
+
+def _load(args):
+    from .caseio import load_case
+    return load_case(args.case)
+
+
+def _station(args):
+    from .api import Station
+    return Station(_load(args))
+
+
+def _output_path(path, option):
+    """Refuse, before any work is done, an output file that cannot be written."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{option}: {path} is a folder; give a file name")
+    if not p.parent.is_dir():
+        raise InputError(f"{option}: the folder {p.parent} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise InputError(f"{option}: cannot write in the folder {p.parent} (permission denied)")
+    return p
+
+
+def _plot_path(path):
+    if path is None:
+        return None
+    from . import plots
+    return plots.check_path(_output_path(path, "--plot"))
 
 
 def _equilibrium_dict(e):
@@ -21,7 +80,10 @@ def _equilibrium_dict(e):
 
 
 def cmd_equilibrium(args):
-    case = load_case(args.case)
+    # The solver directly rather than through Station: the facade imports scipy, which this
+    # command does not need (it is the start-up benchmark's command).
+    from . import equilibrium as eqm
+    case = _load(args)
     e = eqm.solve(case)
     if args.json:
         print(json.dumps(_equilibrium_dict(e), indent=2))
@@ -31,23 +93,25 @@ def cmd_equilibrium(args):
     print(f"  phi    [rad]  {_fmt(e.phi)}")
     print(f"  R      [m]    {_fmt(e.R)}")
     print(f"  theta  [rad]  {_fmt(e.theta)}")
-    print(f"  |R|    [m]    {e.separation:.6f}  ({e.separation / 0.3048:.4f} ft)")
+    print(f"  |R|    [m]    {e.separation:.6f}  ({e.separation / FT:.4f} ft)")
     for i, t in enumerate(e.tensions, 1):
         print(f"  cable {i} tension [N] {t:.6g}" + ("  SLACK" if i - 1 in e.slack else ""))
     if e.slack:
-        print(f"  warning: cables {[i + 1 for i in e.slack]} are slack at equilibrium")
+        _say(f"warning: cables {[i + 1 for i in e.slack]} are slack at equilibrium")
 
 
 def cmd_linearize(args):
-    case = load_case(args.case)
-    lm = linear.linearize(case)
-    modes = lm.modes()
-    freqs = modes.distinct_frequencies()
+    import numpy as np
+
+    from .case import Q_NAMES
+    st = _station(args)
+    lm, modes = st.linear, st.modes()
     if args.json:
         print(json.dumps({"q": list(Q_NAMES), "M": lm.M.tolist(), "C": lm.C.tolist(), "K": lm.K.tolist(),
-                          "frequencies": freqs.tolist(), "unstable": modes.unstable}, indent=2))
+                          "frequencies": modes.distinct_frequencies().tolist(), "unstable": modes.unstable},
+                         indent=2))
         return
-    print(f"Linear model of {case.name}: M q'' + C q' + K q = 0, q = ({', '.join(Q_NAMES)})")
+    print(f"Linear model of {st.case.name}: M q'' + C q' + K q = 0, q = ({', '.join(Q_NAMES)})")
     print("  mode  frequency [rad/s]  period [s]  dominant")
     for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant, strict=False), 1):
         print(f"  {i:4d}  {w:17.6f}  {2 * np.pi / w:10.3f}  {dom}")
@@ -55,39 +119,30 @@ def cmd_linearize(args):
     print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
 
 
+def cmd_scenarios(args):
+    case = _load(args)
+    if not case.scenarios:
+        print(f"{case.name} has no scenarios; add [scenario.NAME] tables to the case file")
+        return
+    print(f"Scenarios of {case.name} (for --scenario; t_end is the default of --t-end):")
+    for name, sc in case.scenarios.items():
+        start = f"R starts at {sc.separation:.6g} m" if sc.separation is not None else "R starts at R_e"
+        print(f"  {name}: runs {sc.t_end:g} s; {start}" + (f"; {sc.description}" if sc.description else ""))
+
+
 def cmd_simulate(args):
-    case = load_case(args.case)
-    scenario = case.scenario(args.scenario)
-    e = eqm.solve(case)
-    t = responses.time_grid(args.t_end if args.t_end is not None else scenario.t_end, args.dt)
-    q0, qdot0 = responses.initial_q(e, scenario)
-    if args.model == "linear":
-        r = responses.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
+    out = _output_path(args.out, "--out")
+    st = _station(args)
+    r = st.simulate(args.scenario, model=args.model, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
+    if out is None:
+        r.to_csv(sys.stdout)
     else:
-        r = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
-    header = (["time", "separation"] + list(Q_NAMES) + [f"omega1_{i}" for i in (1, 2, 3)]
-              + [f"omega2_{i}" for i in (1, 2, 3)] + [f"tension_{i}" for i in range(1, case.N + 1)])
-    table = np.column_stack([r.t, r.separation, r.q, r.omega1, r.omega2, r.tensions])
-    out = open(args.out, "w", newline="") if args.out else sys.stdout
-    try:
-        writer = csv.writer(out)
-        writer.writerow(header)
-        writer.writerows([[repr(float(v)) for v in row] for row in table])
-    finally:
-        if args.out:
-            out.close()
-    if args.out:
-        print(f"wrote {len(r.t)} rows to {args.out}", file=sys.stderr)
-
-
-FT = 0.3048
-
-
-def _say(msg):
-    print(msg, flush=True)
+        r.to_csv(out)
+        _say(f"wrote {len(r.t)} rows to {out}")
 
 
 def _comparison_lines(diff):
+    import numpy as np
     out = []
     for key, (mx, rms) in diff.items():
         if key == "distance":
@@ -97,62 +152,63 @@ def _comparison_lines(diff):
     return out
 
 
+def cmd_compare(args):
+    plot = _plot_path(args.plot)
+    st = _station(args)
+    c = st.compare(args.scenario, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
+    if args.json:
+        print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in c.metrics.items()}, indent=2))
+    else:
+        print(f"{st.case.name} {args.scenario}: linear minus nonlinear over {c.nonlinear.t[-1]:g} s "
+              "(distance between centres; angles about body x, y; z angles from the CM line)")
+        print("\n".join(_comparison_lines(c.metrics)))
+    if plot:
+        from . import plots
+        sc = st.scenario(args.scenario)
+        _wrote(plots.time_responses(plot, c.nonlinear, c.linear, c.equilibrium,
+                                    f"{st.case.name} {args.scenario}: {sc.description}"))
+
+
 def cmd_modes(args):
     from . import studies
-    case = load_case(args.case)
-    lm = linear.linearize(case)
-    modes, rows = studies.mode_table(lm)
-    print(f"Modes of {case.name} (linear model, eq 87)")
+    plot = _plot_path(args.plot)
+    st = _station(args)
+    modes, rows = studies.mode_table(st.linear)
+    print(f"Modes of {st.case.name} (linear model, eq 87)")
     print("  mode  frequency [rad/s]  period [s]  dominant motion (share of modal kinetic energy)")
     for i, (w, period, text) in enumerate(rows, 1):
         print(f"  {i:4d}  {w:17.6f}  {period:10.2f}  {text}")
     print(f"  + {modes.rigid_count} zero eigenvalues: the rigid turn of the whole system about z; "
           + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
-    if args.plot:
+    if plot:
         from . import plots
-        print(f"wrote {plots.mode_shapes(args.plot, lm, rows, title=f'{case.name}: mode shapes')}")
-
-
-def cmd_compare(args):
-    case = load_case(args.case)
-    e = eqm.solve(case)
-    sc = case.scenario(args.scenario)
-    t = responses.time_grid(args.t_end if args.t_end is not None else sc.t_end, args.dt)
-    q0, qdot0 = responses.initial_q(e, sc)
-    nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=args.rtol)
-    li = responses.simulate_linear(linear.linearize(case, e), q0, qdot0, t)
-    diff = responses.compare(nl, li, e)
-    if args.json:
-        print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in diff.items()}, indent=2))
-    else:
-        print(f"{case.name} {args.scenario}: linear minus nonlinear over {t[-1]:g} s "
-              "(distance between centres; angles about body x, y; z angles from the CM line)")
-        print("\n".join(_comparison_lines(diff)))
-    if args.plot:
-        from . import plots
-        path = plots.time_responses(args.plot, nl, li, e, f"{case.name} {args.scenario}: {sc.description}")
-        print(f"wrote {path}")
+        _wrote(plots.mode_shapes(plot, st.linear, rows, title=f"{st.case.name}: mode shapes"))
 
 
 def parse_range(text):
-    """'A:B:N' -> N values from A to B."""
+    """'A:B:N' -> N values from A to B [rad/s]; InputError naming --spin-rates otherwise."""
+    import numpy as np
     try:
         a, b, n = text.split(":")
         a, b, n = float(a), float(b), int(n)
     except ValueError:
-        raise CaseError([f"--spin-rates: expected A:B:N (from, to, count), got {text!r}"]) from None
+        raise InputError(f"--spin-rates: expected A:B:N (from, to, count), got {text!r}") from None
     if not (np.isfinite(a) and np.isfinite(b) and n >= 2):
-        raise CaseError([f"--spin-rates: need finite A, B and N >= 2, got {text!r}"])
+        raise InputError(f"--spin-rates: need finite A, B and N >= 2, got {text!r}")
     values = np.linspace(a, b, n)
     if np.any(values == 0):
-        raise CaseError(["--spin-rates: 0 is not a spinning equilibrium; leave it out of the range"])
+        raise InputError("--spin-rates: 0 is not a spinning equilibrium; leave it out of the range")
     return values
 
 
 def cmd_campbell(args):
+    import numpy as np
+
     from . import studies
-    case = load_case(args.case)
-    result = studies.campbell(case, parse_range(args.spin_rates))
+    rates = parse_range(args.spin_rates)
+    plot = _plot_path(args.plot)
+    case = _load(args)
+    result = studies.campbell(case, rates)
     print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate [rad/s]")
     for W, row, g, u in zip(result.spin_rates, result.frequencies, result.growth, result.unstable, strict=True):
         if np.all(np.isnan(row)):
@@ -162,9 +218,9 @@ def cmd_campbell(args):
         print(f"  {W:9.5f}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
     ranges = _runs(result.spin_rates, result.unstable)
     print("unstable spin-rate ranges: " + (", ".join(f"{a:.5g}..{b:.5g} rad/s" for a, b in ranges) or "none"))
-    if args.plot:
+    if plot:
         from . import plots
-        print(f"wrote {plots.campbell(args.plot, result, nominal=case.Omega, title=f'{case.name}: Campbell diagram')}")
+        _wrote(plots.campbell(plot, result, nominal=case.Omega, title=f"{case.name}: Campbell diagram"))
 
 
 def _runs(x, mask):
@@ -183,164 +239,291 @@ def _runs(x, mask):
 
 def cmd_validity(args):
     from . import studies
-    case = load_case(args.case)
-    vm = studies.validity_map(case, args.scenario)
+    plot = _plot_path(args.plot)
+    case = _load(args)
+    case.scenario(args.scenario)                 # an unknown name fails now, not after the sweep
+    with _heartbeat():
+        vm = studies.validity_map(case, args.scenario)
     print(f"Validity map of {case.name}: the linear model's error against the nonlinear model over 300 s "
           "(largest |difference| / largest nonlinear excursion)")
-    _print_validity(vm)
-    if args.plot:
+    for line in _validity_lines(vm):
+        print(line)
+    if plot:
         from . import plots
-        print(f"wrote {plots.validity(args.plot, vm, title=f'{case.name}: where the linear model holds')}")
+        _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds"))
 
 
-def _print_validity(vm):
-    print("      angular sweep (rates scaled, R at R_e): largest angle [deg] -> relative angle error")
+def _validity_lines(vm):
+    import numpy as np
+    out = ["      angular sweep (rates scaled, R at R_e): largest angle [deg] -> relative angle error"]
     for amp, err in zip(vm.angular_amplitude, vm.angular_error, strict=True):
-        print(f"        {np.degrees(amp):8.3f} deg -> {100 * err:7.2f} %")
-    print(f"      radial sweep (rates kept; R - R_e in % of the stretch {vm.stretch / FT:.3f} ft) "
-          "-> distance, angle errors")
+        out.append(f"        {np.degrees(amp):8.3f} deg -> {100 * err:7.2f} %")
+    out.append(f"      radial sweep (rates kept; R - R_e in % of the stretch {vm.stretch / FT:.3f} ft) "
+               "-> distance, angle errors")
     for f, d, a in sorted(zip(vm.radial_fraction, vm.radial_distance_error, vm.radial_angle_error, strict=True)):
-        print(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
+        out.append(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
     for name, (f, d, a) in vm.marks.items():
-        print(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error {100 * d:.1f} %, "
-              f"angle error {100 * a:.1f} %")
+        out.append(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error {100 * d:.1f} %, "
+                   f"angle error {100 * a:.1f} %")
+    return out
+
+
+class _heartbeat:
+    """While a long step runs, say every few seconds on standard error that it still runs."""
+
+    def __init__(self, every=3.0, indent="      "):
+        self.every, self.indent = every, indent
+
+    def __enter__(self):
+        import threading
+        import time
+        self._stop = threading.Event()
+        start = time.perf_counter()
+
+        def beat():
+            while not self._stop.wait(self.every):
+                _say(f"{self.indent}... {time.perf_counter() - start:.0f} s")
+
+        self._thread = threading.Thread(target=beat, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        return False
+
+
+def _require(*modules, extra):
+    """InputError naming the missing optional package and the extra that brings it."""
+    import importlib.util
+    for name in modules:
+        if importlib.util.find_spec(name) is None:
+            raise InputError(f"needs the {extra} extra ({name} is missing): pip install 'cablestation[{extra}]'")
+
+
+def _fmu_path(path):
+    p = _output_path(path, "-o/--out") if Path(path).parent.is_dir() else Path(path)
+    if p.suffix != ".fmu":
+        raise InputError(f"-o/--out: the FMU's file name must end in .fmu, got {path!r}")
+    if p.exists() and not p.is_file():
+        raise InputError(f"-o/--out: {path} exists and is not a file")
+    return p
+
+
+def cmd_build_fmu(args):
+    _require("pythonfmu", extra="fmu")
+    out = _fmu_path(args.out)
+    from . import fmu
+    path = fmu.build(args.case, out, scenario=args.scenario, with_reference=args.with_reference)
+    _wrote(f"{path}" + (" and its reference files beside it" if args.with_reference else ""))
 
 
 def cmd_demo(args):
     """The paper's Fig. 3 case end to end: FMU, equilibrium, modes, Cases I and II (FMU against
     the linear model), validity map and Campbell diagram, with figures."""
     import time
-    from pathlib import Path
 
-    try:
-        import fmpy  # noqa: F401
-        import matplotlib  # noqa: F401
-        import pythonfmu  # noqa: F401
-    except ImportError as exc:
-        raise CaseError([f"demo: needs the demo extras ({exc.name} is missing): "
-                         "pip install 'cablestation[demo]'"]) from None
-    from . import fmu, plots, studies
+    import numpy as np
+
+    _require("fmpy", "matplotlib", "pythonfmu", extra="demo")
+    from . import fmu, plots, responses, studies
+    from .api import Station
+    from .caseio import load_case
     start = time.perf_counter()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    case = load_case("fig3")
-    _say(f"cablestation demo: {case.description}; figures go to {out.resolve()}/")
-    _say("[1/6] building the FMU ...")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out: cannot create the folder {args.out}: {exc.strerror}") from None
+    if not os.access(out, os.W_OK):
+        raise InputError(f"--out: cannot write in the folder {args.out} (permission denied)")
+    st = Station(load_case("fig3"))
+    case = st.case
+    print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
+    print("[1/6] building the FMU ...", flush=True)
     fmu_path = fmu.build(case, out / "CableStation.fmu")
-    _say(f"      wrote {fmu_path}")
-    _say("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
-    e = eqm.solve(case)
-    _say(f"      R_e = {e.separation / FT:.3f} ft = {e.separation:.4f} m (paper: 190.68 ft); "
-         f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} Newton iteration"
-         + ("" if e.iterations == 1 else "s"))
-    _say(f"      tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N "
-         f"({', '.join(f'{t / 4.4482216152605:.1f}' for t in e.tensions)} lbf)")
-    lm = linear.linearize(case, e)
+    print(f"      wrote {fmu_path}", flush=True)
+    print("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
+    e = st.equilibrium
+    print(f"      R_e = {e.separation / FT:.3f} ft = {e.separation:.4f} m (paper: 190.68 ft); "
+          f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} Newton iteration"
+          + ("" if e.iterations == 1 else "s"))
+    print(f"      tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N "
+          f"({', '.join(f'{t / 4.4482216152605:.1f}' for t in e.tensions)} lbf)")
+    lm = st.linear
     modes, rows = studies.mode_table(lm)
-    _say("[3/6] modes of the linear model (eq 87)")
-    _say("      mode  freq [rad/s]  period [s]  dominant motion")
+    print("[3/6] modes of the linear model (eq 87)")
+    print("      mode  freq [rad/s]  period [s]  dominant motion")
     for i, (w, period, text) in enumerate(rows, 1):
-        _say(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
-    _say(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
-         + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"))
+        print(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
+    print(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
+          + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
     plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
-    _say("[4/6] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model")
-    outputs = [f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
+    print("[4/6] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
+    outputs = ([f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
+               + [f"omega1[{i}]" for i in (1, 2, 3)] + [f"omega2[{i}]" for i in (1, 2, 3)]
+               + [f"tension[{k}]" for k in range(1, case.N + 1)])
     for name, label in (("case1", "Case I (Fig. 4)"), ("case2", "Case II (Fig. 5)")):
         sc = case.scenario(name)
-        q0, qdot0 = responses.initial_q(e, sc)
+        q0, qdot0 = st.initial_conditions(name)
         start_values = {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
-        res, _ = fmu.run(fmu_path, stop_time=sc.t_end, step=0.1, outputs=outputs, start_values=start_values)
+        _say(f"      running {label} through the FMU ...")
+        with _heartbeat():
+            res, _ = fmu.run(fmu_path, stop_time=sc.t_end, step=0.1, outputs=outputs, start_values=start_values)
         t = np.asarray(res["time"])
-        q = np.column_stack([res[f"q[{i}]"] for i in range(1, 10)])
-        qd = np.column_stack([res[f"qdot[{i}]"] for i in range(1, 10)])
-        nl = responses.Response(model="nonlinear", t=t, q=q, qdot=qd, separation=np.asarray(res["separation"]),
-                               omega1=None, omega2=None, tensions=None)
-        li = responses.simulate_linear(lm, q0, qdot0, t)
+
+        def col(fmt, n, res=res):
+            return np.column_stack([res[fmt.format(i)] for i in range(1, n + 1)])
+
+        nl = responses.Response(model="nonlinear", t=t, q=col("q[{}]", 9), qdot=col("qdot[{}]", 9),
+                               separation=np.asarray(res["separation"]), omega1=col("omega1[{}]", 3),
+                               omega2=col("omega2[{}]", 3), tensions=col("tension[{}]", case.N))
+        li = st.simulate(model="linear", t=t, q0=q0, qdot0=qdot0)
         diff = responses.compare(nl, li, e)
         dist, ang = diff["distance"][0], max(v[0] for k, v in diff.items() if k != "distance")
-        _say(f"      {label}: R starts at {sc.separation / FT:.2f} ft; linear - nonlinear: distance max "
-             f"{dist / FT:.4f} ft, angles max {np.degrees(ang):.4f} deg")
+        print(f"      {label}: R starts at {sc.separation / FT:.2f} ft; linear - nonlinear: distance max "
+              f"{dist / FT:.4f} ft, angles max {np.degrees(ang):.4f} deg")
         for line in _comparison_lines(diff):
-            _say("  " + line)
+            print("  " + line, flush=True)
         plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
-    _say("[5/6] validity map: the linear model's error as the initial perturbation grows")
-    vm = studies.validity_map(case, "case1")
-    _print_validity(vm)
+    print("[5/6] validity map: the linear model's error as the initial perturbation grows", flush=True)
+    _say("      16 pairs of 300 s runs ...")
+    with _heartbeat():
+        vm = studies.validity_map(case, "case1")
+    for line in _validity_lines(vm):
+        print(line)
     plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
-    _say("[6/6] Campbell diagram: modal frequencies against spin rate")
+    print("[6/6] Campbell diagram: modal frequencies against spin rate", flush=True)
     cb = studies.campbell(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
-    _say("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
-         + (f"; no equilibrium from {min(cb.failed):.4g} rad/s (the cables' centrifugal limit)" if cb.failed else ""))
+    print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
+          + (f"; no equilibrium from {min(cb.failed):.4g} rad/s (the cables' centrifugal limit)" if cb.failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
     figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png")
-    _say(f"figures: {', '.join(str(out / f) for f in figures)}")
-    _say(f"done in {time.perf_counter() - start:.1f} s")
+    print(f"figures: {', '.join(str(out / f) for f in figures)}")
+    print(f"done in {time.perf_counter() - start:.1f} s")
 
 
 def _fmt(v):
     return "  ".join(f"{x: .6e}" for x in v)
 
 
+CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file "
+             "(see the README's 'Case files')")
+
+
+def _case_arg(s, optional=False):
+    from .caseio import bundled_cases
+    names = ", ".join(bundled_cases())
+    if optional:
+        s.add_argument("case", nargs="?", default="fig3", help=CASE_HELP.format(names=names) + "; default: fig3")
+    else:
+        s.add_argument("case", help=CASE_HELP.format(names=names))
+
+
 def _run_args(s):
     """The arguments of a time response: case, scenario, span, output interval, tolerance."""
-    s.add_argument("case")
-    s.add_argument("--scenario", required=True)
-    s.add_argument("--t-end", type=float, default=None, help="end time [s] (default: the scenario's)")
-    s.add_argument("--dt", type=float, default=0.1, help="output interval [s]")
-    s.add_argument("--rtol", type=float, default=1e-10, help="integrator relative tolerance")
+    from .api import DEFAULT_DT, DEFAULT_RTOL
+    _case_arg(s)
+    s.add_argument("--scenario", required=True,
+                   help="the initial condition: a scenario of the case (list them with 'cablestation scenarios CASE')")
+    s.add_argument("--t-end", type=float, default=None, metavar="S",
+                   help="end time [s]; default: the scenario's t_end (300 s for a scenario that sets none)")
+    s.add_argument("--dt", type=float, default=DEFAULT_DT, metavar="S",
+                   help=f"output interval [s]; default: {DEFAULT_DT:g}")
+    s.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="R",
+                   help=f"relative tolerance of the nonlinear integration, 1e-14 to 1e-2; default: {DEFAULT_RTOL:g}")
     return s
+
+
+def _json_arg(s, what):
+    s.add_argument("--json", action="store_true", help=f"print {what} as JSON (SI units) instead of a table")
+
+
+def _plot_arg(s, what):
+    s.add_argument("--plot", metavar="FILE.png",
+                   help=f"also draw {what} into this image file (png, pdf, svg...; needs matplotlib); default: none")
 
 
 def build_parser():
     from . import __version__
-    p = argparse.ArgumentParser(prog="cablestation", description=__doc__)
+    p = argparse.ArgumentParser(prog="cablestation", description=DESCRIPTION, epilog=EPILOG,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"cablestation {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
-    s = sub.add_parser("equilibrium", help="solve the steady-spin equilibrium (eqs 26-29)")
-    s.add_argument("case", help="bundled case name (e.g. fig3) or path to a TOML case file")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_equilibrium)
-    s = sub.add_parser("linearize", help="M, C, K about equilibrium (eqs 68-87) and modal frequencies")
-    s.add_argument("case")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_linearize)
-    s = _run_args(sub.add_parser("simulate", help="time response of a scenario, as CSV"))
-    s.add_argument("--model", choices=["nonlinear", "linear"], default="nonlinear")
-    s.add_argument("--out", help="CSV file (default: standard output)")
-    s.set_defaults(func=cmd_simulate)
-    s = _run_args(sub.add_parser("compare", help="linear against nonlinear for a scenario (Figs 4-5 quantities)"))
-    s.add_argument("--plot", help="PNG file for the time responses")
-    s.add_argument("--json", action="store_true")
-    s.set_defaults(func=cmd_compare)
-    s = sub.add_parser("modes", help="modal table and mode shapes of the linear model")
-    s.add_argument("case")
-    s.add_argument("--plot", help="PNG file for the mode shapes")
-    s.set_defaults(func=cmd_modes)
-    s = sub.add_parser("campbell", help="modal frequencies against spin rate, unstable ranges marked")
-    s.add_argument("case")
-    s.add_argument("--spin-rates", required=True, help="A:B:N in rad/s")
-    s.add_argument("--plot", help="PNG file")
-    s.set_defaults(func=cmd_campbell)
-    s = sub.add_parser("validity", help="the linear model's error against perturbation size")
-    s.add_argument("case")
-    s.add_argument("--scenario", default="case1", help="scenario whose rates are swept (default case1)")
-    s.add_argument("--plot", help="PNG file")
-    s.set_defaults(func=cmd_validity)
-    s = sub.add_parser("demo", help="the paper's Fig. 3 case end to end, with figures")
-    s.add_argument("--out", default="cablestation-demo", help="output folder (default cablestation-demo/)")
-    s.set_defaults(func=cmd_demo)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def command(name, help, func):
+        s = sub.add_parser(name, help=help, description=help[0].upper() + help[1:] + ".")
+        s.set_defaults(func=func)
+        return s
+
+    s = command("equilibrium", "solve the steady-spin equilibrium (eqs 26-29)", cmd_equilibrium)
+    _case_arg(s)
+    _json_arg(s, "the equilibrium")
+    s = command("linearize", "the linear model M, C, K about the equilibrium (eqs 68-87) and its frequencies",
+                cmd_linearize)
+    _case_arg(s)
+    _json_arg(s, "M, C, K and the frequencies")
+    s = command("scenarios", "list the scenarios (initial conditions) of a case", cmd_scenarios)
+    _case_arg(s)
+    s = _run_args(command("simulate", "time response of a scenario, as CSV", cmd_simulate))
+    s.add_argument("--model", choices=["nonlinear", "linear"], default="nonlinear",
+                   help="the nonlinear equations (eqs 1-15) or the linear model (eq 87); default: nonlinear")
+    s.add_argument("--out", metavar="FILE.csv", help="CSV file to write; default: standard output")
+    s = _run_args(command("compare", "the linear model against the nonlinear one for a scenario "
+                          "(the quantities of Figs 4-5)", cmd_compare))
+    _plot_arg(s, "both time responses and their difference")
+    _json_arg(s, "the max and RMS differences")
+    s = command("modes", "modal table and mode shapes of the linear model", cmd_modes)
+    _case_arg(s)
+    _plot_arg(s, "the mode shapes")
+    s = command("campbell", "modal frequencies against spin rate, unstable ranges marked", cmd_campbell)
+    _case_arg(s)
+    s.add_argument("--spin-rates", required=True, metavar="A:B:N",
+                   help="N spin rates from A to B [rad/s], e.g. 0.01:0.8:100 (0 is not allowed)")
+    _plot_arg(s, "the Campbell diagram")
+    s = command("validity", "the linear model's error against the size of the initial perturbation",
+                cmd_validity)
+    _case_arg(s)
+    s.add_argument("--scenario", default="case1", help="scenario whose rates are swept; default: case1")
+    _plot_arg(s, "the validity map")
+    s = command("build-fmu", "build the FMI 2.0 co-simulation FMU of a case (needs the fmu extra)", cmd_build_fmu)
+    _case_arg(s, optional=True)
+    s.add_argument("-o", "--out", default="dist/CableStation.fmu", metavar="FILE.fmu",
+                   help="the FMU file to write (folders are created); default: dist/CableStation.fmu")
+    s.add_argument("--scenario", default="default",
+                   help="scenario giving the start values of dq0, dqdot0; default: the case's first (zeros if none)")
+    s.add_argument("--with-reference", action="store_true",
+                   help="also write <name>_ref.csv, _in.csv, _ref.opt and ReadMe.txt beside the FMU "
+                        "(FMI cross-check layout)")
+    s = command("demo", "the paper's Fig. 3 case end to end, with figures (needs the demo extra)", cmd_demo)
+    s.add_argument("--out", default="cablestation-demo", metavar="DIR",
+                   help="folder for the FMU and the figures (created); default: cablestation-demo")
     return p
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    """Run the command line; returns the exit status (0, or 2 after a one-line error on stderr)."""
     try:
+        args = build_parser().parse_args(argv)
         args.func(args)
+        sys.stdout.flush()
     except CablestationError as exc:
         print(f"cablestation: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader of our output went away (``| head``): stop quietly, as cat and git do. Point
+        # stdout at devnull so that the interpreter's final flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"cablestation: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cablestation: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -1,10 +1,13 @@
 """Figures (matplotlib, imported only here): time responses as in Figs 4-5, mode shapes, the
-Campbell diagram and the validity map. Each function writes one PNG and returns its path."""
+Campbell diagram and the validity map. Each function writes one image and returns its path."""
+
+from pathlib import Path
 
 import numpy as np
 
 from . import responses
 from .case import Q_NAMES
+from .errors import InputError
 
 FT = 0.3048
 
@@ -17,41 +20,103 @@ def _plt():
     return plt
 
 
+def check_path(path, option="--plot"):
+    """Refuse, before any work, a figure path matplotlib cannot write: returns ``path``.
+
+    Raises InputError naming ``option`` if matplotlib is missing or the file's suffix is not an
+    image format it writes (the folder is the caller's to check).
+    """
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError:
+        raise InputError(f"{option}: needs matplotlib: pip install 'cablestation[plot]'") from None
+    formats = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix not in formats:
+        raise InputError(f"{option}: cannot tell the image format of {str(path)!r} from its suffix; "
+                         f"use one of {', '.join('.' + f for f in sorted(formats))}")
+    return path
+
+
+def _slack_spans(t, tensions):
+    """(start, end) times of the intervals in which at least one cable carries no tension."""
+    slack = np.any(tensions <= 0.0, axis=1)
+    edges = np.flatnonzero(np.diff(np.r_[False, slack, False].astype(int)))
+    return [(t[i], t[min(j, len(t) - 1)]) for i, j in zip(edges[::2], edges[1::2], strict=True)]
+
+
 def time_responses(path, nonlinear, linear_response, equilibrium, title):
-    """Distance between the centres, body angles about x and y and z-axis angles from the line
-    through the centres, linear against nonlinear (the quantities of the paper's Figs 4-5)."""
+    """The quantities of the paper's Figs 4-5, linear against nonlinear, with their differences.
+
+    Rows: the distance between the centres as R − R_e (mm while it stays under 1 m) and the
+    linear − nonlinear difference; the body angles about x and about y; the z angles (phi3,
+    theta3) measured from the line through the centres; the cable tensions (slack intervals
+    shaded) and the angle differences. Station on the left, counterweight on the right.
+    """
     plt = _plt()
     a = responses.paper_quantities(nonlinear, equilibrium)
     b = responses.paper_quantities(linear_response, equilibrium)
     t = nonlinear.t
     deg = np.degrees(1.0)
-    fig, axes = plt.subplots(4, 2, figsize=(11, 10.5))
-    zoom = t >= t[-1] - 60.0
-    for ax, sel, label in ((axes[0, 0], slice(None), "whole run"), (axes[0, 1], zoom, "last 60 s")):
-        ax.plot(t[sel], a["distance"][sel], color="C0", lw=1.0, label="nonlinear")
-        ax.plot(t[sel], b["distance"][sel], color="C3", lw=1.0, ls="--", label="linear (eq 87)")
-        ax.set_ylabel("distance between centres [m]", fontsize=9)
-        ax.set_title(f"distance, {label}", fontsize=9)
-        sec = ax.secondary_yaxis("right", functions=(lambda m: m / FT, lambda f: f * FT))
-        sec.set_ylabel("[ft]", fontsize=9)
-    axes[0, 0].legend(loc="lower left", fontsize=8)
+    Re = equilibrium.separation
+    fig, axes = plt.subplots(5, 2, figsize=(11, 13), sharex=True)
+    dist_nl, dist_li = a["distance"] - Re, b["distance"] - Re
+    big = max(np.abs(dist_nl).max(), np.abs(dist_li).max()) >= 1.0
+    scale, unit = (1.0, "m") if big else (1e3, "mm")
+    spans = _slack_spans(t, nonlinear.tensions) if nonlinear.tensions is not None else []
+    for ax in axes.ravel():
+        for lo, hi in spans:
+            ax.axvspan(lo, hi, color="0.85", lw=0, zorder=0)
+    nl_style = {"color": "C0", "lw": 1.0}
+    li_style = {"color": "C3", "lw": 1.0, "ls": "--"}
+    ax = axes[0, 0]
+    ax.plot(t, dist_nl * scale, **nl_style)
+    ax.plot(t, dist_li * scale, **li_style)
+    ax.set_ylabel(f"R − R_e [{unit}]")
+    ax.set_title(f"distance between the centres minus R_e = {Re:.4f} m", fontsize=9)
+    ax = axes[0, 1]
+    ax.plot(t, (dist_li - dist_nl) * scale, color="k", lw=0.9)
+    ax.set_ylabel(f"linear − nonlinear [{unit}]")
+    ax.set_title("distance: linear − nonlinear", fontsize=9)
     rows = [("phi1", "theta1", "angle about body x"), ("phi2", "theta2", "angle about body y"),
-            ("psi1", "psi2", "z angle from the CM line")]
+            ("psi1", "psi2", "angle about body z from the line through the centres")]
+    names = {"phi1": "phi1", "phi2": "phi2", "psi1": "phi3", "theta1": "theta1", "theta2": "theta2", "psi2": "theta3"}
     for r, (k1, k2, what) in enumerate(rows, start=1):
         for c, (key, body) in enumerate(((k1, "station"), (k2, "counterweight"))):
             ax = axes[r, c]
-            ax.plot(t, a[key] * deg, color="C0", lw=1.0)
-            ax.plot(t, b[key] * deg, color="C3", lw=1.0, ls="--")
-            ax.set_ylabel(f"{body} [deg]", fontsize=9)
+            ax.plot(t, a[key] * deg, **nl_style)
+            ax.plot(t, b[key] * deg, **li_style)
+            ax.set_ylabel(f"{names[key]} [deg]")
             ax.set_title(f"{body}: {what}", fontsize=9)
-    for ax in axes[3]:
+    ax = axes[4, 0]
+    if nonlinear.tensions is not None:
+        ax.plot(t, linear_response.tensions[:, 0] / 1e3, color="k", lw=0.7, ls="--", zorder=2)
+        for k in range(nonlinear.tensions.shape[1]):
+            ax.plot(t, nonlinear.tensions[:, k] / 1e3, lw=0.8, color=f"C{k % 10}", alpha=0.7, zorder=3)
+        ax.set_title("cable tensions: nonlinear, a colour per cable; linear cable 1 black dashed", fontsize=9)
+    else:
+        ax.set_title("cable tensions: not recorded", fontsize=9)
+    ax.set_ylabel("tension [kN]")
+    ax = axes[4, 1]
+    for j, key in enumerate(("phi1", "phi2", "psi1", "theta1", "theta2", "psi2")):
+        ax.plot(t, (b[key] - a[key]) * deg, lw=0.8, color=f"C{j}", label=names[key])
+    ax.set_ylabel("linear − nonlinear [deg]")
+    ax.set_title("angles: linear − nonlinear", fontsize=9)
+    ax.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.28), frameon=False)
+    for ax in axes[4]:
         ax.set_xlabel("time [s]")
+    handles = [plt.Line2D([], [], **nl_style), plt.Line2D([], [], **li_style)]
+    labels = ["nonlinear (eqs 1-15)", "linear (eq 87)"]
+    if spans:
+        handles.append(plt.Rectangle((0, 0), 1, 1, color="0.85"))
+        labels.append("a cable slack")
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), bbox_to_anchor=(0.5, 0.965), frameon=False)
     diff = responses.compare(nonlinear, linear_response, equilibrium)
     parts = [f"distance {diff['distance'][0]:.4f} m = {diff['distance'][0] / FT:.4f} ft"]
-    parts += [f"{k} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
+    parts += [f"{names[k]} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)
-    fig.text(0.5, 0.005, "max |linear - nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    fig.text(0.5, 0.005, "max |linear − nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.015, 1, 0.955))
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -86,6 +151,10 @@ def mode_shapes(path, lm, rows, title="Mode shapes of the linear model"):
         w, period, text = rows[k]
         ax.set_title(f"mode {k + 1}: {w:.4f} rad/s, T = {period:.1f} s", fontsize=9)
         ax.set_ylim(-1.1, 1.1)
+        if k % ncol == 0:
+            ax.set_ylabel("√M_ii · q_i, largest = 1 [-]", fontsize=9)
+        if k >= n - ncol:
+            ax.set_xlabel("coordinate of q (rad; r in m)", fontsize=8)
     fig.suptitle(title + " (blue: station angles, green: r, orange: counterweight angles; bars scaled by "
                  "sqrt(M_ii); hatched: in quadrature)", fontsize=10)
     fig.tight_layout()

@@ -62,7 +62,7 @@ def test_errors_are_one_clear_line(capsys):
 def test_compare_reports_max_and_rms(capsys, tmp_path):
     code, out, _ = run_cli(capsys, "compare", "fig3", "--scenario", "case1", "--json", "--plot",
                            str(tmp_path / "c.png"))
-    data = json.loads(out[:out.rindex("}") + 1])
+    data = json.loads(out)                               # stdout holds the JSON alone
     assert code == 0 and (tmp_path / "c.png").stat().st_size > 10_000
     assert set(data) == set(responses.PAPER_QUANTITIES)
     assert data["distance"]["max"] / FT < 0.05 and data["distance"]["rms"] <= data["distance"]["max"]

@@ -1,0 +1,331 @@
+"""The library's face: a :class:`Station` made from a case holds its equilibrium and linear
+model and runs, compares and tabulates the time responses of both models.
+
+>>> import cablestation as cs
+>>> station = cs.Station("fig3")                # a bundled case name, a TOML path or a Case
+>>> round(station.equilibrium.separation, 4)    # R_e [m]
+58.1205
+>>> run = station.simulate("case1", t_end=10.0)
+>>> run.to_csv("case1.csv")                     # doctest: +SKIP
+
+Every entry checks its arguments once (:mod:`cablestation.checks`) and raises
+:class:`~cablestation.errors.InputError` naming the argument; case data raise
+:class:`~cablestation.errors.CaseError`. Results are frozen objects with named fields in SI
+units and radians.
+"""
+
+import csv
+import io
+import os
+from dataclasses import dataclass, fields
+from functools import cached_property
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from . import checks, responses
+from . import equilibrium as eqm
+from . import linear as lin
+from .case import Q_NAMES, Case, Scenario
+from .caseio import load_case
+from .errors import InputError
+
+DEFAULT_DT = 0.1
+"""Output interval of a time response when none is given [s]."""
+DEFAULT_RTOL = 1e-10
+"""Relative tolerance of the nonlinear integration when none is given."""
+MODELS = ("nonlinear", "linear")
+
+
+class Tabular:
+    """Turns a result's table (:meth:`_table`) into columns, units, a pandas DataFrame or a CSV file."""
+
+    def _table(self) -> list[tuple[str, str, np.ndarray]]:
+        """(name, SI unit, values (n,)) of each column, in the order of the CSV."""
+        raise NotImplementedError
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Column name -> values, shape (n,), SI units (see :meth:`units`)."""
+        return {name: values for name, _, values in self._table()}
+
+    def units(self) -> dict[str, str]:
+        """Column name -> its SI unit."""
+        return {name: unit for name, unit, _ in self._table()}
+
+    def to_dataframe(self):
+        """The columns as a ``pandas.DataFrame`` (needs pandas; ``df.attrs["units"]`` holds the units).
+
+        Returns
+        -------
+        pandas.DataFrame
+
+        Raises
+        ------
+        InputError
+            If pandas is not installed.
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise InputError("to_dataframe: needs pandas (pip install pandas); to_csv() needs nothing") from None
+        df = pd.DataFrame(self.columns())
+        df.attrs["units"] = self.units()
+        return df
+
+    def to_csv(self, path: "str | os.PathLike | io.TextIOBase | None" = None) -> "Path | str | None":
+        """Write the columns as CSV: a header row of names, then full-precision numbers (SI).
+
+        Parameters
+        ----------
+        path : str, path-like, text file or None
+            Where to write; None returns the CSV as a string.
+
+        Returns
+        -------
+        pathlib.Path, str or None
+            The path written, the CSV text (``path=None``) or None (a file object was given).
+        """
+        cols = self.columns()
+        rows = zip(*cols.values(), strict=True)
+        if path is None:
+            buf = io.StringIO()
+            _write_csv(buf, cols, rows)
+            return buf.getvalue()
+        if hasattr(path, "write"):
+            _write_csv(path, cols, rows)
+            return None
+        with open(path, "w", newline="") as f:
+            _write_csv(f, cols, rows)
+        return Path(path)
+
+
+def _write_csv(f, cols, rows):
+    writer = csv.writer(f)
+    writer.writerow(cols)
+    writer.writerows([[repr(float(v)) for v in row] for row in rows])
+
+
+@dataclass(frozen=True)
+class TimeResponse(responses.Response, Tabular):
+    """A time response of one model, SI units and radians.
+
+    Attributes
+    ----------
+    model : str
+        ``"nonlinear"`` or ``"linear"``.
+    t : ndarray, shape (n,)
+        Times [s].
+    q, qdot : ndarray, shape (n, 9)
+        q = (φ', r, θ') [rad, m] (rotation vectors of each body from its equilibrium attitude,
+        body axes; r = R − R_e) and its rates [rad/s, m/s]; columns named by ``Q_NAMES``.
+    separation : ndarray, shape (n,)
+        Distance between the centres |R| [m].
+    omega1, omega2 : ndarray, shape (n, 3)
+        Absolute angular velocities of the station and the counterweight, body axes [rad/s].
+    tensions : ndarray, shape (n, N)
+        Cable tensions [N] (0 while a tension-only cable is slack).
+    states, energy, H : ndarray or None
+        Nonlinear responses only: the states (n, 20), the total energy [J] and the inertial
+        angular momentum (n, 3) [kg m²/s].
+    nfev : int
+        Right-hand-side evaluations (nonlinear).
+    """
+
+    def _table(self):
+        """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV)."""
+        q_units = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
+        return ([("time", "s", self.t), ("separation", "m", self.separation)]
+                + [(name, q_units[j], self.q[:, j]) for j, name in enumerate(Q_NAMES)]
+                + [(f"omega{b}_{i + 1}", "rad/s", w[:, i]) for b, w in ((1, self.omega1), (2, self.omega2))
+                   for i in range(3)]
+                + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])])
+
+
+@dataclass(frozen=True)
+class Comparison(Tabular):
+    """The linear model against the nonlinear one from the same initial condition (Figs 4-5).
+
+    Attributes
+    ----------
+    nonlinear, linear : TimeResponse
+        The two responses, on the same times.
+    equilibrium : Equilibrium
+        The equilibrium both start about.
+    metrics : dict
+        Paper quantity -> (max, RMS) of linear − nonlinear over the run: ``distance`` [m]
+        between the centres, the body angles about x and y ``phi1``, ``phi2``, ``theta1``,
+        ``theta2`` [rad] and the z angles from the line through the centres ``psi1``, ``psi2``
+        [rad] (see :func:`cablestation.responses.paper_quantities`).
+    """
+
+    nonlinear: TimeResponse
+    linear: TimeResponse
+    equilibrium: eqm.Equilibrium
+    metrics: dict
+
+    def quantities(self) -> dict[str, dict[str, np.ndarray]]:
+        """``{"nonlinear": {...}, "linear": {...}}``: each paper quantity against time [m, rad]."""
+        return {r.model: responses.paper_quantities(r, self.equilibrium) for r in (self.nonlinear, self.linear)}
+
+    def _table(self):
+        """time, then each paper quantity of the nonlinear and of the linear model."""
+        qs = self.quantities()
+        table = [("time", "s", self.nonlinear.t)]
+        for name in responses.PAPER_QUANTITIES:
+            unit = "m" if name == "distance" else "rad"
+            table += [(f"{name}_{model}", unit, qs[model][name]) for model in MODELS]
+        return table
+
+
+class Station:
+    """A case with its equilibrium and linear model, each computed once when first asked for.
+
+    Parameters
+    ----------
+    case : Case, str or path-like
+        A :class:`~cablestation.case.Case`, a bundled case name (``"fig3"``) or the path of a
+        TOML case file (see :func:`cablestation.caseio.load_case`).
+
+    Examples
+    --------
+    >>> st = Station("fig3")
+    >>> st.modes().frequencies[-1]          # the axial mode [rad/s]  # doctest: +ELLIPSIS
+    0.9013...
+    """
+
+    def __init__(self, case: "Case | str | os.PathLike"):
+        self.case = case if isinstance(case, Case) else load_case(case)
+
+    def __repr__(self) -> str:
+        return f"Station({self.case.name!r}: N = {self.case.N} cables, Omega = {self.case.Omega:.6g} rad/s)"
+
+    @cached_property
+    def equilibrium(self) -> eqm.Equilibrium:
+        """The steady-spin equilibrium (eqs 26-29); raises ConvergenceError if there is none."""
+        return eqm.solve(self.case)
+
+    @cached_property
+    def linear(self) -> lin.LinearModel:
+        """The linear model M q'' + C q' + K q = B_u u about the equilibrium (eqs 68-87)."""
+        return lin.linearize(self.case, self.equilibrium)
+
+    def modes(self) -> lin.Modes:
+        """Modal analysis of the linear model: frequencies [rad/s], shapes, stability.
+
+        Returns
+        -------
+        Modes
+            See :class:`cablestation.linear.Modes`; computed once, then cached.
+        """
+        if "_modes" not in self.__dict__:
+            self.__dict__["_modes"] = self.linear.modes()
+        return self.__dict__["_modes"]
+
+    def scenario(self, scenario: "str | Scenario") -> Scenario:
+        """The scenario of that name in the case, or ``scenario`` itself if it is a Scenario."""
+        if isinstance(scenario, Scenario):
+            return scenario
+        if not isinstance(scenario, str):
+            raise InputError(f"scenario: expected a scenario name or a Scenario, got {scenario!r}")
+        return self.case.scenario(scenario)
+
+    def initial_conditions(self, scenario: "str | Scenario") -> tuple[np.ndarray, np.ndarray]:
+        """(q0, qdot0), each shape (9,) [rad, m; rad/s, m/s], of a scenario about the equilibrium."""
+        return responses.initial_q(self.equilibrium, self.scenario(scenario))
+
+    def _inputs(self, scenario, q0, qdot0, t_end, dt, t):
+        """The initial condition and the output times, checked once."""
+        if scenario is not None and (q0 is not None or qdot0 is not None):
+            raise InputError("scenario, q0: give a scenario or an initial condition q0, qdot0, not both")
+        if scenario is not None:
+            sc = self.scenario(scenario)
+            q0, qdot0 = responses.initial_q(self.equilibrium, sc)
+            default_end = sc.t_end
+        else:
+            if q0 is None and qdot0 is None:
+                raise InputError("scenario: give a scenario (one of: "
+                                 f"{', '.join(self.case.scenarios) or 'none in this case'}) or q0, qdot0")
+            q0 = np.zeros(9) if q0 is None else checks.vector(q0, "q0", 9)
+            qdot0 = np.zeros(9) if qdot0 is None else checks.vector(qdot0, "qdot0", 9)
+            default_end = Scenario.t_end          # the dataclass default, 300 s
+        if t is not None:
+            if t_end is not None or dt is not None:
+                raise InputError("t: give the output times t, or t_end and dt, not both")
+            return q0, qdot0, checks.times(t)
+        t_end = checks.positive_time(default_end if t_end is None else t_end, "t_end")
+        dt = checks.positive_time(DEFAULT_DT if dt is None else dt, "dt")
+        if dt > t_end:
+            raise InputError(f"dt: must not exceed t_end = {t_end!r} s, got {dt!r}")
+        return q0, qdot0, responses.time_grid(t_end, dt)
+
+    def simulate(self, scenario: "str | Scenario | None" = None, model: Literal["nonlinear", "linear"] = "nonlinear",
+                 *, t_end: float | None = None, dt: float | None = None, t: "np.ndarray | None" = None,
+                 rtol: float = DEFAULT_RTOL, q0: "np.ndarray | None" = None, qdot0: "np.ndarray | None" = None,
+                 torques: "np.ndarray | None" = None) -> TimeResponse:
+        """The time response of one model from a scenario or from a given initial condition.
+
+        Parameters
+        ----------
+        scenario : str or Scenario, optional
+            A scenario of the case (by name) or a :class:`Scenario`; or give ``q0``/``qdot0``.
+        model : {"nonlinear", "linear"}
+            The nonlinear equations (eqs 1-15, DOP853) or the linear model (eq 87, exact).
+        t_end : float, optional
+            End time [s]; default the scenario's (300 s without one).
+        dt : float, optional
+            Output interval [s], default 0.1.
+        t : array_like, optional
+            Output times [s], strictly increasing, instead of ``t_end`` and ``dt``.
+        rtol : float
+            Relative tolerance of the nonlinear integration, in [1e-14, 1e-2].
+        q0, qdot0 : array_like, shape (9,), optional
+            Initial deviation from equilibrium q = (φ', r, θ') [rad, m] and its rates [rad/s, m/s].
+        torques : array_like, optional
+            External torques on the bodies, each in its own axes [N m]: constant, shape (2, 3);
+            or (nonlinear model only) a history of shape (len(t), 6), held over each interval.
+
+        Returns
+        -------
+        TimeResponse
+
+        Raises
+        ------
+        InputError
+            An argument is invalid (the message names it).
+        SimulationError
+            The integration failed.
+        """
+        if model not in MODELS:
+            raise InputError(f"model: expected 'nonlinear' or 'linear', got {model!r}")
+        rtol = checks.rtol(rtol)
+        q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
+        u = None if torques is None else checks.torques(torques, len(times))
+        if model == "linear":
+            if u is not None and u.shape != (2, 3):
+                raise InputError(f"torques: the linear model takes constant torques of shape (2, 3), got {u.shape}")
+            r = responses.simulate_linear(self.linear, q0, qdot0, times, torques=u)
+        else:
+            r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u)
+        return TimeResponse(**{f.name: getattr(r, f.name) for f in fields(r)})
+
+    def compare(self, scenario: "str | Scenario | None" = None, *, t_end: float | None = None,
+                dt: float | None = None, t: "np.ndarray | None" = None, rtol: float = DEFAULT_RTOL,
+                q0: "np.ndarray | None" = None, qdot0: "np.ndarray | None" = None) -> Comparison:
+        """Both models from the same initial condition, and their differences (Figs 4-5).
+
+        Parameters
+        ----------
+        scenario, t_end, dt, t, rtol, q0, qdot0
+            As for :meth:`simulate`.
+
+        Returns
+        -------
+        Comparison
+        """
+        rtol = checks.rtol(rtol)
+        q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
+        nl = self.simulate(model="nonlinear", t=times, rtol=rtol, q0=q0, qdot0=qdot0)
+        li = self.simulate(model="linear", t=times, q0=q0, qdot0=qdot0)
+        return Comparison(nonlinear=nl, linear=li, equilibrium=self.equilibrium,
+                          metrics=responses.compare(nl, li, self.equilibrium))
