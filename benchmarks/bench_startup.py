@@ -1,44 +1,64 @@
 """Start-up cost of the command line, as whole processes (never run as a timed test).
 
-    python benchmarks/bench_startup.py [--runs N]
+    python benchmarks/bench_startup.py [--runs N] [--tree DIR ...]
 
-Each command is started N times (default 7) as a fresh process with the interpreter this
-script runs under; the median and the fastest wall times are printed against the targets of
-issue 9. ``-X importtime`` shows where an import spends its time if a figure regresses.
+Each command is started N times (default 9) as a fresh process with the interpreter this
+script runs under, and the median and fastest wall times are printed against the targets of
+issue 9. ``--tree`` (repeatable) times the package found in other checkouts too (put on
+PYTHONPATH), e.g. ``--tree ../main`` for a before/after comparison; the runs of all trees
+are interleaved, so that a change in the machine's load falls on all of them alike.
+``python -X importtime -c "import cablestation.cli"`` shows where an import spends its time.
 """
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+RUN_CLI = "import sys; from cablestation.cli import main; sys.exit(main(sys.argv[1:]))"
 COMMANDS = [
-    ("cablestation --version", ["-m", "cablestation.cli", "--version"], 0.3),
-    ("cablestation equilibrium fig3", ["-m", "cablestation.cli", "equilibrium", "fig3"], 0.6),
+    ("cablestation --version", ["-c", RUN_CLI, "--version"], 0.3),
+    ("cablestation equilibrium fig3", ["-c", RUN_CLI, "equilibrium", "fig3"], 0.6),
     ("python -c 'import cablestation'", ["-c", "import cablestation"], None),
-    ("python -c 'import cablestation.cli'", ["-c", "import cablestation.cli"], None),
     ("python -c pass (the interpreter alone)", ["-c", "pass"], None),
 ]
 
 
-def wall(args):
+def wall(args, tree):
+    env = {**os.environ, "PYTHONPATH": str(tree)}
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, *args], check=True, stdout=subprocess.DEVNULL)
+    # cwd: with -c the current folder comes first on sys.path, before PYTHONPATH
+    subprocess.run([sys.executable, *args], check=True, stdout=subprocess.DEVNULL, env=env, cwd=tempfile.gettempdir())
     return time.perf_counter() - t0
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--runs", type=int, default=7, help="processes started per command (default: 7)")
-    n = p.parse_args().runs
-    print(f"{'command':42s} {'median':>8s} {'fastest':>8s}  target   ({n} runs each, {sys.executable})")
+    p.add_argument("--runs", type=int, default=9, help="processes started per command and tree (default: 9)")
+    p.add_argument("--tree", action="append", default=[], type=Path,
+                   help="another checkout to time beside this one (repeatable)")
+    opts = p.parse_args()
+    trees = [ROOT, *[t.resolve() for t in opts.tree]]
+    print(f"start-up, wall time of whole processes: median (fastest) of {opts.runs} runs; {sys.executable}")
+    print(f"{'command':40s}" + "".join(f"{t.name:>22s}" for t in trees) + "   target")
     for label, args, target in COMMANDS:
-        wall(args)                                   # warm the file cache
-        times = [wall(args) for _ in range(n)]
-        med = statistics.median(times)
-        verdict = "" if target is None else f"<= {target:.1f} s  {'met' if med <= target else 'NOT MET'}"
-        print(f"{label:42s} {med:7.3f}s {min(times):7.3f}s  {verdict}")
+        for tree in trees:
+            wall(args, tree)                          # warm the file cache
+        times = {tree: [] for tree in trees}
+        for _ in range(opts.runs):
+            for tree in trees:
+                times[tree].append(wall(args, tree))
+        cells = "".join(f"{statistics.median(times[t]):13.3f}s ({min(times[t]):.3f})" for t in trees)
+        verdict = ""
+        if target is not None:
+            met = statistics.median(times[ROOT]) <= target
+            verdict = f"   <= {target:.1f} s: {'met' if met else 'NOT MET'} (this tree)"
+        print(f"{label:40s}{cells}{verdict}")
 
 
 if __name__ == "__main__":

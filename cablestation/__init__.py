@@ -3,15 +3,14 @@
 Start with ``import cablestation as cs``: ``cs.load_case("fig3")`` reads a case, and
 ``cs.Station(case)`` gives its equilibrium, linear model, modes and time responses (see
 :mod:`cablestation.api`). The facade is imported on first use, so that ``import cablestation``
-(and the command line's start-up) does not pay for scipy; the case reader likewise, so that the
-core the FMU carries (case, errors, physics, models) imports without it.
+(and the command line's start-up) pays for neither numpy nor scipy until they are used; the
+case reader is lazy as well, so that the core the FMU carries imports without it.
 """
 
-from .case import Q_NAMES, Body, Case, Scenario
 from .errors import CablestationError, CaseError, ConvergenceError, InputError, SimulationError
 
 _LAZY = {"Station": "api", "TimeResponse": "api", "Comparison": "api", "load_case": "caseio",
-         "bundled_cases": "caseio"}
+         "bundled_cases": "cases", "Body": "case", "Case": "case", "Scenario": "case", "Q_NAMES": "case"}
 
 __all__ = ["Station", "TimeResponse", "Comparison", "load_case", "bundled_cases", "Body", "Case", "Scenario",
            "Q_NAMES", "CablestationError", "CaseError", "InputError", "ConvergenceError", "SimulationError"]

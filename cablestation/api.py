@@ -3,7 +3,7 @@ model and runs, compares and tabulates the time responses of both models.
 
 >>> import cablestation as cs
 >>> station = cs.Station("fig3")                # a bundled case name, a TOML path or a Case
->>> round(station.equilibrium.separation, 4)    # R_e [m]
+>>> round(float(station.equilibrium.separation), 4)    # R_e [m]
 58.1205
 >>> run = station.simulate("case1", t_end=10.0)
 >>> run.to_csv("case1.csv")                     # doctest: +SKIP
@@ -29,12 +29,11 @@ from . import equilibrium as eqm
 from . import linear as lin
 from .case import Q_NAMES, Case, Scenario
 from .caseio import load_case
+from .defaults import DT as DEFAULT_DT
+from .defaults import RTOL as DEFAULT_RTOL
+from .defaults import T_END as DEFAULT_T_END
 from .errors import InputError
 
-DEFAULT_DT = 0.1
-"""Output interval of a time response when none is given [s]."""
-DEFAULT_RTOL = 1e-10
-"""Relative tolerance of the nonlinear integration when none is given."""
 MODELS = ("nonlinear", "linear")
 
 
@@ -190,7 +189,7 @@ class Station:
     Examples
     --------
     >>> st = Station("fig3")
-    >>> st.modes().frequencies[-1]          # the axial mode [rad/s]  # doctest: +ELLIPSIS
+    >>> float(st.modes().frequencies[-1])   # the axial mode [rad/s]  # doctest: +ELLIPSIS
     0.9013...
     """
 
@@ -248,7 +247,7 @@ class Station:
                                  f"{', '.join(self.case.scenarios) or 'none in this case'}) or q0, qdot0")
             q0 = np.zeros(9) if q0 is None else checks.vector(q0, "q0", 9)
             qdot0 = np.zeros(9) if qdot0 is None else checks.vector(qdot0, "qdot0", 9)
-            default_end = Scenario.t_end          # the dataclass default, 300 s
+            default_end = DEFAULT_T_END
         if t is not None:
             if t_end is not None or dt is not None:
                 raise InputError("t: give the output times t, or t_end and dt, not both")

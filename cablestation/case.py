@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .defaults import T_END
 from .errors import CaseError
 
 Q_NAMES = ("phi1", "phi2", "phi3", "r1", "r2", "r3", "theta1", "theta2", "theta3")
@@ -55,7 +56,7 @@ class Scenario:
         If given, the initial distance between the centres [m], measured along the
         equilibrium direction of R; dq's translational part is added on top.
     t_end : float
-        Default end time [s].
+        Default end time [s]; 300 s (``defaults.T_END``) if not given.
     description : str
         A line saying what the scenario shows.
 
@@ -65,7 +66,7 @@ class Scenario:
     dq: np.ndarray
     rates: np.ndarray
     separation: float | None = None
-    t_end: float = 300.0
+    t_end: float = T_END
     description: str = ""
 
     def __post_init__(self):

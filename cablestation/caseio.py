@@ -15,6 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from .case import Body, Case, Scenario, validate
+from .cases import bundled_cases
+from .defaults import T_END
 from .errors import CaseError
 
 # Each unit key, its SI default and the dimensionality it must have.
@@ -45,17 +47,6 @@ def _registry():
         except OSError:
             _ureg = pint.UnitRegistry()
     return _ureg
-
-
-def bundled_cases() -> list[str]:
-    """Names of the cases shipped with the package.
-
-    Returns
-    -------
-    list of str
-        Sorted names, each loadable with :func:`load_case`.
-    """
-    return sorted(p.name[:-5] for p in resources.files("cablestation.cases").iterdir() if p.name.endswith(".toml"))
 
 
 def load_case(name_or_path: "str | Path") -> Case:
@@ -188,7 +179,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         _unknown(problems, where, table, SCENARIO_KEYS, typos)
         sc = {k: array(where + k, table.get(k, [0.0] * 9), (9,)) for k in ("rates", "dq")}
         sc["separation"] = number(where + "separation", table["separation"]) if "separation" in table else None
-        sc["t_end"] = number(where + "t_end", table.get("t_end", 300.0))
+        sc["t_end"] = number(where + "t_end", table.get("t_end", T_END))
         for label in ("rates", "dq"):
             if not np.all(np.isfinite(sc[label])) and f"{where}{label}" not in " ".join(problems):
                 problems.append(f"{where}{label}: all entries must be finite")

@@ -414,22 +414,24 @@ CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file
 
 
 def _case_arg(s, optional=False):
-    from .caseio import bundled_cases
-    names = ", ".join(bundled_cases())
+    from .cases import bundled_cases
+    text = CASE_HELP.format(names=", ".join(bundled_cases()))
     if optional:
-        s.add_argument("case", nargs="?", default="fig3", help=CASE_HELP.format(names=names) + "; default: fig3")
+        s.add_argument("case", nargs="?", default="fig3", help=text + "; default: fig3")
     else:
-        s.add_argument("case", help=CASE_HELP.format(names=names))
+        s.add_argument("case", help=text)
 
 
 def _run_args(s):
     """The arguments of a time response: case, scenario, span, output interval, tolerance."""
-    from .api import DEFAULT_DT, DEFAULT_RTOL
+    from .defaults import DT as DEFAULT_DT
+    from .defaults import RTOL as DEFAULT_RTOL
+    from .defaults import T_END
     _case_arg(s)
     s.add_argument("--scenario", required=True,
                    help="the initial condition: a scenario of the case (list them with 'cablestation scenarios CASE')")
     s.add_argument("--t-end", type=float, default=None, metavar="S",
-                   help="end time [s]; default: the scenario's t_end (300 s for a scenario that sets none)")
+                   help=f"end time [s]; default: the scenario's t_end ({T_END:g} s for a scenario that sets none)")
     s.add_argument("--dt", type=float, default=DEFAULT_DT, metavar="S",
                    help=f"output interval [s]; default: {DEFAULT_DT:g}")
     s.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="R",

@@ -1,5 +1,6 @@
 """The command line, including the main job (`cablestation demo`)."""
 
+import argparse
 import json
 import re
 
@@ -99,3 +100,115 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
                            responses.simulate_linear(lm, q0, qdot0, t), e)
     assert float(found["Case I"]) == pytest.approx(lib["distance"][0] / FT, abs=1e-4)
     assert "case2: R - R_e = -100.0 % of the stretch" in out
+
+
+def _typo_case(tmp_path):
+    from importlib import resources
+    text = resources.files("cablestation.cases").joinpath("fig3.toml").read_text()
+    path = tmp_path / "typo.toml"
+    path.write_text(text.replace("l0 = 118.0", "lo = 118.0", 1))
+    return path
+
+
+MISUSE = [
+    (["simulate", "fig3", "--scenario", "case1", "--out", "{tmp}/missing/x.csv"], "--out: the folder"),
+    (["simulate", "fig3", "--scenario", "case1", "--out", "{tmp}"], r"--out: .* is a folder; give a file name"),
+    (["compare", "fig3", "--scenario", "case1", "--plot", "{tmp}/c.xyz"], "--plot: cannot tell the image format"),
+    (["compare", "fig3", "--scenario", "case1", "--plot", "{tmp}/missing/c.png"], "--plot: the folder"),
+    (["modes", "fig3", "--plot", "{tmp}/missing/m.png"], "--plot: the folder"),
+    (["demo", "--out", "{tmp}/a_file/demo"], "--out: cannot create the folder"),
+    (["build-fmu", "fig3", "-o", "{tmp}/x.zip"], r"-o/--out: the FMU's file name must end in .fmu, got '.*x.zip'"),
+    (["campbell", "fig3", "--spin-rates", "0.1:0.2"], "--spin-rates: expected A:B:N"),
+    (["campbell", "fig3", "--spin-rates=-0.1:0.1:3"], "--spin-rates: 0 is not a spinning equilibrium"),
+    (["simulate", "fig3", "--scenario", "case1", "--rtol", "nan"], "rtol: must be a number between"),
+    (["simulate", "fig3", "--scenario", "case1", "--dt", "0"], "dt: must be a finite time > 0 s"),
+    (["compare", "fig3", "--scenario", "case1", "--t-end", "-5"], "t_end: must be a finite time > 0 s"),
+    (["simulate", "fig3", "--scenario", "nope"], r"unknown scenario 'nope' \(known: case1, case2\)"),
+    (["validity", "fig3", "--scenario", "nope"], "unknown scenario 'nope'"),
+    (["equilibrium", "{tmp}/typo.toml"], r"typo.toml: cable\[1\].lo: unknown key \(did you mean 'l0'\?"),
+    (["equilibrium", "{tmp}/none.toml"], "cannot read case"),
+]
+
+
+@pytest.mark.parametrize("argv, errmsg", MISUSE)
+def test_misuse_gives_one_line_and_a_nonzero_exit(capsys, tmp_path, argv, errmsg):
+    (tmp_path / "a_file").write_text("not a folder")
+    _typo_case(tmp_path)
+    code, out, err = run_cli(capsys, *[a.format(tmp=tmp_path) for a in argv])
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1 and err.startswith("cablestation: error: "), err
+    assert re.search(errmsg, err), err
+    assert not (tmp_path / "x.zip").exists()                     # nothing half-made
+
+
+def test_missing_extras_are_named(capsys, monkeypatch, tmp_path):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "pythonfmu" else real(name, *a))
+    code, _, err = run_cli(capsys, "build-fmu", "fig3", "-o", str(tmp_path / "x.fmu"))
+    assert code == 2 and "needs the fmu extra (pythonfmu is missing): pip install 'cablestation[fmu]'" in err
+    monkeypatch.setitem(__import__("sys").modules, "matplotlib.backend_bases", None)
+    code, _, err = run_cli(capsys, "modes", "fig3", "--plot", str(tmp_path / "m.png"))
+    assert code == 2 and "--plot: needs matplotlib" in err
+
+
+def _cli_process(*argv):
+    import subprocess
+    import sys
+    return subprocess.Popen([sys.executable, "-m", "cablestation.cli", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+
+
+@pytest.mark.parametrize("argv, lines", [(["compare", "fig3", "--scenario", "case1", "--t-end", "5", "--json"], 0),
+                                         (["simulate", "fig3", "--scenario", "case1"], 1)])
+def test_a_closed_pipe_ends_quietly(argv, lines):
+    # As `cablestation ... | head`: the reader goes away after `lines` lines.
+    p = _cli_process(*argv)
+    for _ in range(lines):
+        p.stdout.readline()
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait() == 1 and err == ""
+
+
+def test_every_option_is_explained_with_its_default():
+    from cablestation.cli import build_parser
+    parser = build_parser()
+    assert parser.description.startswith("Dynamics of a spinning space station")
+    commands = parser._subparsers._group_actions[0].choices
+    assert {"equilibrium", "scenarios", "simulate", "compare", "build-fmu", "demo"} <= set(commands)
+    for name, sub in commands.items():
+        for action in sub._actions:
+            if action.dest == "help":
+                continue
+            assert action.help, (name, action.dest)
+            if action.dest == "case":
+                assert "bundled name (fig3)" in action.help and "TOML case file" in action.help, name
+            elif action.option_strings and not action.required and not isinstance(action, argparse._StoreTrueAction):
+                assert "default" in action.help, (name, action.dest)
+    t_end = next(a for a in commands["simulate"]._actions if a.dest == "t_end")
+    assert "300 s" in t_end.help
+
+
+def test_scenarios_are_listed_with_their_duration(capsys):
+    code, out, _ = run_cli(capsys, "scenarios", "fig3")
+    assert code == 0 and "case1: runs 300 s; R starts at 58.2016 m" in out and "case2: runs 300 s" in out
+
+
+def test_short_commands_import_neither_scipy_nor_pint_unless_needed(tmp_path):
+    # Start-up (issue 9): pint only for a case that declares units, scipy's solvers not for
+    # equilibrium (pint itself imports the top-level scipy package when it is installed).
+    import subprocess
+    import sys
+    from importlib import resources
+    text = resources.files("cablestation.cases").joinpath("fig3.toml").read_text()
+    si = tmp_path / "si.toml"
+    si.write_text(re.sub(r"\[units\]\n(.+\n)+", "", text).replace("spin_rate = 6.0", "spin_rate = 0.1"))
+    probe = ("import sys, atexit; from cablestation.cli import main; "
+             "atexit.register(lambda: print('scipy.linalg' in sys.modules or 'scipy.integrate' in sys.modules, "
+             "'pint' in sys.modules, file=sys.stderr)); "
+             "sys.exit(main(sys.argv[1:]))")
+    for argv, expect in ((["--version"], "False False"), (["equilibrium", str(si)], "False False"),
+                         (["equilibrium", "fig3"], "False True")):
+        run = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True)
+        assert run.returncode == 0 and run.stderr.strip().splitlines()[-1] == expect, (argv, run.stderr)

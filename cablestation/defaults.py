@@ -1,0 +1,9 @@
+"""Defaults shared by the library's entries, the case reader and the command line (plain
+numbers, so that the command line can state them in its help without importing numpy)."""
+
+T_END = 300.0
+"""End time of a scenario that sets none [s]."""
+DT = 0.1
+"""Output interval of a time response when none is given [s]."""
+RTOL = 1e-10
+"""Relative tolerance of the nonlinear integration when none is given."""

@@ -1,0 +1,159 @@
+"""The library's face: Station, its results, the checks at the door, frozen data."""
+
+import doctest
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+import cablestation as cs
+from cablestation import api, linear, responses
+from cablestation import equilibrium as eqm
+
+from conftest import general_case
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_readme_library_example_runs(tmp_path, monkeypatch, capsys):
+    text = README.read_text()
+    section = text[text.index("## Use as a library"):]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    assert len([line for line in code.splitlines() if line.strip()]) <= 10
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md (Use as a library)", "exec"), {})
+    out = capsys.readouterr().out
+    assert "R_e = 58.1205 m" in out                          # README's table, from the paper's 190.68 ft
+    table = np.genfromtxt(tmp_path / "case1_compare.csv", delimiter=",", names=True)
+    assert len(table) == 3001 and table["time"][-1] == 300.0
+
+
+def test_api_docstring_examples():
+    result = doctest.testmod(api, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 3 and result.failed == 0
+
+
+def test_station_computes_each_model_once_and_matches_the_core(fig3):
+    st = cs.Station(fig3)
+    assert st.equilibrium is st.equilibrium and st.linear.equilibrium is st.equilibrium
+    assert st.modes() is st.modes()
+    e = eqm.solve(fig3)
+    assert_array_equal(st.equilibrium.p, e.p)
+    assert_array_equal(st.linear.K, linear.linearize(fig3, e).K)
+    assert cs.Station("fig3").case.name == "fig3"              # by name as well as by Case
+
+
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_simulate_is_the_core_response_with_a_table(model, tmp_path):
+    # A generated design, not the paper's: products of inertia, unequal non-parallel cables.
+    case = general_case(tension_only=True)
+    st = cs.Station(case)
+    q0 = np.array([0.01, -0.02, 0.005, 0.1, -0.05, 0.08, -0.01, 0.015, 0.02])
+    t = np.linspace(0.0, 20.0, 41)
+    r = st.simulate(model=model, q0=q0, t=t)
+    e = eqm.solve(case)
+    if model == "linear":
+        ref = responses.simulate_linear(linear.linearize(case, e), q0, np.zeros(9), t)
+    else:
+        ref = responses.simulate_nonlinear(case, e, q0, np.zeros(9), t, rtol=api.DEFAULT_RTOL)
+    assert isinstance(r, responses.Response) and r.model == model
+    assert_array_equal(r.q, ref.q)
+    assert_array_equal(r.tensions, ref.tensions)
+    path = r.to_csv(tmp_path / "r.csv")
+    table = np.genfromtxt(path, delimiter=",", names=True)
+    assert table.dtype.names == tuple(r.columns())
+    assert len(table.dtype.names) == 2 + 9 + 6 + case.N
+    assert_array_equal(table["r1"], r.q[:, 3])                 # repr() keeps every digit
+    assert_array_equal(table[f"tension_{case.N}"], r.tensions[:, -1])
+    assert r.units()["omega2_3"] == "rad/s" and r.units()["r2"] == "m" and r.units()["theta1"] == "rad"
+
+
+def test_to_dataframe_carries_the_units(fig3):
+    pytest.importorskip("pandas", reason="pandas is optional; to_dataframe needs it")
+    r = cs.Station(fig3).simulate("case1", t_end=2.0, dt=0.5)
+    df = r.to_dataframe()
+    assert list(df.columns) == list(r.columns()) and len(df) == 5
+    assert_array_equal(df["separation"].to_numpy(), r.separation)
+    assert df.attrs["units"]["tension_1"] == "N"
+
+
+def test_compare_holds_both_models_and_the_metrics(fig3):
+    st = cs.Station(fig3)
+    c = st.compare("case1", t_end=30.0, dt=0.5)
+    assert c.nonlinear.model == "nonlinear" and c.linear.model == "linear"
+    assert c.metrics == responses.compare(c.nonlinear, c.linear, st.equilibrium)
+    cols = c.columns()
+    d = np.abs(cols["distance_linear"] - cols["distance_nonlinear"])
+    assert d.max() == c.metrics["distance"][0]
+    assert c.units()["distance_linear"] == "m" and c.units()["phi1_nonlinear"] == "rad"
+    assert c.to_csv().splitlines()[0].startswith("time,distance_nonlinear,distance_linear,phi1_nonlinear")
+
+
+BAD_INPUTS = [
+    ({"t": [0.0, 2.0, 1.0]}, r"t: times must be strictly increasing; t\[2\] = 1.0 s follows t\[1\] = 2.0 s"),
+    ({"t": [[0.0, 1.0]]}, r"t: expected a 1-D array of times, got shape \(1, 2\)"),
+    ({"t": [0.0, np.nan]}, "t: all times must be finite"),
+    ({"q0": np.zeros(8)}, r"q0: wrong shape; expected \(9,\) instead of \(8,\)"),
+    ({"q0": [np.nan] * 9}, "q0: all entries must be finite"),
+    ({"qdot0": "fast"}, "qdot0: expected numbers, got 'fast'"),
+    ({"rtol": float("nan")}, "rtol: must be a number between 1e-14 and 0.01, got nan"),
+    ({"rtol": 1.0}, "rtol: must be a number between"),
+    ({"dt": 0.0}, "dt: must be a finite time > 0 s, got 0.0"),
+    ({"t_end": 1.0, "dt": 2.0}, r"dt: must not exceed t_end = 1.0 s, got 2.0"),
+    ({"t_end": float("inf")}, "t_end: must be a finite time > 0 s"),
+    ({"model": "exact"}, "model: expected 'nonlinear' or 'linear', got 'exact'"),
+    ({"torques": np.zeros((2, 2))}, r"torques: expected shape \(2, 3\) or \(\d+, 6\), got \(2, 2\)"),
+    ({"model": "linear", "t": [0.0, 1.0], "torques": np.zeros((2, 6))},
+     r"torques: the linear model takes constant torques of shape \(2, 3\)"),
+    ({"scenario": "case1", "q0": np.zeros(9)}, "give a scenario or an initial condition q0, qdot0, not both"),
+    ({"scenario": None}, r"scenario: give a scenario \(one of: case1, case2\) or q0, qdot0"),
+    ({"scenario": 3}, "scenario: expected a scenario name or a Scenario, got 3"),
+    ({"t": [0.0, 1.0], "t_end": 1.0}, "t: give the output times t, or t_end and dt, not both"),
+]
+
+
+@pytest.mark.parametrize("kwargs, errmsg", BAD_INPUTS)
+def test_bad_inputs_are_refused_at_the_door(fig3, kwargs, errmsg):
+    st = cs.Station(fig3)
+    kwargs = {"scenario": None if ("q0" in kwargs or "qdot0" in kwargs) else "case1", **kwargs}
+    if kwargs["scenario"] is None and "q0" not in kwargs and "qdot0" not in kwargs and "t" in kwargs:
+        kwargs["q0"] = np.zeros(9)
+    with pytest.raises(cs.InputError, match=errmsg):
+        st.simulate(**kwargs)
+    assert issubclass(cs.InputError, ValueError) and issubclass(cs.InputError, cs.CablestationError)
+
+
+def test_compare_checks_its_inputs_too(fig3):
+    with pytest.raises(cs.InputError, match="rtol: must be a number"):
+        cs.Station(fig3).compare("case1", rtol=-1.0)
+    with pytest.raises(cs.CaseError, match="unknown scenario 'nope'"):
+        cs.Station(fig3).compare("nope")
+
+
+def test_scenario_refuses_bad_fields_naming_each():
+    with pytest.raises(cs.CaseError) as info:
+        cs.Scenario(dq=[np.nan] * 9, rates="x")
+    assert info.value.problems == ["dq: all entries must be finite, got [" + ", ".join(["nan"] * 9) + "]",
+                                   "rates: expected numbers of shape (9,), got 'x'"]
+    with pytest.raises(cs.CaseError, match=r"rates: wrong shape; expected \(9,\) instead of \(8,\)"):
+        cs.Scenario(dq=np.zeros(9), rates=np.zeros(8))
+    with pytest.raises(cs.CaseError, match="t_end: must be a time > 0 s, got -1.0"):
+        cs.Scenario(dq=np.zeros(9), rates=np.zeros(9), t_end=-1.0)
+    with pytest.raises(cs.CaseError, match="separation: must be a length > 0 m"):
+        cs.Scenario(dq=np.zeros(9), rates=np.zeros(9), separation=0.0)
+
+
+def test_frozen_means_frozen(fig3):
+    st = cs.Station(fig3)
+    e = st.equilibrium
+    arrays = [fig3.body1.inertia, fig3.body2.inertia, fig3.a, fig3.l0, fig3.damping, e.p, e.A, e.B, e.tensions,
+              fig3.scenario("case1").dq, fig3.scenario("case1").rates]
+    for arr in arrays:
+        with pytest.raises(ValueError, match="read-only"):
+            arr[(0,) * arr.ndim] = -1.0
+    mine = np.diag([4e5, 1.7e6, 1.9e6])
+    body = cs.Body(1000.0, mine)
+    mine[0, 0] = 1.0                                  # the caller's array is copied, not frozen
+    assert body.inertia[0, 0] == 4e5 and mine.flags.writeable
