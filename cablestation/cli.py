@@ -388,7 +388,7 @@ def cmd_demo(args):
             print("  " + line, flush=True)
         plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
     print("[5/6] validity map: the linear model's error as the initial perturbation grows", flush=True)
-    _say("      16 pairs of 300 s runs ...")
+    _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
     for line in _validity_lines(vm):

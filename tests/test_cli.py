@@ -80,8 +80,10 @@ def test_modes_and_campbell(capsys, tmp_path, fig3):
 
 def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
     out_dir = tmp_path / "demo"
-    code, out, _ = run_cli(capsys, "demo", "--out", str(out_dir))
+    code, out, err = run_cli(capsys, "demo", "--out", str(out_dir))
     assert code == 0
+    # The long steps say what runs (on stderr, with the files written; results on stdout).
+    assert "running Case II (Fig. 5) through the FMU" in err and "sweeping pairs of 300 s runs" in err
     for name in ("CableStation.fmu", "case1.png", "case2.png", "modes.png", "validity.png", "campbell.png"):
         assert (out_dir / name).stat().st_size > 1000, name
     # The printed figures agree with the library.
