@@ -222,7 +222,21 @@ class Station:
         return self.__dict__["_modes"]
 
     def scenario(self, scenario: "str | Scenario") -> Scenario:
-        """The scenario of that name in the case, or ``scenario`` itself if it is a Scenario."""
+        """The scenario of that name in the case, or ``scenario`` itself if it is a Scenario.
+
+        Parameters
+        ----------
+        scenario : str or Scenario
+
+        Returns
+        -------
+        Scenario
+
+        Raises
+        ------
+        CaseError
+            An unknown name (the message lists the case's scenarios).
+        """
         if isinstance(scenario, Scenario):
             return scenario
         if not isinstance(scenario, str):
@@ -230,7 +244,17 @@ class Station:
         return self.case.scenario(scenario)
 
     def initial_conditions(self, scenario: "str | Scenario") -> tuple[np.ndarray, np.ndarray]:
-        """(q0, qdot0), each shape (9,) [rad, m; rad/s, m/s], of a scenario about the equilibrium."""
+        """The initial deviation from equilibrium of a scenario and its rates.
+
+        Parameters
+        ----------
+        scenario : str or Scenario
+
+        Returns
+        -------
+        q0, qdot0 : ndarray, shape (9,)
+            q = (φ', r, θ') [rad, m] and dq/dt [rad/s, m/s] at t = 0.
+        """
         return responses.initial_q(self.equilibrium, self.scenario(scenario))
 
     def _inputs(self, scenario, q0, qdot0, t_end, dt, t):

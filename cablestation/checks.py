@@ -21,24 +21,60 @@ def _floats(name, value):
         raise InputError(f"{name}: expected numbers, got {value!r}") from None
 
 
-def rtol(value, name="rtol"):
-    """A relative tolerance: a finite number in [1e-14, 1e-2]."""
+def rtol(value, name: str = "rtol") -> float:
+    """A relative tolerance: a finite number in [1e-14, 1e-2].
+
+    Parameters
+    ----------
+    value : float
+        The tolerance given.
+    name : str
+        What to call it in the message.
+
+    Returns
+    -------
+    float
+    """
     lo, hi = RTOL_RANGE
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not lo <= value <= hi:
         raise InputError(f"{name}: must be a number between {lo:g} and {hi:g}, got {value!r}")
     return float(value)
 
 
-def positive_time(value, name):
-    """A finite time > 0 [s]."""
+def positive_time(value, name: str) -> float:
+    """A finite time > 0 [s], e.g. ``t_end`` or ``dt``.
+
+    Parameters
+    ----------
+    value : float
+        The time given [s].
+    name : str
+        What to call it in the message.
+
+    Returns
+    -------
+    float
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (
             np.isfinite(value) and value > 0):
         raise InputError(f"{name}: must be a finite time > 0 s, got {value!r}")
     return float(value)
 
 
-def times(value, name="t"):
-    """Output times [s]: a 1-D array of at least one finite time, strictly increasing."""
+def times(value, name: str = "t") -> np.ndarray:
+    """Output times [s]: a 1-D array of at least one finite time, strictly increasing.
+
+    Parameters
+    ----------
+    value : array_like, shape (n,)
+        The times given [s].
+    name : str
+        What to call them in the message.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+    """
     t = _floats(name, value)
     if t.ndim != 1 or len(t) == 0:
         raise InputError(f"{name}: expected a 1-D array of times, got shape {t.shape}")
@@ -52,8 +88,22 @@ def times(value, name="t"):
     return t
 
 
-def vector(value, name, size):
-    """A finite vector of ``size`` numbers, e.g. q0 (9,) [rad, m] or a state (20,)."""
+def vector(value, name: str, size: int) -> np.ndarray:
+    """A finite vector of ``size`` numbers, e.g. q0 (9,) [rad, m] or a state (20,).
+
+    Parameters
+    ----------
+    value : array_like, shape (size,)
+        The vector given.
+    name : str
+        What to call it in the message.
+    size : int
+        The length it must have.
+
+    Returns
+    -------
+    ndarray, shape (size,)
+    """
     v = _floats(name, value)
     if v.shape != (size,):
         raise InputError(f"{name}: wrong shape; expected ({size},) instead of {v.shape}")
@@ -62,8 +112,23 @@ def vector(value, name, size):
     return v
 
 
-def torques(value, n_times, name="torques"):
-    """External torques [N m], body axes: constant (2, 3) = (T1, T2), or a history (n_times, 6)."""
+def torques(value, n_times: int, name: str = "torques") -> np.ndarray:
+    """External torques [N m], each body's own axes: constant (2, 3) = (T1, T2), or a history
+    (n_times, 6), one row per output time.
+
+    Parameters
+    ----------
+    value : array_like, shape (2, 3) or (n_times, 6)
+        The torques given [N m].
+    n_times : int
+        The number of output times.
+    name : str
+        What to call them in the message.
+
+    Returns
+    -------
+    ndarray, shape (2, 3) or (n_times, 6)
+    """
     u = _floats(name, value)
     if u.shape not in ((2, 3), (n_times, 6)):
         raise InputError(f"{name}: expected shape (2, 3) or ({n_times}, 6), got {u.shape}")
