@@ -3,15 +3,17 @@
     python benchmarks/bench_startup.py [--runs N] [--tree DIR ...]
 
 Each command is started N times (default 9) as a fresh process with the interpreter this
-script runs under, and the median and fastest wall times are printed against the targets of
-issue 9. ``--tree`` (repeatable) times the package found in other checkouts too (put on
-PYTHONPATH), e.g. ``--tree ../main`` for a before/after comparison; the runs of all trees
-are interleaved, so that a change in the machine's load falls on all of them alike.
+script runs under, and the median wall and CPU times are printed, the wall time against the
+targets of issue 9 (on a loaded machine the CPU time is the steadier figure). ``--tree``
+(repeatable) times the package found in other checkouts too (put on PYTHONPATH), e.g. a
+snapshot of main for a before/after comparison; the runs of all trees are interleaved, so
+that a change in the machine's load falls on all of them alike.
 ``python -X importtime -c "import cablestation.cli"`` shows where an import spends its time.
 """
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -30,11 +32,15 @@ COMMANDS = [
 
 
 def wall(args, tree):
+    """(wall, CPU) seconds of one process; CPU (user + system) depends less on the machine's load."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     # cwd: with -c the current folder comes first on sys.path, before PYTHONPATH
     subprocess.run([sys.executable, *args], check=True, stdout=subprocess.DEVNULL, env=env, cwd=tempfile.gettempdir())
-    return time.perf_counter() - t0
+    t = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return t, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main():
@@ -44,8 +50,8 @@ def main():
                    help="another checkout to time beside this one (repeatable)")
     opts = p.parse_args()
     trees = [ROOT, *[t.resolve() for t in opts.tree]]
-    print(f"start-up, wall time of whole processes: median (fastest) of {opts.runs} runs; {sys.executable}")
-    print(f"{'command':40s}" + "".join(f"{t.name:>22s}" for t in trees) + "   target")
+    print(f"start-up of whole processes, median of {opts.runs} runs: wall time (CPU time); {sys.executable}")
+    print(f"{'command':40s}" + "".join(f"{t.name:>20s}" for t in trees) + "   target (wall)")
     for label, args, target in COMMANDS:
         for tree in trees:
             wall(args, tree)                          # warm the file cache
@@ -53,10 +59,12 @@ def main():
         for _ in range(opts.runs):
             for tree in trees:
                 times[tree].append(wall(args, tree))
-        cells = "".join(f"{statistics.median(times[t]):13.3f}s ({min(times[t]):.3f})" for t in trees)
+        med = {t: (statistics.median(w for w, _ in times[t]), statistics.median(c for _, c in times[t]))
+               for t in trees}
+        cells = "".join(f"{med[t][0]:11.3f}s ({med[t][1]:.3f}s)" for t in trees)
         verdict = ""
         if target is not None:
-            met = statistics.median(times[ROOT]) <= target
+            met = med[ROOT][0] <= target
             verdict = f"   <= {target:.1f} s: {'met' if met else 'NOT MET'} (this tree)"
         print(f"{label:40s}{cells}{verdict}")
 

@@ -157,3 +157,11 @@ def test_frozen_means_frozen(fig3):
     body = cs.Body(1000.0, mine)
     mine[0, 0] = 1.0                                  # the caller's array is copied, not frozen
     assert body.inertia[0, 0] == 4e5 and mine.flags.writeable
+
+
+def test_to_dataframe_without_pandas_says_so(fig3, monkeypatch):
+    r = cs.Station(fig3).simulate("case1", t_end=1.0)
+    monkeypatch.setitem(__import__("sys").modules, "pandas", None)
+    with pytest.raises(cs.InputError, match=r"to_dataframe: needs pandas \(pip install pandas\)"):
+        r.to_dataframe()
+    assert r.to_csv().count("\n") == 12                # to_csv needs nothing

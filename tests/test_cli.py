@@ -214,3 +214,14 @@ def test_short_commands_import_neither_scipy_nor_pint_unless_needed(tmp_path):
                          (["equilibrium", "fig3"], "False True")):
         run = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True)
         assert run.returncode == 0 and run.stderr.strip().splitlines()[-1] == expect, (argv, run.stderr)
+
+
+@pytest.mark.fmu
+def test_build_fmu_writes_the_file_again_and_again(capsys, tmp_path):
+    pytest.importorskip("pythonfmu", reason="building the FMU needs pythonfmu (the fmu extra)")
+    import zipfile
+    out = tmp_path / "new folder" / "Station.fmu"
+    for _ in range(2):                      # the second run replaces the first FMU
+        code, stdout, err = run_cli(capsys, "build-fmu", "fig3", "-o", str(out))
+        assert code == 0 and stdout == "" and f"wrote {out}" in err
+    assert zipfile.is_zipfile(out) and "modelDescription.xml" in zipfile.ZipFile(out).namelist()
