@@ -133,3 +133,15 @@ def test_si_defaults_and_damping_units():
     assert case.damping[0] == pytest.approx(60.0 * 0.45359237 * 9.80665 / (0.3048 / 60.0), rel=1e-15)
     assert case.damping[1] == 0.0
     assert case.Omega == pytest.approx(6.0 / 60.0, rel=1e-15)   # rad/min -> rad/s
+
+
+def test_units_load_without_a_writable_cache_folder(tmp_path):
+    # pint's definitions cache lives in the user's cache folder; without one pint parses anew.
+    import os
+    import subprocess
+    import sys
+    (tmp_path / "a_file").write_text("")
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "a_file" / "cache")}
+    run = subprocess.run([sys.executable, "-c", "from cablestation.caseio import load_case; "
+                          "print(load_case('fig3').l0[0])"], capture_output=True, text=True, env=env)
+    assert run.returncode == 0 and float(run.stdout) == 118 * 0.3048, run.stderr
