@@ -144,4 +144,4 @@ def test_units_load_without_a_writable_cache_folder(tmp_path):
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "a_file" / "cache")}
     run = subprocess.run([sys.executable, "-c", "from cablestation.caseio import load_case; "
                           "print(load_case('fig3').l0[0])"], capture_output=True, text=True, env=env)
-    assert run.returncode == 0 and float(run.stdout) == 118 * 0.3048, run.stderr
+    assert run.returncode == 0 and float(run.stdout) == pytest.approx(118 * 0.3048, rel=1e-15), run.stderr
