@@ -217,9 +217,11 @@ class Station:
         Modes
             See :class:`cablestation.linear.Modes`; computed once, then cached.
         """
-        if "_modes" not in self.__dict__:
-            self.__dict__["_modes"] = self.linear.modes()
-        return self.__dict__["_modes"]
+        return self._modes
+
+    @cached_property
+    def _modes(self) -> lin.Modes:
+        return self.linear.modes()
 
     def scenario(self, scenario: "str | Scenario") -> Scenario:
         """The scenario of that name in the case, or ``scenario`` itself if it is a Scenario.
