@@ -9,8 +9,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import coords
-from .errors import CaseError
+from . import checks, coords
+from .case import Q_R
+from .errors import InputError
 from .nonlinear import SLICES, Model
 from .propagator import Propagator, tolerance_scale
 
@@ -20,7 +21,7 @@ def initial_q(equilibrium, scenario):
     q0 = np.array(scenario.dq, dtype=float)
     if scenario.separation is not None:
         Re = np.asarray(equilibrium.R)
-        q0[3:6] += (scenario.separation - equilibrium.separation) * Re / np.linalg.norm(Re)
+        q0[Q_R] += (scenario.separation - equilibrium.separation) * Re / np.linalg.norm(Re)
     return q0, np.array(scenario.rates, dtype=float)
 
 
@@ -42,18 +43,17 @@ class Response:
     omega1: np.ndarray
     omega2: np.ndarray
     tensions: np.ndarray
-    states: np.ndarray = None
-    energy: np.ndarray = None
-    H: np.ndarray = None
+    states: np.ndarray | None = None
+    energy: np.ndarray | None = None
+    H: np.ndarray | None = None
     nfev: int = 0
 
 
 def time_grid(t_end, dt):
-    """0, dt, 2 dt, ..., t_end (t_end included)."""
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise CaseError([f"t_end: must be a finite time > 0, got {t_end}"])
-    if not (np.isfinite(dt) and 0 < dt <= t_end):
-        raise CaseError([f"dt: must be a finite time in (0, t_end], got {dt}"])
+    """0, dt, 2 dt, ..., t_end (t_end included) [s]; InputError for a bad t_end or dt."""
+    t_end, dt = checks.positive_time(t_end, "t_end"), checks.positive_time(dt, "dt")
+    if dt > t_end:
+        raise InputError(f"dt: must not exceed t_end = {t_end!r} s, got {dt!r}")
     n = int(np.floor(t_end / dt + 1e-9))
     t = np.round(np.arange(n + 1) * dt, 12)      # 0.3, not 0.30000000000000004
     return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
@@ -76,16 +76,16 @@ def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None
     co-simulation master applies inputs at communication points. With a history the
     integrator lands on every t[k] and restarts wherever the torques change.
     """
+    t = checks.times(t)
+    q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
     model = Model(case)
     history = None
     if torques is not None:
-        torques = np.asarray(torques, float)
+        torques = checks.torques(torques, len(t))
         if torques.shape == (2, 3):
             model.set_torques(*torques)
-        elif torques.shape == (len(t), 6):
-            history = torques
         else:
-            raise CaseError([f"torques: expected shape (2, 3) or ({len(t)}, 6), got {torques.shape}"])
+            history = torques
     y0 = coords.state_from_q(equilibrium, case.Omega, q0, qdot0)
     prop = Propagator(model, t[0], y0, rtol, tolerance_scale(case, equilibrium, y0))
     if history is None:
@@ -96,7 +96,7 @@ def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None
         for k in range(1, len(t)):
             prop.set_input(history[k - 1, :3], history[k - 1, 3:])
             Y[k] = prop.advance(t[k])
-    r = nonlinear_outputs(model, equilibrium, np.asarray(t), Y)
+    r = nonlinear_outputs(model, equilibrium, t, Y)
     return Response(**{**r.__dict__, "nfev": prop.nfev})
 
 
@@ -114,7 +114,10 @@ def linear_propagator(lm, dt):
 
 def simulate_linear(lm, q0, qdot0, t, torques=None):
     """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3))."""
-    t = np.asarray(t, float)
+    t = checks.times(t)
+    q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
+    if torques is not None and checks.torques(torques, len(t)).shape != (2, 3):
+        raise InputError("torques: the linear response takes constant torques, shape (2, 3)")
     u = np.zeros(6) if torques is None else np.asarray(torques, float).ravel()
     X = np.empty((len(t), 18))
     X[0] = np.r_[q0, qdot0]
