@@ -1,27 +1,35 @@
 """Integration of the nonlinear model (eqs 1-15): the one propagator of the library and the FMU.
 
-:class:`Propagator` steps scipy's DOP853 at its natural step size, never bounded by the times
-it is asked for, and reads each requested time off the step's dense output (order 7). So a
-co-simulation master's communication step costs only an interpolation when it is shorter than
-the solver's step, and the result does not depend on how finely a run is sampled.
+:class:`Propagator` steps DOP853 (a port of scipy's, :mod:`cablestation.kernel`) at its natural
+step size, never bounded by the times it is asked for, and reads each requested time off the
+step's dense output (order 7). So a co-simulation master's communication step costs only an
+interpolation when it is shorter than the solver's step, and the result does not depend on how finely a run is sampled.
 
 The integrator is restarted only where the right-hand side is not smooth:
 
 - where an input changes (:meth:`Propagator.set_input`), or the state is saved or replaced,
   from the state at that time;
 - at each slack kink of a tension-only cable (l = l0). A step that would cross a kink is first
-  bounded at its predicted crossing (so the error control does not fight the kink with a
-  cascade of rejected steps); a step that crosses anyway is re-integrated from its start to
-  the crossing located on its interpolant. Either way the integrator restarts exactly there,
-  and the kink costs no accuracy.
+  bounded at its predicted crossing, and a trial step rejected across a kink is retried to
+  just past the kink located on it (so the error control does not fight the kink with a
+  cascade of rejected steps); a step that crosses is re-integrated from its start to the
+  crossing located on its interpolant. The integrator restarts exactly there, and the kink
+  costs no accuracy.
+
+The algorithm runs on one of two paths, with the same steps and results equal to rounding:
+the numpy path (plain Python calling :meth:`cablestation.nonlinear.Model.rhs`) and the compiled
+path (the same source compiled by numba with its own statement of the RHS,
+:mod:`cablestation.compiled`), used when numba is importable unless the environment variable
+``CABLESTATION_NUMBA=0`` or ``Propagator(..., compiled=False)`` asks for the numpy path.
 """
 
-import numpy as np
-from scipy.integrate import DOP853
-from scipy.optimize import brentq
+import os
 
+import numpy as np
+
+from . import kernel
 from .errors import CaseError, SimulationError
-from .nonlinear import SLICES
+from .nonlinear import SLICES, Model
 
 
 def check_tolerance(rtol):
@@ -86,6 +94,27 @@ def tolerance_scale(case, equilibrium, y0):
     return scale
 
 
+def compiled_kernel(model, compiled=None):
+    """The compiled kernel module for ``model``, or None for the numpy path.
+
+    ``compiled``: None (automatic: numba importable, ``CABLESTATION_NUMBA`` not "0", and the
+    model's RHS is :class:`~cablestation.nonlinear.Model`'s own), True (required) or False.
+    """
+    if compiled is False or (compiled is None and os.environ.get("CABLESTATION_NUMBA", "") == "0"):
+        return None
+    if type(model) is not Model:      # a subclass may change the RHS; only Model's is compiled
+        if compiled:
+            raise CaseError([f"compiled: the compiled path has the RHS of Model, not of {type(model).__name__}"])
+        return None
+    try:
+        from . import compiled as loader
+        return loader.kernel()
+    except (ImportError, OSError):
+        if compiled:
+            raise
+        return None
+
+
 class Propagator:
     """The nonlinear model's state, advanced in time by DOP853 with slack-kink restarts.
 
@@ -101,6 +130,8 @@ class Propagator:
         Relative tolerance, in [1e-14, 1e-2].
     scale : ndarray, shape (20,)
         atol = rtol * scale (see :func:`tolerance_scale`).
+    compiled : bool or None
+        The compiled path: None uses it when available (see :func:`compiled_kernel`).
 
     Attributes
     ----------
@@ -110,9 +141,11 @@ class Propagator:
         Evaluations of the right-hand side so far, including those of dropped solvers.
     events : int
         Slack kinks crossed.
+    compiled : bool
+        Whether the compiled path runs.
     """
 
-    def __init__(self, model, t0, y0, rtol, scale):
+    def __init__(self, model, t0, y0, rtol, scale, compiled=None):
         self.model = model
         self.rtol = check_tolerance(rtol)
         # DOP853's error norm is the RMS over the 20 components: a step passes while one
@@ -127,17 +160,43 @@ class Propagator:
         if not np.all(np.isfinite(y0)):
             raise SimulationError(f"state at t = {t0:.6g} s: all components must be finite, got {y0.tolist()}")
         self.t, self.y = float(t0), y0
-        self.h = None                 # step size, carried across restarts
-        self.events = 0
-        self._nfev_done = 0           # evaluations of solvers already dropped
-        self._solver = None           # DOP853 whose (t, y) is at or ahead of the current point
-        self._step_span = None        # (t_old, t_new, dense) of the solver's last step
-        self._g = None                # l - l0 of every cable at the solver's t (tension-only)
-        self._g_prev = None           # (t, g) at the previous step's start, for the kink prediction
-        self._kink_bound = None       # the solver's t_bound when it was bounded at a predicted kink
-        self._bounds_in_a_row = 0
+        k = compiled_kernel(model, compiled)
+        self.compiled = k is not None
+        self._k = k if k is not None else kernel
+        m = model
+        self._P = (kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
+                   if self.compiled else model)
+        n_cables = len(m.l0)
+        # the integrator's state (layout in cablestation.kernel)
+        self._st = np.zeros(kernel.ST_SIZE)
+        self._sol, self._sub = np.zeros(kernel.SOL_SIZE), np.zeros(kernel.SOL_SIZE)
+        self._sv, self._subv = np.zeros((3, 20)), np.zeros((3, 20))
+        self._K, self._K2 = np.zeros((kernel.N_STAGES_EXTENDED, 20)), np.zeros((kernel.N_STAGES_EXTENDED, 20))
+        self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, 20))     # the last step's interpolant
+        self._G = np.zeros((2, n_cables))                           # gaps l - l0 now and a step ago
+        self._work = np.zeros((1, 20))
+        # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for
+        self._kink_tol = max(self.rtol, 1e-13) * np.asarray(m.l0, float)
 
     # ------------------------------------------------------------------ state and inputs
+    @property
+    def h(self):
+        """The step size carried across restarts [s] (None before the first step)."""
+        return float(self._st[kernel.ST_H]) or None
+
+    @property
+    def events(self):
+        return int(self._st[kernel.ST_EVENTS])
+
+    @property
+    def nfev(self):
+        return int(self._st[kernel.ST_NFEV])
+
+    def _set_torques(self, T):
+        self.model.set_torques(T[0], T[1])
+        if self.compiled:
+            self._P[kernel.P_T1:kernel.P_T1 + 6] = self.model.T_ext.ravel()
+
     def set_input(self, T1, T2):
         """External torques on body 1 and body 2 (each in its own axes) [N m] from the current
         point on; restarts the integrator there if they change."""
@@ -145,7 +204,7 @@ class Propagator:
         if T.shape != (2, 3) or not np.all(np.isfinite(T)):
             raise SimulationError(f"inputs T1, T2: expected two finite 3-vectors, got {np.asarray(T).tolist()}")
         if not np.array_equal(T, self.model.T_ext):
-            self.model.set_torques(T[0], T[1])
+            self._set_torques(T)
             self.restart()
 
     def restart(self, t=None, y=None):
@@ -158,8 +217,8 @@ class Propagator:
             if y.shape != (20,) or not np.all(np.isfinite(y)):
                 raise SimulationError(f"state: expected 20 finite numbers, got {y.tolist()}")
             self.y = y
-        self._drop_solver()
-        self._g = None
+        st = self._st
+        st[kernel.ST_ALIVE] = st[kernel.ST_SPAN] = st[kernel.ST_GVALID] = 0.0
 
     def save(self):
         """The propagator's state as a JSON-serialisable dict, for :meth:`restore`.
@@ -173,14 +232,10 @@ class Propagator:
 
     def restore(self, state):
         """Return to a state from :meth:`save`."""
-        self.model.set_torques(*np.asarray(state["T"], float))
+        self._set_torques(np.asarray(state["T"], float))
         self.restart(state["t"], state["y"])
-        self.h = state["h"]
-        self.events = state["events"]
-
-    @property
-    def nfev(self):
-        return self._nfev_done + (self._solver.nfev if self._solver is not None else 0)
+        self._st[kernel.ST_H] = state["h"] or 0.0
+        self._st[kernel.ST_EVENTS] = state["events"]
 
     # ------------------------------------------------------------------ time
     def advance(self, t1):
@@ -208,137 +263,21 @@ class Propagator:
 
     def _sample(self, t_eval):
         """States at the increasing times t_eval >= t, stepping as far as needed."""
+        t_eval = np.ascontiguousarray(t_eval, dtype=float)
         out = np.empty((len(t_eval), 20))
         i = 0
         while i < len(t_eval) and t_eval[i] == self.t:
             out[i] = self.y
             i += 1
-        try:
-            if self._solver is None:
-                self._new_solver()
-            while i < len(t_eval):
-                if self._step_span is not None and self._step_span[0] < t_eval[i] <= self._step_span[1]:
-                    t_old, t_new, dense = self._step_span
-                    j = np.searchsorted(t_eval, t_new, side="right")
-                    out[i:j] = dense(t_eval[i:j]).T
-                    i = j
-                else:
-                    self._step()
-        except SimulationError:
-            self._drop_solver()       # back to the last good point, which is untouched
-            self._g = None
-            raise
+        if i == len(t_eval):
+            return out
+        self._st[kernel.ST_T] = self.t
+        _, status = self._k.sample(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
+                                   self._sub, self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol,
+                                   self._P, bool(self.model.tension_only))
+        if status != kernel.OK:
+            self.restart()            # back to the last good point, which is untouched
+            reason = ("the step size fell below the spacing of floating-point numbers" if status == kernel.FAIL_STEP
+                      else "the state became non-finite (a cable of zero length?)")
+            raise SimulationError(f"integration failed at t = {self._st[kernel.ST_FAIL_T]:.6g} s: {reason}")
         return out
-
-    # ------------------------------------------------------------------ stepping
-    def _new_solver(self, t=None, y=None, t_bound=np.inf):
-        """A fresh DOP853 from (t, y), default the current point, with the step size kept."""
-        self._drop_solver()
-        t = self.t if t is None else t
-        y = self.y if y is None else y
-        first = min(self.h, t_bound - t) if self.h else None
-        self._solver = DOP853(self.model.rhs, t, y, t_bound, rtol=self._rtol, atol=self.atol, first_step=first)
-        self._kink_bound = t_bound if np.isfinite(t_bound) else None
-        if self.model.tension_only and self._g is None:
-            self._g = self._gap(y)
-            self._g_prev = None
-
-    def _drop_solver(self):
-        if self._solver is not None:
-            self._nfev_done += self._solver.nfev
-        self._solver = None
-        self._step_span = None
-
-    def _gap(self, y):
-        """l_i - l0_i of every cable (the slack events), shape (N,)."""
-        return self.model.cable_forces(y)[2] - self.model.l0
-
-    def _step(self):
-        """One accepted step of the solver; sets _step_span = (t_old, t_new, dense output)."""
-        s = self._solver
-        if s.status == "finished":           # at the bound of a predicted kink
-            self._from_bound(s.t, s.y.copy())
-            s = self._solver
-        t_old, y_old = s.t, s.y.copy()
-        message = s.step()
-        if s.status == "failed" or not np.all(np.isfinite(s.y)):
-            raise SimulationError(f"integration failed at t = {t_old:.6g} s: "
-                                  f"{message or 'the state became non-finite (a cable of zero length?)'}")
-        if s.status == "running":            # a step clipped at a bound says little of the step size
-            self.h = s.h_abs
-        if not self.model.tension_only:
-            self._step_span = (t_old, s.t, s.dense_output())
-            return
-        g_new = self._gap(s.y)
-        crossed = np.flatnonzero(np.sign(g_new) * np.sign(self._g) < 0)
-        if crossed.size:
-            self._cross(t_old, y_old, s, crossed)
-            return
-        self._g_prev, self._g = (t_old, self._g), g_new
-        self._step_span = (t_old, s.t, s.dense_output())
-        if self._kink_bound is None:
-            self._bounds_in_a_row = 0
-            t_c = self._predicted_kink(s.t, s.h_abs)
-            if t_c is not None:
-                span = self._step_span
-                self._new_solver(s.t, s.y.copy(), t_bound=t_c)
-                self._step_span = span
-
-    def _cross(self, t_old, y_old, s, crossed):
-        """A cable went slack or taut inside the last step: find the first kink on the
-        interpolant, integrate from the step's start to exactly there (an interpolated state
-        would carry the interpolant's error across the kink), and restart there."""
-        dense = s.dense_output()
-        t_k = min(brentq(lambda tt, i=i: self._gap(dense(tt))[i], t_old, s.t, xtol=1e-14, rtol=1e-15)
-                  for i in crossed)
-        y_k = y_old
-        if t_k > t_old:
-            sub = DOP853(self.model.rhs, t_old, y_old, t_k, rtol=self._rtol, atol=self.atol,
-                         first_step=t_k - t_old)
-            while sub.status == "running":
-                message = sub.step()
-                if sub.status == "failed" or not np.all(np.isfinite(sub.y)):
-                    self._nfev_done += sub.nfev
-                    raise SimulationError(f"integration failed at t = {sub.t:.6g} s: {message}")
-            self._nfev_done += sub.nfev
-            y_k = sub.y
-        self._at_kink(t_k, y_k, self._gap(y_k))
-        self._step_span = (t_old, t_k, dense)   # (t_old, t_k] is smooth: sampled on the interpolant
-
-    def _at_kink(self, t_k, y_k, g):
-        """Restart at a slack kink. The cables at l0 there count as sign 0 from now on, so the
-        same root is not found again."""
-        g[np.abs(g) <= self._kink_tol] = 0.0
-        self.events += 1
-        self._g = g
-        self._new_solver(t_k, y_k)
-        self._g_prev = None
-
-    @property
-    def _kink_tol(self):
-        """|l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for."""
-        return max(self.rtol, 1e-13) * self.model.l0
-
-    def _from_bound(self, t_b, y_b):
-        """The solver stopped at a predicted kink: restart there if a cable is at l0, else
-        predict again from the last step (the secant converges fast) or go on unbounded."""
-        if np.any(np.abs(self._g) <= self._kink_tol):
-            self._at_kink(t_b, y_b, self._g.copy())
-            return
-        self._bounds_in_a_row += 1
-        t_c = self._predicted_kink(t_b, self.h) if self._bounds_in_a_row <= 6 else None
-        self._new_solver(t_b, y_b, t_bound=np.inf if t_c is None else t_c)
-
-    def _predicted_kink(self, t_b, h):
-        """The time a cable heading for its kink reaches it, by the secant through the gaps at
-        the last step's ends, if that is within the next step (else None). The solver is then
-        bounded there: a step straddling the kink would be rejected over and over by the error
-        control."""
-        if self._g_prev is None:
-            return None
-        (t_a, g_a), g_b = self._g_prev, self._g
-        closing = (g_a * g_b > 0) & (np.abs(g_b) < np.abs(g_a))
-        if not closing.any():
-            return None
-        t_c = t_b + float(np.min((t_b - t_a) * g_b[closing] / (g_a[closing] - g_b[closing])))
-        return t_c if t_c < t_b + 1.5 * h else None

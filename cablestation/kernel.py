@@ -1,0 +1,735 @@
+"""The integration algorithm of :class:`cablestation.propagator.Propagator`, in one source that
+runs two ways: as plain Python on numpy (the numpy path) and compiled by numba (the compiled
+path, :mod:`cablestation.compiled`).
+
+- DOP853, a port of scipy's ``scipy.integrate.DOP853`` (Hairer's 8(5,3) pair with its 7th order
+  dense output): the same tableau, error norm, step-size control, first-step selection and
+  interpolant, so both paths take the steps scipy's solver takes.
+- Slack kinks of tension-only cables (l = l0), where the right-hand side is not smooth: a step
+  is bounded at the kink predicted by the secant of the gaps l - l0 over the last step; a trial
+  step rejected while straddling a kink is retried to just past the kink located on the trial
+  (instead of shrinking by the error control, a cascade of rejections); a step that crosses is
+  re-integrated from its start to the kink located on its interpolant, and the integration
+  restarts there.
+- Sampling: each requested time is read off the dense output of the step that covers it.
+
+The module is self-contained (numpy and math only) so that the compiled path can load a copy of
+it from a stable path, where numba's cache finds it again. The physics enters through the
+module-level primitives ``rhs(t, y, P)`` and ``gaps(y, P)``: on the numpy path ``P`` is the
+:class:`cablestation.nonlinear.Model` and they call it (nonlinear.py stays the statement of the
+physics); the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
+implementation of eqs 1-15 on the flat parameter array of :func:`params`, which the tests hold
+equal to the model.
+
+Integrator state lives in small float arrays owned by the propagator (indices below), so that a
+call can stop anywhere and the next call continue.
+"""
+
+import math
+
+import numpy as np
+
+# ---------------------------------------------------------------- DOP853 tableau
+# Copied from scipy/integrate/_ivp/dop853_coefficients.py (scipy 1.17, BSD-3-Clause),
+# coefficients of E. Hairer's dop853.f.
+
+N_STAGES = 12
+N_STAGES_EXTENDED = 16
+INTERPOLATOR_POWER = 7
+
+C = np.array([0.0,
+              0.526001519587677318785587544488e-01,
+              0.789002279381515978178381316732e-01,
+              0.118350341907227396726757197510,
+              0.281649658092772603273242802490,
+              0.333333333333333333333333333333,
+              0.25,
+              0.307692307692307692307692307692,
+              0.651282051282051282051282051282,
+              0.6,
+              0.857142857142857142857142857142,
+              1.0,
+              1.0,
+              0.1,
+              0.2,
+              0.777777777777777777777777777778])
+
+A = np.zeros((N_STAGES_EXTENDED, N_STAGES_EXTENDED))
+A[1, 0] = 5.26001519587677318785587544488e-2
+
+A[2, 0] = 1.97250569845378994544595329183e-2
+A[2, 1] = 5.91751709536136983633785987549e-2
+
+A[3, 0] = 2.95875854768068491816892993775e-2
+A[3, 2] = 8.87627564304205475450678981324e-2
+
+A[4, 0] = 2.41365134159266685502369798665e-1
+A[4, 2] = -8.84549479328286085344864962717e-1
+A[4, 3] = 9.24834003261792003115737966543e-1
+
+A[5, 0] = 3.7037037037037037037037037037e-2
+A[5, 3] = 1.70828608729473871279604482173e-1
+A[5, 4] = 1.25467687566822425016691814123e-1
+
+A[6, 0] = 3.7109375e-2
+A[6, 3] = 1.70252211019544039314978060272e-1
+A[6, 4] = 6.02165389804559606850219397283e-2
+A[6, 5] = -1.7578125e-2
+
+A[7, 0] = 3.70920001185047927108779319836e-2
+A[7, 3] = 1.70383925712239993810214054705e-1
+A[7, 4] = 1.07262030446373284651809199168e-1
+A[7, 5] = -1.53194377486244017527936158236e-2
+A[7, 6] = 8.27378916381402288758473766002e-3
+
+A[8, 0] = 6.24110958716075717114429577812e-1
+A[8, 3] = -3.36089262944694129406857109825
+A[8, 4] = -8.68219346841726006818189891453e-1
+A[8, 5] = 2.75920996994467083049415600797e1
+A[8, 6] = 2.01540675504778934086186788979e1
+A[8, 7] = -4.34898841810699588477366255144e1
+
+A[9, 0] = 4.77662536438264365890433908527e-1
+A[9, 3] = -2.48811461997166764192642586468
+A[9, 4] = -5.90290826836842996371446475743e-1
+A[9, 5] = 2.12300514481811942347288949897e1
+A[9, 6] = 1.52792336328824235832596922938e1
+A[9, 7] = -3.32882109689848629194453265587e1
+A[9, 8] = -2.03312017085086261358222928593e-2
+
+A[10, 0] = -9.3714243008598732571704021658e-1
+A[10, 3] = 5.18637242884406370830023853209
+A[10, 4] = 1.09143734899672957818500254654
+A[10, 5] = -8.14978701074692612513997267357
+A[10, 6] = -1.85200656599969598641566180701e1
+A[10, 7] = 2.27394870993505042818970056734e1
+A[10, 8] = 2.49360555267965238987089396762
+A[10, 9] = -3.0467644718982195003823669022
+
+A[11, 0] = 2.27331014751653820792359768449
+A[11, 3] = -1.05344954667372501984066689879e1
+A[11, 4] = -2.00087205822486249909675718444
+A[11, 5] = -1.79589318631187989172765950534e1
+A[11, 6] = 2.79488845294199600508499808837e1
+A[11, 7] = -2.85899827713502369474065508674
+A[11, 8] = -8.87285693353062954433549289258
+A[11, 9] = 1.23605671757943030647266201528e1
+A[11, 10] = 6.43392746015763530355970484046e-1
+
+A[12, 0] = 5.42937341165687622380535766363e-2
+A[12, 5] = 4.45031289275240888144113950566
+A[12, 6] = 1.89151789931450038304281599044
+A[12, 7] = -5.8012039600105847814672114227
+A[12, 8] = 3.1116436695781989440891606237e-1
+A[12, 9] = -1.52160949662516078556178806805e-1
+A[12, 10] = 2.01365400804030348374776537501e-1
+A[12, 11] = 4.47106157277725905176885569043e-2
+
+A[13, 0] = 5.61675022830479523392909219681e-2
+A[13, 6] = 2.53500210216624811088794765333e-1
+A[13, 7] = -2.46239037470802489917441475441e-1
+A[13, 8] = -1.24191423263816360469010140626e-1
+A[13, 9] = 1.5329179827876569731206322685e-1
+A[13, 10] = 8.20105229563468988491666602057e-3
+A[13, 11] = 7.56789766054569976138603589584e-3
+A[13, 12] = -8.298e-3
+
+A[14, 0] = 3.18346481635021405060768473261e-2
+A[14, 5] = 2.83009096723667755288322961402e-2
+A[14, 6] = 5.35419883074385676223797384372e-2
+A[14, 7] = -5.49237485713909884646569340306e-2
+A[14, 10] = -1.08347328697249322858509316994e-4
+A[14, 11] = 3.82571090835658412954920192323e-4
+A[14, 12] = -3.40465008687404560802977114492e-4
+A[14, 13] = 1.41312443674632500278074618366e-1
+
+A[15, 0] = -4.28896301583791923408573538692e-1
+A[15, 5] = -4.69762141536116384314449447206
+A[15, 6] = 7.68342119606259904184240953878
+A[15, 7] = 4.06898981839711007970213554331
+A[15, 8] = 3.56727187455281109270669543021e-1
+A[15, 12] = -1.39902416515901462129418009734e-3
+A[15, 13] = 2.9475147891527723389556272149
+A[15, 14] = -9.15095847217987001081870187138
+
+
+B = A[N_STAGES, :N_STAGES]
+
+E3 = np.zeros(N_STAGES + 1)
+E3[:-1] = B.copy()
+E3[0] -= 0.244094488188976377952755905512
+E3[8] -= 0.733846688281611857341361741547
+E3[11] -= 0.220588235294117647058823529412e-1
+
+E5 = np.zeros(N_STAGES + 1)
+E5[0] = 0.1312004499419488073250102996e-1
+E5[5] = -0.1225156446376204440720569753e+1
+E5[6] = -0.4957589496572501915214079952
+E5[7] = 0.1664377182454986536961530415e+1
+E5[8] = -0.3503288487499736816886487290
+E5[9] = 0.3341791187130174790297318841
+E5[10] = 0.8192320648511571246570742613e-1
+E5[11] = -0.2235530786388629525884427845e-1
+
+# First 3 coefficients are computed separately.
+D_COEF = np.zeros((INTERPOLATOR_POWER - 3, N_STAGES_EXTENDED))
+D_COEF[0, 0] = -0.84289382761090128651353491142e+1
+D_COEF[0, 5] = 0.56671495351937776962531783590
+D_COEF[0, 6] = -0.30689499459498916912797304727e+1
+D_COEF[0, 7] = 0.23846676565120698287728149680e+1
+D_COEF[0, 8] = 0.21170345824450282767155149946e+1
+D_COEF[0, 9] = -0.87139158377797299206789907490
+D_COEF[0, 10] = 0.22404374302607882758541771650e+1
+D_COEF[0, 11] = 0.63157877876946881815570249290
+D_COEF[0, 12] = -0.88990336451333310820698117400e-1
+D_COEF[0, 13] = 0.18148505520854727256656404962e+2
+D_COEF[0, 14] = -0.91946323924783554000451984436e+1
+D_COEF[0, 15] = -0.44360363875948939664310572000e+1
+
+D_COEF[1, 0] = 0.10427508642579134603413151009e+2
+D_COEF[1, 5] = 0.24228349177525818288430175319e+3
+D_COEF[1, 6] = 0.16520045171727028198505394887e+3
+D_COEF[1, 7] = -0.37454675472269020279518312152e+3
+D_COEF[1, 8] = -0.22113666853125306036270938578e+2
+D_COEF[1, 9] = 0.77334326684722638389603898808e+1
+D_COEF[1, 10] = -0.30674084731089398182061213626e+2
+D_COEF[1, 11] = -0.93321305264302278729567221706e+1
+D_COEF[1, 12] = 0.15697238121770843886131091075e+2
+D_COEF[1, 13] = -0.31139403219565177677282850411e+2
+D_COEF[1, 14] = -0.93529243588444783865713862664e+1
+D_COEF[1, 15] = 0.35816841486394083752465898540e+2
+
+D_COEF[2, 0] = 0.19985053242002433820987653617e+2
+D_COEF[2, 5] = -0.38703730874935176555105901742e+3
+D_COEF[2, 6] = -0.18917813819516756882830838328e+3
+D_COEF[2, 7] = 0.52780815920542364900561016686e+3
+D_COEF[2, 8] = -0.11573902539959630126141871134e+2
+D_COEF[2, 9] = 0.68812326946963000169666922661e+1
+D_COEF[2, 10] = -0.10006050966910838403183860980e+1
+D_COEF[2, 11] = 0.77771377980534432092869265740
+D_COEF[2, 12] = -0.27782057523535084065932004339e+1
+D_COEF[2, 13] = -0.60196695231264120758267380846e+2
+D_COEF[2, 14] = 0.84320405506677161018159903784e+2
+D_COEF[2, 15] = 0.11992291136182789328035130030e+2
+
+D_COEF[3, 0] = -0.25693933462703749003312586129e+2
+D_COEF[3, 5] = -0.15418974869023643374053993627e+3
+D_COEF[3, 6] = -0.23152937917604549567536039109e+3
+D_COEF[3, 7] = 0.35763911791061412378285349910e+3
+D_COEF[3, 8] = 0.93405324183624310003907691704e+2
+D_COEF[3, 9] = -0.37458323136451633156875139351e+2
+D_COEF[3, 10] = 0.10409964950896230045147246184e+3
+D_COEF[3, 11] = 0.29840293426660503123344363579e+2
+D_COEF[3, 12] = -0.43533456590011143754432175058e+2
+D_COEF[3, 13] = 0.96324553959188282948394950600e+2
+D_COEF[3, 14] = -0.39177261675615439165231486172e+2
+D_COEF[3, 15] = -0.14972683625798562581422125276e+3
+
+A_EXTRA = A[N_STAGES + 1:]
+C_EXTRA = C[N_STAGES + 1:]
+SAFETY = 0.9                     # scipy's step-size control (scipy/integrate/_ivp/rk.py)
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
+RELOCATE_PAST = 1.02             # a rejected trial straddling a kink is retried to 2 % past it
+N = 20                           # state size (layout of cablestation.nonlinear)
+
+# solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
+S_T, S_HABS, S_TBOUND, S_HPREV, S_TOLD, S_DONE = range(6)
+SOL_SIZE = 6
+# solver vectors `sv` rows: y, f = rhs(t, y), y at the last step's start
+V_Y, V_F, V_YOLD = range(3)
+# propagator scalars `st`
+(ST_T, ST_H, ST_ALIVE, ST_SPAN, ST_SPAN_T0, ST_SPAN_H, ST_SPAN_T1, ST_EVENTS, ST_NBOUNDS, ST_GVALID,
+ ST_GPREV, ST_TPREV, ST_KBOUND, ST_NFEV, ST_FAIL_T) = range(15)
+ST_SIZE = 15
+# status codes of sample()
+OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
+
+
+# ---------------------------------------------------------------- primitives (numpy path)
+def rhs(t, y, P):
+    """dy/dt of the model P (numpy path)."""
+    return P.rhs(t, y)
+
+
+def gaps(y, P):
+    """l_i - l0_i of every cable of the model P at state y (numpy path), shape (n_cables,)."""
+    return P.cable_state(y)[2] - P.l0
+
+
+def combo(K, a, s):
+    """Σ_{j<s} a_j K_j, as scipy's np.dot(K[:s].T, a[:s])."""
+    return np.dot(K[:s].T, a[:s])
+
+
+def dense_fill(out, i, j, t_eval, t_old, h, D):
+    """out[i:j] = the interpolant D = (y_old, F) of a step (t_old, t_old + h) at t_eval[i:j]."""
+    x = ((t_eval[i:j] - t_old) / h)[:, None]
+    y = np.zeros((j - i, D.shape[1]))
+    for k in range(7):
+        y += D[7 - k]
+        if k % 2 == 0:
+            y *= x
+        else:
+            y *= 1 - x
+    out[i:j] = y + D[0]
+
+
+# ---------------------------------------------------------------- primitives (compiled path)
+def combo_loop(K, a, s):
+    out = np.zeros(K.shape[1])
+    for j in range(s):
+        if a[j] != 0.0:
+            out += a[j] * K[j]
+    return out
+
+
+def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
+    n = D.shape[1]
+    for r in range(i, j):
+        x = (t_eval[r] - t_old) / h
+        for c in range(n):
+            y = 0.0
+            for k in range(7):
+                y += D[7 - k, c]
+                if k % 2 == 0:
+                    y *= x
+                else:
+                    y *= 1 - x
+            out[r, c] = y + D[0, c]
+
+
+# P layout: Omega, m, tension_only, damped, n_cables, I1, I1^-1, I2, I2^-1 (row-major), T1, T2,
+# then a_i (3), b_i (3), k_i, l0_i, c_i for each cable.
+P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_CAB = (
+    0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47)
+
+
+def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, k, l0, c):
+    """The flat parameter array of :func:`rhs_numba`."""
+    n = len(k)
+    P = np.zeros(P_CAB + 9 * n)
+    P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
+    P[P_I1:P_I1 + 9] = np.asarray(I1, float).ravel()
+    P[P_I1INV:P_I1INV + 9] = np.linalg.inv(I1).ravel()
+    P[P_I2:P_I2 + 9] = np.asarray(I2, float).ravel()
+    P[P_I2INV:P_I2INV + 9] = np.linalg.inv(I2).ravel()
+    P[P_T1:P_T1 + 6] = np.asarray(T_ext, float).ravel()
+    cab = P[P_CAB:].reshape(n, 9)
+    cab[:, 0:3], cab[:, 3:6], cab[:, 6], cab[:, 7], cab[:, 8] = a, b, k, l0, c
+    return P
+
+
+def quat_A(q0, q1, q2, q3):
+    """A (spin -> body) of quaternion (q0, q1, q2, q3), as rotations.quat_rows."""
+    s = 2.0 / (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    wx, wy, wz = s * q0 * q1, s * q0 * q2, s * q0 * q3
+    xx, xy, xz = s * q1 * q1, s * q1 * q2, s * q1 * q3
+    yy, yz, zz = s * q2 * q2, s * q2 * q3, s * q3 * q3
+    A = np.empty((3, 3))
+    A[0, 0], A[0, 1], A[0, 2] = 1.0 - yy - zz, xy + wz, xz - wy
+    A[1, 0], A[1, 1], A[1, 2] = xy - wz, 1.0 - xx - zz, yz + wx
+    A[2, 0], A[2, 1], A[2, 2] = xz + wy, yz - wx, 1.0 - xx - yy
+    return A
+
+
+def cable_vector(P, i, A, B, y):
+    """l_i = R + Bᵀ b_i - Aᵀ a_i (eq 15) and |l_i|."""
+    o = P_CAB + 9 * i
+    ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+    lx = y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz - (A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az)
+    ly = y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz - (A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az)
+    lz = y[9] + B[0, 2] * bx + B[1, 2] * by + B[2, 2] * bz - (A[0, 2] * ax + A[1, 2] * ay + A[2, 2] * az)
+    return lx, ly, lz, math.sqrt(lx * lx + ly * ly + lz * lz)
+
+
+def euler_rate(P, oI, oIinv, w0, w1, w2, T0, T1, T2, out, o):
+    """out[o:o+3] = I⁻¹ (T - ω × I ω) (eqs 1, 2)."""
+    h0 = P[oI] * w0 + P[oI + 1] * w1 + P[oI + 2] * w2
+    h1 = P[oI + 3] * w0 + P[oI + 4] * w1 + P[oI + 5] * w2
+    h2 = P[oI + 6] * w0 + P[oI + 7] * w1 + P[oI + 8] * w2
+    g0 = T0 - (w1 * h2 - w2 * h1)
+    g1 = T1 - (w2 * h0 - w0 * h2)
+    g2 = T2 - (w0 * h1 - w1 * h0)
+    for r in range(3):
+        out[o + r] = P[oIinv + 3 * r] * g0 + P[oIinv + 3 * r + 1] * g1 + P[oIinv + 3 * r + 2] * g2
+
+
+def quat_rate(y, o, w0, w1, w2, out):
+    """out[o:o+4] = ½ q ⊗ (0, w) for the quaternion y[o:o+4]."""
+    q0, q1, q2, q3 = y[o], y[o + 1], y[o + 2], y[o + 3]
+    out[o] = 0.5 * (-q1 * w0 - q2 * w1 - q3 * w2)
+    out[o + 1] = 0.5 * (q0 * w0 + q2 * w2 - q3 * w1)
+    out[o + 2] = 0.5 * (q0 * w1 + q3 * w0 - q1 * w2)
+    out[o + 3] = 0.5 * (q0 * w2 + q1 * w1 - q2 * w0)
+
+
+def rhs_numba(t, y, P):
+    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
+    compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
+    Om, m = P[P_OM], P[P_M]
+    tension_only, damped = P[P_TO] != 0.0, P[P_DAMPED] != 0.0
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
+    r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
+    vx, vy, vz = y[10], y[11], y[12]
+    Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
+    for i in range(int(P[P_NC])):
+        o = P_CAB + 9 * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        k, l0, c = P[o + 6], P[o + 7], P[o + 8]
+        lx, ly, lz, L = cable_vector(P, i, A, B, y)
+        tn = k * (L - l0)                                        # eq 13
+        if damped and c != 0.0:
+            # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
+            ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
+            sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
+            dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
+            dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
+            dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
+            tn += c * (lx * dx + ly * dy + lz * dz) / L
+        if tension_only and (tn <= 0.0 or L <= l0):
+            continue
+        f = tn / L
+        fx, fy, fz = f * lx, f * ly, f * lz
+        Fx += fx
+        Fy += fy
+        Fz += fz
+        gx = A[0, 0] * fx + A[0, 1] * fy + A[0, 2] * fz
+        gy = A[1, 0] * fx + A[1, 1] * fy + A[1, 2] * fz
+        gz = A[2, 0] * fx + A[2, 1] * fy + A[2, 2] * fz
+        T1x += ay * gz - az * gy                                 # eq 11: a × A F
+        T1y += az * gx - ax * gz
+        T1z += ax * gy - ay * gx
+        hx = B[0, 0] * fx + B[0, 1] * fy + B[0, 2] * fz
+        hy = B[1, 0] * fx + B[1, 1] * fy + B[1, 2] * fz
+        hz = B[2, 0] * fx + B[2, 1] * fy + B[2, 2] * fz
+        T2x -= by * hz - bz * hy                                 # eq 12: -b × B F
+        T2y -= bz * hx - bx * hz
+        T2z -= bx * hy - by * hx
+    out = np.empty(N)
+    quat_rate(y, 0, p1, p2, p3, out)
+    euler_rate(P, P_I1, P_I1INV, y[4], y[5], y[6], T1x + P[P_T1], T1y + P[P_T1 + 1], T1z + P[P_T1 + 2], out, 4)
+    out[7], out[8], out[9] = vx, vy, vz
+    out[10] = 2.0 * Om * vy + Om * Om * y[7] - Fx / m                                  # eq 8
+    out[11] = -2.0 * Om * vx + Om * Om * y[8] - Fy / m
+    out[12] = -Fz / m
+    quat_rate(y, 13, r1, r2, r3, out)
+    euler_rate(P, P_I2, P_I2INV, y[17], y[18], y[19], T2x + P[P_T2], T2y + P[P_T2 + 1], T2z + P[P_T2 + 2],
+               out, 17)
+    return out
+
+
+def gaps_numba(y, P):
+    """l_i - l0_i of every cable, shape (n_cables,), on the flat parameters P."""
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    n = int(P[P_NC])
+    g = np.empty(n)
+    for i in range(n):
+        g[i] = cable_vector(P, i, A, B, y)[3] - P[P_CAB + 9 * i + 7]
+    return g
+
+
+# ---------------------------------------------------------------- DOP853 (scipy's, step by step)
+def rms(x):
+    return np.linalg.norm(x) / math.sqrt(x.size)
+
+
+def select_initial_step(st, t0, y0, f0, t_bound, rtol, atol, P):
+    """scipy.integrate._ivp.common.select_initial_step (Hairer, Nørsett, Wanner, II.4), order 7."""
+    interval_length = abs(t_bound - t0)
+    if interval_length == 0.0:
+        return 0.0
+    scale = atol + np.abs(y0) * rtol
+    d0 = rms(y0 / scale)
+    d1 = rms(f0 / scale)
+    if d0 < 1e-5 or d1 < 1e-5:
+        h0 = 1e-6
+    else:
+        h0 = 0.01 * d0 / d1
+    h0 = min(h0, interval_length)
+    f1 = rhs(t0 + h0, y0 + h0 * f0, P)
+    st[ST_NFEV] += 1
+    d2 = rms((f1 - f0) / scale) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100 * h0, h1, interval_length)
+
+
+def init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P):
+    """A fresh solver at (t, y) (scipy's DOP853(..., first_step=first or None))."""
+    sv[V_Y] = y
+    sv[V_F] = rhs(t, sv[V_Y], P)
+    st[ST_NFEV] += 1
+    sol[S_T], sol[S_TBOUND], sol[S_DONE], sol[S_HPREV] = t, t_bound, 0.0, np.nan
+    sol[S_HABS] = first if first > 0.0 else select_initial_step(st, t, sv[V_Y], sv[V_F], t_bound, rtol, atol, P)
+
+
+def rk_step(st, t, y, f, h, K, P):
+    """scipy's rk_step: the 12 stages; K[0:13] = stage derivatives, returns y_new."""
+    K[0] = f
+    for s in range(1, N_STAGES):
+        K[s] = rhs(t + C[s] * h, y + combo(K, A[s], s) * h, P)
+    y_new = y + h * combo(K, B, N_STAGES)
+    K[N_STAGES] = rhs(t + h, y_new, P)
+    st[ST_NFEV] += N_STAGES
+    return y_new
+
+
+def error_norm(K, h, scale):
+    """DOP853's error estimate (scipy's _estimate_error_norm)."""
+    err5 = combo(K, E5, N_STAGES + 1) / scale
+    err3 = combo(K, E3, N_STAGES + 1) / scale
+    e5 = np.linalg.norm(err5) ** 2
+    e3 = np.linalg.norm(err3) ** 2
+    if e5 == 0.0 and e3 == 0.0:
+        return 0.0
+    return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * scale.size)
+
+
+def step(st, sol, sv, K, rtol, atol, P, g, kinks):
+    """One accepted step (scipy's OdeSolver.step and RungeKutta._step_impl, forward in time).
+
+    With ``kinks``, ``g`` holds the gaps l - l0 at the step's start (0 at a kink): a trial rejected while a
+    cable's gap changes sign over it is retried to RELOCATE_PAST times the distance to the
+    crossing (secant of the trial's gaps) rather than shrunk by the error control (once a step:
+    after that the error control decides).
+    Returns False if the step size fell below scipy's minimum.
+    """
+    t, t_bound = sol[S_T], sol[S_TBOUND]
+    if t == t_bound:
+        sol[S_TOLD], sol[S_DONE] = t, 1.0
+        return True
+    y = sv[V_Y].copy()
+    min_step = 10 * abs(np.nextafter(t, np.inf) - t)
+    h_abs = max(sol[S_HABS], min_step)
+    rejected = relocated = False
+    while True:
+        if h_abs < min_step:
+            return False
+        t_new = min(t + h_abs, t_bound)
+        h = t_new - t
+        h_abs = abs(h)
+        y_new = rk_step(st, t, y, sv[V_F], h, K, P)
+        scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+        err = error_norm(K, h, scale)
+        if err < 1:
+            factor = MAX_FACTOR if err == 0 else min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
+            if rejected:
+                factor = min(1.0, factor)
+            h_abs *= factor
+            break
+        factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT) if np.isfinite(err) else MIN_FACTOR
+        if kinks and not relocated:
+            g_new = gaps(y_new, P)
+            cross = (g * g_new < 0.0)
+            if np.any(cross):
+                frac = RELOCATE_PAST * np.min(g[cross] / (g[cross] - g_new[cross]))
+                if frac < 1.0:
+                    factor, relocated = frac, True
+        h_abs *= factor
+        rejected = True
+    sol[S_HPREV], sol[S_TOLD], sol[S_T], sol[S_HABS] = h, t, t_new, h_abs
+    sv[V_YOLD] = y
+    sv[V_Y] = y_new
+    sv[V_F] = K[N_STAGES]
+    if t_new - t_bound >= 0:
+        sol[S_DONE] = 1.0
+    return True
+
+
+def dense(st, sol, sv, K, P, D):
+    """The last step's interpolant (scipy's DOP853._dense_output_impl): D = (y_old, F0..F6)."""
+    h, t_old, y_old = sol[S_HPREV], sol[S_TOLD], sv[V_YOLD]
+    for s in range(N_STAGES + 1, N_STAGES_EXTENDED):
+        K[s] = rhs(t_old + C_EXTRA[s - N_STAGES - 1] * h, y_old + combo(K, A_EXTRA[s - N_STAGES - 1], s) * h, P)
+    st[ST_NFEV] += N_STAGES_EXTENDED - N_STAGES - 1
+    f_old = K[0]
+    delta_y = sv[V_Y] - y_old
+    D[0] = y_old
+    D[1] = delta_y
+    D[2] = h * f_old - delta_y
+    D[3] = 2 * delta_y - h * (sv[V_F] + f_old)
+    for r in range(INTERPOLATOR_POWER - 3):
+        D[4 + r] = h * combo(K, D_COEF[r], N_STAGES_EXTENDED)
+    st[ST_SPAN], st[ST_SPAN_T0], st[ST_SPAN_H], st[ST_SPAN_T1] = 1.0, t_old, h, sol[S_T]
+
+
+def brentq_gap(i, a, b, D, t_old, h, P, work):
+    """The root in [a, b] of cable i's gap on the interpolant D (scipy's brentq, Brent 1973,
+    xtol 1e-14, rtol 1e-15, 100 iterations)."""
+    xtol, rtol = 1e-14, 1e-15
+    xpre, xcur = a, b
+    xblk = fblk = spre = scur = 0.0
+    fpre = gap_on(i, xpre, D, t_old, h, P, work)
+    fcur = gap_on(i, xcur, D, t_old, h, P, work)
+    if fpre == 0.0:
+        return xpre
+    if fcur == 0.0:
+        return xcur
+    for _ in range(100):
+        if fpre != 0.0 and fcur != 0.0 and (fpre < 0.0) != (fcur < 0.0):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        if fcur == 0.0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)               # interpolate
+            else:
+                dpre = (fpre - fcur) / (xpre - xcur)                      # extrapolate
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2 * abs(stry) < min(abs(spre), 3 * abs(sbis) - delta):
+                spre, scur = scur, stry
+            else:
+                spre = scur = sbis
+        else:
+            spre = scur = sbis
+        xpre, fpre = xcur, fcur
+        xcur += scur if abs(scur) > delta else (delta if sbis > 0 else -delta)
+        fcur = gap_on(i, xcur, D, t_old, h, P, work)
+    return xcur
+
+
+def gap_on(i, t, D, t_old, h, P, work):
+    times = np.full(1, t)
+    dense_fill(work, 0, 1, times, t_old, h, D)
+    return gaps(work[0], P)[i]
+
+
+# ---------------------------------------------------------------- the propagator's loop
+def new_solver(st, sol, sv, G, t, y, t_bound, rtol, atol, P, tension_only):
+    """A fresh solver from (t, y) with the step size kept (Propagator semantics)."""
+    first = min(st[ST_H], t_bound - t) if st[ST_H] > 0.0 else 0.0
+    init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P)
+    st[ST_ALIVE] = 1.0
+    st[ST_KBOUND] = 1.0 if np.isfinite(t_bound) else 0.0
+    if tension_only and st[ST_GVALID] == 0.0:
+        G[0] = gaps(sv[V_Y], P)
+        st[ST_GVALID], st[ST_GPREV] = 1.0, 0.0
+
+
+def predicted_kink(st, G, t_b, h):
+    """Secant time at which a cable heading for its kink reaches it, if within 1.5 h (else nan)."""
+    if st[ST_GPREV] == 0.0:
+        return np.nan
+    g_a, g_b = G[1], G[0]
+    closing = (g_a * g_b > 0.0) & (np.abs(g_b) < np.abs(g_a))
+    if not np.any(closing):
+        return np.nan
+    t_c = t_b + RELOCATE_PAST * np.min((t_b - st[ST_TPREV]) * g_b[closing] / (g_a[closing] - g_b[closing]))
+    return t_c if t_c < t_b + 1.5 * h else np.nan
+
+
+def at_kink(st, sol, sv, G, t_k, y_k, g, kink_tol, rtol, atol, P):
+    """Restart at a kink; the cables at l0 count as sign 0 from now on."""
+    g[np.abs(g) <= kink_tol] = 0.0
+    st[ST_EVENTS] += 1
+    G[0] = g
+    st[ST_GVALID] = 1.0
+    new_solver(st, sol, sv, G, t_k, y_k, np.inf, rtol, atol, P, True)
+    st[ST_GPREV] = 0.0
+
+
+def from_bound(st, sol, sv, G, kink_tol, rtol, atol, P):
+    """The solver stopped at a predicted kink: restart there if a cable is at l0, else predict
+    again (up to 6 times in a row) or go on unbounded."""
+    t_b, y_b = sol[S_T], sv[V_Y].copy()
+    if np.any(np.abs(G[0]) <= kink_tol):
+        at_kink(st, sol, sv, G, t_b, y_b, G[0].copy(), kink_tol, rtol, atol, P)
+        return
+    st[ST_NBOUNDS] += 1
+    t_c = predicted_kink(st, G, t_b, st[ST_H]) if st[ST_NBOUNDS] <= 6 else np.nan
+    new_solver(st, sol, sv, G, t_b, y_b, np.inf if np.isnan(t_c) else t_c, rtol, atol, P, True)
+
+
+def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P):
+    """A cable went slack or taut inside the last step: locate the first kink on the
+    interpolant, integrate from the step's start to exactly there and restart there.
+    Returns a status code."""
+    dense(st, sol, sv, K, P, D)
+    t_new = sol[S_T]
+    t_k = np.inf
+    for i in np.nonzero(crossed)[0]:
+        t_k = min(t_k, brentq_gap(i, t_old, t_new, D, t_old, st[ST_SPAN_H], P, work))
+    y_k = y_old
+    if t_k > t_old:
+        init_solver(st, sub, subv, t_old, y_old, t_k, t_k - t_old, rtol, atol, P)
+        while sub[S_DONE] == 0.0:
+            if not step(st, sub, subv, K2, rtol, atol, P, G[0], False):
+                st[ST_FAIL_T] = sub[S_T]
+                return FAIL_STEP
+            if not np.all(np.isfinite(subv[V_Y])):
+                st[ST_FAIL_T] = sub[S_T]
+                return FAIL_NONFINITE
+        y_k = subv[V_Y].copy()
+    at_kink(st, sol, sv, G, t_k, y_k, gaps(y_k, P), kink_tol, rtol, atol, P)
+    st[ST_SPAN_T1] = t_k              # (t_old, t_k] is smooth: sampled on the interpolant
+    return OK
+
+
+def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
+    """One accepted step of the propagator, leaving its interpolant in D; returns a status."""
+    if sol[S_DONE] != 0.0:                     # at the bound of a predicted kink
+        from_bound(st, sol, sv, G, kink_tol, rtol, atol, P)
+    t_old, y_old = sol[S_T], sv[V_Y].copy()
+    ok = step(st, sol, sv, K, rtol, atol, P, G[0], tension_only)
+    if not ok or not np.all(np.isfinite(sv[V_Y])):
+        st[ST_FAIL_T] = t_old
+        return FAIL_STEP if not ok else FAIL_NONFINITE
+    if sol[S_DONE] == 0.0:                     # a step clipped at a bound says little of h
+        st[ST_H] = sol[S_HABS]
+    if not tension_only:
+        dense(st, sol, sv, K, P, D)
+        return OK
+    g_new = gaps(sv[V_Y], P)
+    crossed = np.sign(g_new) * np.sign(G[0]) < 0.0
+    if np.any(crossed):
+        return cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P)
+    G[1] = G[0]
+    G[0] = g_new
+    st[ST_TPREV], st[ST_GPREV] = t_old, 1.0
+    dense(st, sol, sv, K, P, D)
+    if st[ST_KBOUND] == 0.0:
+        st[ST_NBOUNDS] = 0.0
+        t_c = predicted_kink(st, G, sol[S_T], sol[S_HABS])
+        if not np.isnan(t_c):
+            new_solver(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), t_c, rtol, atol, P, True)
+    return OK
+
+
+def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
+    """Fill out[i:] with the states at t_eval[i:] (> the current point st[ST_T], y0), stepping
+    as far as needed. Returns (index reached, status)."""
+    n = len(t_eval)
+    if st[ST_ALIVE] == 0.0:
+        new_solver(st, sol, sv, G, st[ST_T], y0, np.inf, rtol, atol, P, tension_only)
+    while i < n:
+        if st[ST_SPAN] != 0.0 and st[ST_SPAN_T0] < t_eval[i] <= st[ST_SPAN_T1]:
+            j = i
+            while j < n and t_eval[j] <= st[ST_SPAN_T1]:
+                j += 1
+            dense_fill(out, i, j, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], D)
+            i = j
+        else:
+            status = advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only)
+            if status != OK:
+                return i, status
+    return i, OK
+
+
+ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
+             "gap_on", "new_solver", "predicted_kink", "at_kink", "from_bound", "cross", "advance_step", "sample",
+             "quat_A", "cable_vector", "euler_rate", "quat_rate")
+"""The functions the compiled path compiles (besides the primitives it binds)."""
