@@ -6,11 +6,11 @@ path, :mod:`cablestation.compiled`).
   dense output): the same tableau, error norm, step-size control, first-step selection and
   interpolant, so both paths take the steps scipy's solver takes.
 - Slack kinks of tension-only cables (l = l0), where the right-hand side is not smooth: a step
-  is bounded at the kink predicted by the secant of the gaps l - l0 over the last step; a trial
-  step rejected while straddling a kink is retried to just past the kink located on the trial
-  (instead of shrinking by the error control, a cascade of rejections); a step that crosses is
-  re-integrated from its start to the kink located on its interpolant, and the integration
-  restarts there.
+  is bounded just past the kink predicted by the quadratic through the gaps l - l0 on the last
+  step; a trial step rejected while straddling a kink is retried to just past the kink located
+  on the trial (instead of shrinking by the error control, a cascade of rejections); a step that
+  crosses is re-integrated from its start to the kink located on its interpolant, and the
+  integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
 The module is self-contained (numpy and math only) so that the compiled path can load a copy of
@@ -231,7 +231,7 @@ SAFETY = 0.9                     # scipy's step-size control (scipy/integrate/_i
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
-RELOCATE_PAST = 1.02             # a rejected trial straddling a kink is retried to 2 % past it
+RELOCATE_PAST = 1.0001           # a predicted kink is stepped to just past it
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -241,8 +241,8 @@ SOL_SIZE = 6
 V_Y, V_F, V_YOLD = range(3)
 # propagator scalars `st`
 (ST_T, ST_H, ST_ALIVE, ST_SPAN, ST_SPAN_T0, ST_SPAN_H, ST_SPAN_T1, ST_EVENTS, ST_NBOUNDS, ST_GVALID,
- ST_GPREV, ST_TPREV, ST_KBOUND, ST_NFEV, ST_FAIL_T) = range(15)
-ST_SIZE = 15
+ ST_GPREV, ST_TPREV, ST_NFEV, ST_FAIL_T) = range(14)
+ST_SIZE = 14
 # status codes of sample()
 OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
 
@@ -492,13 +492,14 @@ def error_norm(K, h, scale):
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * scale.size)
 
 
-def step(st, sol, sv, K, rtol, atol, P, g, kinks):
+def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
     """One accepted step (scipy's OdeSolver.step and RungeKutta._step_impl, forward in time).
 
-    With ``kinks``, ``g`` holds the gaps l - l0 at the step's start (0 at a kink): a trial rejected while a
-    cable's gap changes sign over it is retried to RELOCATE_PAST times the distance to the
-    crossing (secant of the trial's gaps) rather than shrunk by the error control (once a step:
-    after that the error control decides).
+    With ``kinks``, ``g`` holds the gaps l - l0 at the step's start (0 at a kink) and ``G1``
+    those at the previous step's start: a trial rejected while a cable's gap changes sign over
+    it is retried to RELOCATE_PAST times the distance to the crossing (the quadratic through
+    the gaps at the two starts and the trial's end, or their secant) rather than shrunk by the
+    error control (once a step: after that the error control decides).
     Returns False if the step size fell below scipy's minimum.
     """
     t, t_bound = sol[S_T], sol[S_TBOUND]
@@ -529,7 +530,11 @@ def step(st, sol, sv, K, rtol, atol, P, g, kinks):
             g_new = gaps(y_new, P)
             cross = (g * g_new < 0.0)
             if np.any(cross):
-                frac = RELOCATE_PAST * np.min(g[cross] / (g[cross] - g_new[cross]))
+                if st[ST_GPREV] != 0.0:
+                    t_c = first_root(st[ST_TPREV], G1, t, g, t_new, g_new, t, t_new, g)
+                else:
+                    t_c = t + np.min(h * g[cross] / (g[cross] - g_new[cross]))
+                frac = RELOCATE_PAST * (t_c - t) / h
                 if frac < 1.0:
                     factor, relocated = frac, True
         h_abs *= factor
@@ -614,22 +619,56 @@ def new_solver(st, sol, sv, G, t, y, t_bound, rtol, atol, P, tension_only):
     first = min(st[ST_H], t_bound - t) if st[ST_H] > 0.0 else 0.0
     init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P)
     st[ST_ALIVE] = 1.0
-    st[ST_KBOUND] = 1.0 if np.isfinite(t_bound) else 0.0
     if tension_only and st[ST_GVALID] == 0.0:
         G[0] = gaps(sv[V_Y], P)
         st[ST_GVALID], st[ST_GPREV] = 1.0, 0.0
 
 
-def predicted_kink(st, G, t_b, h):
-    """Secant time at which a cable heading for its kink reaches it, if within 1.5 h (else nan)."""
-    if st[ST_GPREV] == 0.0:
-        return np.nan
-    g_a, g_b = G[1], G[0]
-    closing = (g_a * g_b > 0.0) & (np.abs(g_b) < np.abs(g_a))
-    if not np.any(closing):
-        return np.nan
-    t_c = t_b + RELOCATE_PAST * np.min((t_b - st[ST_TPREV]) * g_b[closing] / (g_a[closing] - g_b[closing]))
-    return t_c if t_c < t_b + 1.5 * h else np.nan
+def first_root(x0, g0, x1, g1, x2, g2, lo, hi, g_lo):
+    """The first time in (lo, hi] at which a cable's gap, the quadratic through (x0, g0),
+    (x1, g1), (x2, g2) (arrays over cables), reaches 0, over the cables not at their kink at lo
+    (g_lo != 0); hi if none is found."""
+    best = hi
+    for i in range(len(g1)):
+        if g_lo[i] == 0.0:
+            continue
+        d01 = (g1[i] - g0[i]) / (x1 - x0)
+        d12 = (g2[i] - g1[i]) / (x2 - x1)
+        a = (d12 - d01) / (x2 - x0)
+        c = g0[i] + d01 * (lo - x0) + a * (lo - x0) * (lo - x1)      # p(lo + s) = c + b s + a s²
+        b = d01 + a * ((lo - x0) + (lo - x1))
+        disc = b * b - 4 * a * c
+        if disc < 0.0:
+            continue
+        if a == 0.0:
+            r1 = r2 = -c / b if b != 0.0 else -1.0
+        else:
+            q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+            r1, r2 = q / a, (c / q if q != 0.0 else -1.0)
+        for r in (r1, r2):
+            if 0.0 < r and lo + r < best:
+                best = lo + r
+    return best
+
+
+def predict_kink(st, sol, sv, D, G, work, P):
+    """Bound the next step at RELOCATE_PAST times the distance to the kink predicted by the
+    quadratic through the gaps at the last step's start, middle (on its interpolant) and end,
+    if within 1.5 steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
+    t0, h = st[ST_SPAN_T0], st[ST_SPAN_H]
+    t1 = t0 + h
+    horizon = t1 + 1.5 * st[ST_H]
+    t_c = np.inf
+    if st[ST_NBOUNDS] < 6:
+        times = np.full(1, t0 + 0.5 * h)
+        dense_fill(work, 0, 1, times, t0, h, D)
+        t_c = first_root(t0, G[1], times[0], gaps(work[0], P), t1, G[0], t1, horizon, G[0])
+        t_c = t1 + RELOCATE_PAST * (t_c - t1) if t_c < horizon else np.inf
+    if sol[S_DONE] != 0.0 or np.isfinite(sol[S_TBOUND]):
+        sol[S_HABS] = st[ST_H]            # a step clipped at a bound says little of h
+    sol[S_DONE] = 0.0
+    sol[S_TBOUND] = t_c
+    st[ST_NBOUNDS] = st[ST_NBOUNDS] + 1 if np.isfinite(t_c) else 0.0
 
 
 def at_kink(st, sol, sv, G, t_k, y_k, g, kink_tol, rtol, atol, P):
@@ -639,19 +678,7 @@ def at_kink(st, sol, sv, G, t_k, y_k, g, kink_tol, rtol, atol, P):
     G[0] = g
     st[ST_GVALID] = 1.0
     new_solver(st, sol, sv, G, t_k, y_k, np.inf, rtol, atol, P, True)
-    st[ST_GPREV] = 0.0
-
-
-def from_bound(st, sol, sv, G, kink_tol, rtol, atol, P):
-    """The solver stopped at a predicted kink: restart there if a cable is at l0, else predict
-    again (up to 6 times in a row) or go on unbounded."""
-    t_b, y_b = sol[S_T], sv[V_Y].copy()
-    if np.any(np.abs(G[0]) <= kink_tol):
-        at_kink(st, sol, sv, G, t_b, y_b, G[0].copy(), kink_tol, rtol, atol, P)
-        return
-    st[ST_NBOUNDS] += 1
-    t_c = predicted_kink(st, G, t_b, st[ST_H]) if st[ST_NBOUNDS] <= 6 else np.nan
-    new_solver(st, sol, sv, G, t_b, y_b, np.inf if np.isnan(t_c) else t_c, rtol, atol, P, True)
+    st[ST_GPREV] = st[ST_NBOUNDS] = 0.0
 
 
 def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P):
@@ -667,7 +694,7 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
     if t_k > t_old:
         init_solver(st, sub, subv, t_old, y_old, t_k, t_k - t_old, rtol, atol, P)
         while sub[S_DONE] == 0.0:
-            if not step(st, sub, subv, K2, rtol, atol, P, G[0], False):
+            if not step(st, sub, subv, K2, rtol, atol, P, G[0], G[1], False):
                 st[ST_FAIL_T] = sub[S_T]
                 return FAIL_STEP
             if not np.all(np.isfinite(subv[V_Y])):
@@ -681,10 +708,8 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
 
 def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
     """One accepted step of the propagator, leaving its interpolant in D; returns a status."""
-    if sol[S_DONE] != 0.0:                     # at the bound of a predicted kink
-        from_bound(st, sol, sv, G, kink_tol, rtol, atol, P)
     t_old, y_old = sol[S_T], sv[V_Y].copy()
-    ok = step(st, sol, sv, K, rtol, atol, P, G[0], tension_only)
+    ok = step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
     if not ok or not np.all(np.isfinite(sv[V_Y])):
         st[ST_FAIL_T] = t_old
         return FAIL_STEP if not ok else FAIL_NONFINITE
@@ -701,11 +726,7 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
     G[0] = g_new
     st[ST_TPREV], st[ST_GPREV] = t_old, 1.0
     dense(st, sol, sv, K, P, D)
-    if st[ST_KBOUND] == 0.0:
-        st[ST_NBOUNDS] = 0.0
-        t_c = predicted_kink(st, G, sol[S_T], sol[S_HABS])
-        if not np.isnan(t_c):
-            new_solver(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), t_c, rtol, atol, P, True)
+    predict_kink(st, sol, sv, D, G, work, P)
     return OK
 
 
@@ -730,6 +751,6 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 
 
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
-             "gap_on", "new_solver", "predicted_kink", "at_kink", "from_bound", "cross", "advance_step", "sample",
+             "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
              "quat_A", "cable_vector", "euler_rate", "quat_rate")
 """The functions the compiled path compiles (besides the primitives it binds)."""

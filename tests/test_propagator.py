@@ -81,11 +81,14 @@ def test_set_input_checks_and_restarts_only_on_change(fig3):
     e, y0, scale = start(fig3)
     prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
     prop.advance(1.0)
-    solver = prop._solver
+    from cablestation import kernel
+    nfev = prop.nfev
     prop.set_input([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-    assert prop._solver is solver                    # unchanged input: same integration
+    assert prop._st[kernel.ST_ALIVE] == 1.0          # unchanged input: same integration
+    prop.advance(1.01)
+    assert prop.nfev == nfev                          # read off the same step's interpolant
     prop.set_input([0.0, 0.0, 5.0], [0.0, 0.0, 0.0])
-    assert prop._solver is None                      # new input: restart at the current point
+    assert prop._st[kernel.ST_ALIVE] == 0.0          # new input: restart at the current point
     with pytest.raises(SimulationError, match="inputs T1, T2: expected two finite 3-vectors"):
         prop.set_input([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0])
 

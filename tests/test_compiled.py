@@ -1,0 +1,194 @@
+"""The compiled path against the numpy path: the numba RHS against nonlinear.Model, whole runs,
+inputs, save/restore, failures, and numba's cache across processes."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cablestation import SimulationError, coords, kernel, propagator, responses
+from cablestation import equilibrium as eqm
+from cablestation.nonlinear import Model
+
+from conftest import general_case
+
+numba = pytest.importorskip("numba", reason="the compiled path needs numba (pip install 'cablestation[fast]')")
+
+
+def start(case, scenario="case1"):
+    e = eqm.solve(case)
+    q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
+    y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+    return e, y0, propagator.tolerance_scale(case, e, y0)
+
+
+def ring_case(base, n, damping, tension_only):
+    """fig3's bodies with n cables round a ring of radius 3 m with staggered lengths."""
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False) + 0.1
+    ring = 3.0 * np.column_stack([np.zeros(n), np.cos(ang), np.sin(ang)])
+    return replace(base, name=f"ring{n}", a=ring + [base.a[0, 0], 0, 0], b=ring + [base.b[0, 0], 0, 0],
+                   AE=np.full(n, base.AE[0] * 4 / n) * np.linspace(0.8, 1.2, n),
+                   l0=np.full(n, base.l0[0]) * (1 + 1e-3 * np.sin(3 * ang)), damping=np.full(n, damping),
+                   tension_only=tension_only, scenarios={})
+
+
+def both(case, t0, y0, rtol, scale):
+    return (propagator.Propagator(Model(case), t0, y0, rtol, scale, compiled=False),
+            propagator.Propagator(Model(case), t0, y0, rtol, scale, compiled=True))
+
+
+def close(a, b, rel):
+    """|a - b| within rel of each component's largest size over the run."""
+    size = np.maximum(np.abs(a).max(axis=0), np.abs(b).max(axis=0))
+    return float((np.abs(a - b) / size).max()) <= rel
+
+
+@pytest.mark.parametrize("which", ["fig3", "general-slack", "ring12-damped-slack", "ring40-damped"])
+def test_numba_rhs_equals_the_model(fig3, which):
+    # A second statement of eqs 1-15: equal to Model.rhs over generated states, taut and slack.
+    case = {"fig3": fig3, "general-slack": general_case(tension_only=True),
+            "ring12-damped-slack": ring_case(fig3, 12, 50.0, True),
+            "ring40-damped": ring_case(fig3, 40, 80.0, False)}[which]
+    k = propagator.compiled_kernel(Model(case), True)
+    e = eqm.solve(case)
+    rng = np.random.default_rng(7)
+    model = Model(case)
+    P = kernel.params(model.Omega, model.m, model.tension_only, model.damped, model.I1, model.I2,
+                      [[1.0, -2.0, 3.0], [0.5, 0.0, -4.0]], model.a, model.b, model.k, model.l0, model.c)
+    model.set_torques([1.0, -2.0, 3.0], [0.5, 0.0, -4.0])
+    slack = 0
+    for _ in range(50):
+        q, qdot = rng.normal(size=9) * 0.05, rng.normal(size=9) * 0.01
+        q[3:6] = rng.normal(size=3) * 0.5            # up to ~1 m off: some cables slack
+        y = coords.state_from_q(e, case.Omega, q, qdot)
+        ref = model.rhs(0.0, y)
+        np.testing.assert_allclose(k.rhs(0.0, y, P), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        g = k.gaps(y, P)
+        np.testing.assert_allclose(g, model.cable_state(y)[2] - model.l0, rtol=0, atol=1e-12 * model.l0.max())
+        slack += np.sum(g < 0)
+    assert slack > 0 or not case.tension_only
+
+
+def test_paths_agree_on_case1(fig3):
+    e, y0, scale = start(fig3)
+    t = responses.time_grid(300.0, 0.5)
+    a, b = both(fig3, 0.0, y0, 1e-10, scale)
+    Ya, Yb = a.run(t), b.run(t)
+    assert b.compiled and not a.compiled
+    assert a.nfev == b.nfev                  # the same steps
+    # Rounding (BLAS sums on one path, loops on the other) grows slowly along the neutral
+    # rigid-drift modes: measured 1.5e-12 of each component's size over 50-150 s, 1.3e-11 over
+    # 300 s (the issue's 1e-12 holds only for short runs).
+    assert close(Ya, Yb, 3e-11)
+
+
+def test_paths_agree_across_slack_kinks(fig3):
+    e, y0, scale = start(fig3, "case2")
+    t = responses.time_grid(30.0, 0.1)
+    a, b = both(fig3, 0.0, y0, 1e-10, scale)
+    Ya, Yb = a.run(t), b.run(t)
+    assert a.events == b.events > 5
+    assert a.nfev == b.nfev
+    assert close(Ya, Yb, 1e-11)
+
+
+def test_paths_agree_on_a_damped_case_with_many_slack_cables(fig3):
+    case = ring_case(fig3, 12, 40.0, True)
+    e = eqm.solve(case)
+    y0 = coords.state_from_q(e, case.Omega, np.r_[0.01, -0.02, 0.01, -2.0, 1.0, 0.5, 0.0, 0.01, 0.0], np.full(9, 1e-3))
+    scale = propagator.tolerance_scale(case, e, y0)
+    a, b = both(case, 0.0, y0, 1e-9, scale)
+    t = np.linspace(0.0, 40.0, 81)
+    Ya, Yb = a.run(t), b.run(t)
+    # With 100 kinks the paths' gaps (l - l0, rounded differently) flip some step decisions,
+    # so the steps differ (nfev 22737 and 24048 here) and the results agree to the tolerance,
+    # not to rounding.
+    assert a.events == b.events > 50
+    assert close(Ya, Yb, 100 * 1e-9)
+
+
+def test_paths_agree_with_a_torque_history_and_save_restore(fig3):
+    e, y0, scale = start(fig3, "case2")
+    t = responses.time_grid(20.0, 0.1)
+    u = np.column_stack([20 * np.sin(t / 3), np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t)),
+                         -10 * np.cos(t / 2), np.zeros(len(t))])
+    out = []
+    for p in both(fig3, 0.0, y0, 1e-10, scale):
+        Y = [y0]
+        for k in range(1, len(t)):
+            p.set_input(u[k - 1, :3], u[k - 1, 3:])
+            Y.append(p.advance(t[k]))
+            if k == 100:
+                saved = json.loads(json.dumps(p.save()))
+        first = np.array(Y)
+        p.restore(saved)
+        again = [p.advance(tk) for tk in t[101:]]     # torques held at u[99] from t = 10 s
+        out.append((first, np.array(again), p.nfev, p.events))
+    (fa, ra, na, ea), (fb, rb, nb, eb) = out
+    assert close(fa, fb, 1e-11) and close(ra, rb, 1e-11)
+    assert na == nb and ea == eb
+
+
+def test_a_failed_compiled_advance_leaves_the_last_good_point(fig3):
+    # A torque of 1e300 N m makes the state non-finite: the step fails on both paths, and the
+    # current point stays where it was.
+    e, y0, scale = start(fig3)
+    for p in both(fig3, 0.0, y0, 1e-10, scale):
+        y1 = p.advance(1.0)
+        p.set_input([1e300, 0, 0], [0, 0, 0])
+        with pytest.raises(SimulationError, match="integration failed at t = 1 s"):
+            p.advance(2.0)
+        assert p.t == 1.0
+        np.testing.assert_array_equal(p.y, y1)
+        p.set_input([0, 0, 0], [0, 0, 0])
+        assert np.all(np.isfinite(p.advance(2.0)))
+
+
+def test_environment_variable_forces_the_numpy_path(fig3, monkeypatch):
+    e, y0, scale = start(fig3)
+    monkeypatch.setenv("CABLESTATION_NUMBA", "0")
+    assert not propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale).compiled
+    monkeypatch.delenv("CABLESTATION_NUMBA")
+    assert propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale).compiled
+
+
+@pytest.mark.slow
+def test_compiled_once_per_machine_across_processes_and_copies(tmp_path):
+    # Two fresh processes, each importing the core from its own fresh copy (as an FMU extracts
+    # it into a new temporary folder): the first compiles, the second loads numba's cache.
+    import cablestation
+
+    script = textwrap.dedent("""
+        import importlib, json, shutil, sys, pathlib
+        src, dst = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
+        shutil.copytree(src, dst / "core_copy")
+        sys.path.insert(0, str(dst))
+        core = importlib.import_module("core_copy")
+        from core_copy import compiled, propagator, caseio, equilibrium, coords, responses, nonlinear
+        case = caseio.load_case("fig3")
+        e = equilibrium.solve(case)
+        y0 = coords.state_from_q(e, case.Omega, *responses.initial_q(e, case.scenario("case1")))
+        p = propagator.Propagator(nonlinear.Model(case), 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0))
+        p.advance(10.0)
+        k = compiled.kernel()
+        print(json.dumps({"compiled": p.compiled, "hits": sum(k.sample.stats.cache_hits.values()),
+                          "misses": sum(k.sample.stats.cache_misses.values()), "path": str(compiled.kernel_path()[0])}))
+    """)
+    env = {**os.environ, "CABLESTATION_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("CABLESTATION_NUMBA", None)
+    runs = []
+    for i in range(2):
+        (tmp_path / f"run{i}").mkdir()
+        r = subprocess.run([sys.executable, "-c", script, os.path.dirname(cablestation.__file__),
+                            str(tmp_path / f"run{i}")], env=env, capture_output=True, text=True, timeout=900)
+        assert r.returncode == 0, r.stderr
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    assert runs[0]["compiled"] and runs[1]["compiled"]
+    assert runs[0]["misses"] == 1 and runs[0]["hits"] == 0          # compiled in the first process
+    assert runs[1]["misses"] == 0 and runs[1]["hits"] == 1          # loaded from the cache in the second
+    assert runs[0]["path"] == runs[1]["path"] and runs[0]["path"].startswith(str(tmp_path / "cache"))
