@@ -231,7 +231,8 @@ SAFETY = 0.9                     # scipy's step-size control (scipy/integrate/_i
 MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
-RELOCATE_PAST = 1.0001           # a predicted kink is stepped to just past it
+RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the kink on it ...
+RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -506,6 +507,7 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
     if t == t_bound:
         sol[S_TOLD], sol[S_DONE] = t, 1.0
         return True
+    sol[S_DONE] = 0.0
     y = sv[V_Y].copy()
     min_step = 10 * abs(np.nextafter(t, np.inf) - t)
     h_abs = max(sol[S_HABS], min_step)
@@ -531,11 +533,13 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
             cross = (g * g_new < 0.0)
             if np.any(cross):
                 if st[ST_GPREV] != 0.0:
-                    t_c = first_root(st[ST_TPREV], G1, t, g, t_new, g_new, t, t_new, g)
+                    gs = np.empty((3, len(g)))
+                    gs[0], gs[1], gs[2] = G1, g, g_new
+                    t_c = first_root(np.array([st[ST_TPREV], t, t_new]), gs, t, t_new, g)
                 else:
                     t_c = t + np.min(h * g[cross] / (g[cross] - g_new[cross]))
                 frac = RELOCATE_PAST * (t_c - t) / h
-                if frac < 1.0:
+                if 0.01 < frac < RELOCATE_BELOW:
                     factor, relocated = frac, True
         h_abs *= factor
         rejected = True
@@ -624,18 +628,23 @@ def new_solver(st, sol, sv, G, t, y, t_bound, rtol, atol, P, tension_only):
         st[ST_GVALID], st[ST_GPREV] = 1.0, 0.0
 
 
-def first_root(x0, g0, x1, g1, x2, g2, lo, hi, g_lo):
-    """The first time in (lo, hi] at which a cable's gap, the quadratic through (x0, g0),
-    (x1, g1), (x2, g2) (arrays over cables), reaches 0, over the cables not at their kink at lo
-    (g_lo != 0); hi if none is found."""
+def first_root(xs, gs, lo, hi, g_lo):
+    """The first time in (lo, hi] at which a cable's gap reaches 0, over the cables not at
+    their kink at lo (g_lo != 0); hi if none is found.
+
+    Each gap is the quadratic through the last three points (xs[j], gs[j]) (gs[j] over cables).
+    """
+    npts = len(xs)
     best = hi
-    for i in range(len(g1)):
+    x0, x1, x2 = xs[npts - 3], xs[npts - 2], xs[npts - 1]
+    for i in range(gs.shape[1]):
         if g_lo[i] == 0.0:
             continue
-        d01 = (g1[i] - g0[i]) / (x1 - x0)
-        d12 = (g2[i] - g1[i]) / (x2 - x1)
+        g0, g1, g2 = gs[npts - 3, i], gs[npts - 2, i], gs[npts - 1, i]
+        d01 = (g1 - g0) / (x1 - x0)
+        d12 = (g2 - g1) / (x2 - x1)
         a = (d12 - d01) / (x2 - x0)
-        c = g0[i] + d01 * (lo - x0) + a * (lo - x0) * (lo - x1)      # p(lo + s) = c + b s + a s²
+        c = g0 + d01 * (lo - x0) + a * (lo - x0) * (lo - x1)      # p(lo + s) = c + b s + a s²
         b = d01 + a * ((lo - x0) + (lo - x1))
         disc = b * b - 4 * a * c
         if disc < 0.0:
@@ -645,28 +654,31 @@ def first_root(x0, g0, x1, g1, x2, g2, lo, hi, g_lo):
         else:
             q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
             r1, r2 = q / a, (c / q if q != 0.0 else -1.0)
-        for r in (r1, r2):
-            if 0.0 < r and lo + r < best:
-                best = lo + r
+        r = min(r1, r2) if min(r1, r2) > 0.0 else max(r1, r2)
+        if r <= 0.0:
+            continue
+        t = lo + r
+        if lo < t < best:
+            best = t
     return best
 
 
-def predict_kink(st, sol, sv, D, G, work, P):
-    """Bound the next step at RELOCATE_PAST times the distance to the kink predicted by the
-    quadratic through the gaps at the last step's start, middle (on its interpolant) and end,
-    if within 1.5 steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
-    t0, h = st[ST_SPAN_T0], st[ST_SPAN_H]
-    t1 = t0 + h
+def predict_kink(st, sol, D, G, work, P, t0, t1):
+    """Bound the solver (now at t1) at the kink predicted by the quadratic through the gaps on
+    the interpolant D at a third and two thirds of (t0, t1) and G[0] at t1, if within 1.5
+    steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
     horizon = t1 + 1.5 * st[ST_H]
     t_c = np.inf
     if st[ST_NBOUNDS] < 6:
-        times = np.full(1, t0 + 0.5 * h)
-        dense_fill(work, 0, 1, times, t0, h, D)
-        t_c = first_root(t0, G[1], times[0], gaps(work[0], P), t1, G[0], t1, horizon, G[0])
-        t_c = t1 + RELOCATE_PAST * (t_c - t1) if t_c < horizon else np.inf
+        xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
+        gs = np.empty((3, G.shape[1]))
+        dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
+        gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
+        t_c = first_root(xs, gs, t1, horizon, G[0])
+        if t_c >= horizon:
+            t_c = np.inf
     if sol[S_DONE] != 0.0 or np.isfinite(sol[S_TBOUND]):
         sol[S_HABS] = st[ST_H]            # a step clipped at a bound says little of h
-    sol[S_DONE] = 0.0
     sol[S_TBOUND] = t_c
     st[ST_NBOUNDS] = st[ST_NBOUNDS] + 1 if np.isfinite(t_c) else 0.0
 
@@ -701,13 +713,20 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
                 st[ST_FAIL_T] = sub[S_T]
                 return FAIL_NONFINITE
         y_k = subv[V_Y].copy()
+    g_old = G[0].copy()
     at_kink(st, sol, sv, G, t_k, y_k, gaps(y_k, P), kink_tol, rtol, atol, P)
     st[ST_SPAN_T1] = t_k              # (t_old, t_k] is smooth: sampled on the interpolant
+    if t_k > t_old:                   # the other cables' next kinks, from (t_old, t_k]
+        G[1] = g_old
+        predict_kink(st, sol, D, G, work, P, t_old, t_k)
     return OK
 
 
 def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
     """One accepted step of the propagator, leaving its interpolant in D; returns a status."""
+    if sol[S_DONE] != 0.0 and np.any(np.abs(G[0]) <= kink_tol) and np.any(G[0] != 0.0):
+        at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), G[0].copy(), kink_tol, rtol, atol, P)
+        predict_kink(st, sol, D, G, work, P, st[ST_SPAN_T0], sol[S_T])
     t_old, y_old = sol[S_T], sv[V_Y].copy()
     ok = step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
     if not ok or not np.all(np.isfinite(sv[V_Y])):
@@ -726,7 +745,7 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
     G[0] = g_new
     st[ST_TPREV], st[ST_GPREV] = t_old, 1.0
     dense(st, sol, sv, K, P, D)
-    predict_kink(st, sol, sv, D, G, work, P)
+    predict_kink(st, sol, D, G, work, P, t_old, sol[S_T])
     return OK
 
 

@@ -174,7 +174,7 @@ class Propagator:
         self._K, self._K2 = np.zeros((kernel.N_STAGES_EXTENDED, 20)), np.zeros((kernel.N_STAGES_EXTENDED, 20))
         self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, 20))     # the last step's interpolant
         self._G = np.zeros((2, n_cables))                           # gaps l - l0 now and a step ago
-        self._work = np.zeros((1, 20))
+        self._work = np.zeros((2, 20))
         # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for
         self._kink_tol = max(self.rtol, 1e-13) * np.asarray(m.l0, float)
 
