@@ -3,19 +3,24 @@
     python benchmarks/bench_core.py
 
 Each figure is the best of several repeats (wall time on a shared machine varies); ratios
-quoted from one run compare things measured in that run.
+quoted from one run compare things measured in that run. The propagator's figures are given
+for the numpy path and the compiled path (numba, ``pip install "cablestation[fast]"``) side by
+side; the compiled path is compiled (or loaded from its cache) before timing.
 """
 
+import os
+import subprocess
+import sys
 import time
 import timeit
 
 import numpy as np
 
-from cablestation import coords, propagator, responses
+from cablestation import coords, kernel, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case
-from cablestation.nonlinear import Model
+from cablestation.nonlinear import SLICES, Model
 
 
 def best(f, number, repeat=7):
@@ -32,49 +37,113 @@ def many_cables(base, n):
                 AE=np.full(n, base.AE[0] * 4 / n), l0=np.full(n, base.l0[0]), Omega=base.Omega)
 
 
+def row(label, numpy_value, compiled_value, target, unit):
+    c = "   (numba not installed)" if compiled_value is None else f"{compiled_value:10.3f}"
+    print(f"  {label:<58s} {numpy_value:10.3f} {c} {unit:<4s}  target {target}")
+
+
 def main():
     fig3 = load_case("fig3")
-    print("cablestation core benchmarks")
-    for case in (fig3, many_cables(fig3, 1000)):
+    compiled = propagator.compiled_kernel(Model(fig3))
+    if compiled is None:
+        print("cablestation core benchmarks (numba not importable: numpy path only)")
+    else:
+        import numba
+
+        print(f"cablestation core benchmarks (numba {numba.__version__}; compiled kernel cached in "
+              f"{os.path.dirname(compiled.__file__)})")
+    print(f"  {'figure':<58s} {'numpy':>10s} {'compiled':>10s}")
+    for case, target in ((fig3, "<= 2 us called from Python"), (many_cables(fig3, 1000), "<= 25 us")):
         e = eqm.solve(case)
         model = Model(case)
         y = coords.state_from_q(e, case.Omega, np.full(9, 0.01), np.full(9, 0.001))
-        t = best(lambda model=model, y=y: model.rhs(0.0, y), 2000)
-        target = 25e-6 if case.N == 4 else 300e-6
-        print(f"  rhs, N = {case.N:4d}: {t * 1e6:8.1f} us   (target <= {target * 1e6:.0f} us)")
+        t_np = best(lambda model=model, y=y: model.rhs(0.0, y), 2000)
+        t_c = None
+        if compiled is not None:
+            m = model
+            P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
+            np.testing.assert_allclose(compiled.rhs(0.0, y, P), model.rhs(0.0, y), rtol=1e-12, atol=1e-9)
+            t_c = best(lambda P=P, y=y: compiled.rhs(0.0, y, P), 20000)
+        row(f"rhs, N = {case.N}", t_np * 1e6, None if t_c is None else t_c * 1e6, target, "us")
     t = best(lambda: eqm.solve(fig3), 20)
     print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms)")
+
     e = eqm.solve(fig3)
-    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
-    y0 = coords.state_from_q(e, fig3.Omega, q0, qdot0)
-    grid = responses.time_grid(300.0, 0.1)
+    paths = [False] + ([True] if compiled is not None else [])
 
-    def integrate(rtol):
-        prop = propagator.Propagator(Model(fig3), 0.0, y0, rtol, propagator.tolerance_scale(fig3, e, y0))
-        return prop.run(grid), prop.nfev
+    def start(scenario, case=fig3):
+        q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
+        y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+        return y0, propagator.tolerance_scale(case, e, y0)
 
-    walls = []
-    for _ in range(5):
+    def integrate(case, y0, scale, rtol, grid, path):
+        prop = propagator.Propagator(Model(case), 0.0, y0, rtol, scale, compiled=path)
         t0 = time.perf_counter()
-        Y10, nfev10 = integrate(1e-10)
-        walls.append(time.perf_counter() - t0)
-    Y13, nfev13 = integrate(1e-13)
-    print(f"  Case I, 300 s, rtol 1e-10 (outputs every 0.1 s): {min(walls):.3f} s, {nfev10} rhs evaluations"
-          f"   (target <= 0.3 s)")
-    err = np.abs(Y10 - Y13)
-    scale = propagator.tolerance_scale(fig3, e, y0)
-    d_omega = max(err[:, 4:7].max(), err[:, 17:20].max())
-    d_quat = max(err[:, 0:4].max(), err[:, 13:17].max())
-    print(f"  accuracy against rtol 1e-13: max |dR| = {err[:, 7:10].max():.2e} m, "
-          f"max |d omega| = {d_omega:.2e} rad/s, max |d quaternion| = {d_quat:.2e}, "
-          f"max scaled error = {(err / scale).max():.2e}")
-    t0 = time.perf_counter()
-    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, propagator.tolerance_scale(fig3, e, y0))
-    for tk in grid[1:]:
-        prop.advance(tk)
-    t_adv = time.perf_counter() - t0
-    print(f"  Case I stepped to each 0.1 s point without passing it (as the FMU does): {t_adv:.3f} s, "
-          f"{prop.nfev} rhs evaluations; {t_adv / min(walls):.1f}x the free run")
+        Y = prop.run(grid)
+        return time.perf_counter() - t0, Y, prop
+
+    def timed(case, y0, scale, rtol, grid, repeat):
+        out = {}
+        for path in paths:
+            runs = [integrate(case, y0, scale, rtol, grid, path) for _ in range(repeat)]
+            out[path] = (min(r[0] for r in runs), runs[0][1], runs[0][2])
+        return out
+
+    sep = lambda Y: np.linalg.norm(Y[:, SLICES.R], axis=1)      # noqa: E731
+    y0, scale = start("case1")
+    grid = responses.time_grid(300.0, 0.1)
+    r = timed(fig3, y0, scale, 1e-10, grid, 5)
+    row("Case I, 300 s, rtol 1e-10, outputs every 0.1 s (warm)", r[False][0] * 1e3,
+        r[True][0] * 1e3 if True in r else None, "<= 10 ms", "ms")
+    print(f"      rhs evaluations: numpy {r[False][2].nfev}" + (f", compiled {r[True][2].nfev}" if True in r else ""))
+
+    grid = responses.time_grid(3000.0, 0.5)
+    r = timed(fig3, y0, scale, 1e-10, grid, 2)
+    ref = integrate(fig3, y0, scale, 1e-13, grid, paths[-1])[1]
+    row("Case I, 3000 s, rtol 1e-10, outputs every 0.5 s", r[False][0], r[True][0] if True in r else None,
+        "<= 0.1 s", "s")
+    for path in paths:
+        print(f"      {'compiled' if path else 'numpy'}: separation error against rtol 1e-13: "
+              f"{np.abs(sep(r[path][1]) - sep(ref)).max():.2e} m (target <= 1e-8 m)")
+
+    y0, scale = start("case2")
+    grid = responses.time_grid(300.0, 0.1)
+    r = timed(fig3, y0, scale, 1e-10, grid, 1)
+    ref = integrate(fig3, y0, scale, 1e-13, grid, paths[-1])[1]
+    two_sided = Case(**{**fig3.__dict__, "tension_only": False})
+    r2 = integrate(two_sided, y0, scale, 1e-10, grid, False)[2]
+    for path in paths:
+        p = r[path][2]
+        print(f"  Case II, 300 s, rtol 1e-10 ({'compiled' if path else 'numpy'} path): {p.nfev} rhs evaluations, "
+              f"{p.events} kinks, {r[path][0]:.3f} s   (target <= 15000; same run with two-sided cables: "
+              f"{r2.nfev}); separation error against rtol 1e-13: {np.abs(sep(r[path][1]) - sep(ref)).max():.2e} m")
+
+    command = [sys.executable, "-m", "cablestation.cli", "simulate", "fig3", "--scenario", "case1",
+               "--t-end", "3000", "--dt", "0.5"]
+    walls = {}
+    for path in paths:
+        env = {**os.environ, "CABLESTATION_NUMBA": "1" if path else "0"}
+        w = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
+            w.append(time.perf_counter() - t0)
+        walls[path] = min(w)
+    row("cablestation simulate fig3 --scenario case1 --t-end 3000", walls[False], walls.get(True), "<= 0.7 s wall",
+        "s")
+
+    y0, scale = start("case1")
+    grid = responses.time_grid(300.0, 0.1)
+    for path in paths:
+        t_free = min(integrate(fig3, y0, scale, 1e-10, grid, path)[0] for _ in range(3))
+        prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale, compiled=path)
+        t0 = time.perf_counter()
+        for tk in grid[1:]:
+            prop.advance(tk)
+        t_adv = time.perf_counter() - t0
+        print(f"  Case I stepped to each 0.1 s point without passing it (as the FMU does), "
+              f"{'compiled' if path else 'numpy'}: {t_adv * 1e3:.1f} ms, {prop.nfev} rhs evaluations; "
+              f"{t_adv / t_free:.1f}x the free run")
 
 
 if __name__ == "__main__":

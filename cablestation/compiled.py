@@ -60,7 +60,7 @@ def _load():
     spec.loader.exec_module(mod)
     jit = numba.njit(cache=True)
     mod.rhs, mod.gaps = jit(mod.rhs_numba), jit(mod.gaps_numba)
-    mod.combo, mod.dense_fill = jit(mod.combo_loop), jit(mod.dense_fill_loop)
+    mod.combo, mod.sumsq, mod.dense_fill = jit(mod.combo_loop), jit(mod.sumsq_loop), jit(mod.dense_fill_loop)
     for f in mod.ALGORITHM:
         setattr(mod, f, jit(getattr(mod, f)))
     sys.modules[name] = mod

@@ -15,11 +15,12 @@ path, :mod:`cablestation.compiled`).
 
 The module is self-contained (numpy and math only) so that the compiled path can load a copy of
 it from a stable path, where numba's cache finds it again. The physics enters through the
-module-level primitives ``rhs(t, y, P)`` and ``gaps(y, P)``: on the numpy path ``P`` is the
-:class:`cablestation.nonlinear.Model` and they call it (nonlinear.py stays the statement of the
-physics); the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
+module-level primitives ``rhs(t, y, P)`` and ``gaps(y, P)``: on the numpy path ``P.rhs`` is
+:meth:`cablestation.nonlinear.Model.rhs` (nonlinear.py stays the statement of the physics);
+the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
 implementation of eqs 1-15 on the flat parameter array of :func:`params`, which the tests hold
-equal to the model.
+equal to the model. The gaps l - l0 (eq 15), which only locate kinks, are :func:`gaps_numba`'s
+on both paths, so that both decide on the same numbers.
 
 Integrator state lives in small float arrays owned by the propagator (indices below), so that a
 call can stop anywhere and the next call continue.
@@ -250,18 +251,29 @@ OK, FAIL_STEP, FAIL_NONFINITE = 0, 1, 2
 
 # ---------------------------------------------------------------- primitives (numpy path)
 def rhs(t, y, P):
-    """dy/dt of the model P (numpy path)."""
+    """dy/dt by the model's RHS P.rhs (numpy path)."""
     return P.rhs(t, y)
 
 
 def gaps(y, P):
-    """l_i - l0_i of every cable of the model P at state y (numpy path), shape (n_cables,)."""
-    return P.cable_state(y)[2] - P.l0
+    """l_i - l0_i of every cable at state y (numpy path): :func:`gaps_numba` on the flat
+    parameters P.flat, so that both paths locate kinks on the same numbers."""
+    return gaps_numba(y, P.flat)
 
 
 def combo(K, a, s):
-    """Σ_{j<s} a_j K_j, as scipy's np.dot(K[:s].T, a[:s])."""
-    return np.dot(K[:s].T, a[:s])
+    """Σ_{j<s} a_j K_j, summed in order j = 0, 1, ... (as :func:`combo_loop`; BLAS's np.dot,
+    which scipy uses, sums in another order, and the error estimate, a small difference of
+    large stage sums, would show it)."""
+    return (K[:s] * a[:s, None]).sum(axis=0)
+
+
+def sumsq(x):
+    """Σ x_i², summed in order (as :func:`sumsq_loop`; numpy's pairwise sum differs)."""
+    acc = 0.0
+    for v in (x * x).tolist():
+        acc += v
+    return acc
 
 
 def dense_fill(out, i, j, t_eval, t_old, h, D):
@@ -284,6 +296,13 @@ def combo_loop(K, a, s):
         if a[j] != 0.0:
             out += a[j] * K[j]
     return out
+
+
+def sumsq_loop(x):
+    acc = 0.0
+    for v in x:
+        acc += v * v
+    return acc
 
 
 def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
@@ -436,7 +455,7 @@ def gaps_numba(y, P):
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
 def rms(x):
-    return np.linalg.norm(x) / math.sqrt(x.size)
+    return math.sqrt(sumsq(x)) / math.sqrt(x.size)
 
 
 def select_initial_step(st, t0, y0, f0, t_bound, rtol, atol, P):
@@ -486,8 +505,8 @@ def error_norm(K, h, scale):
     """DOP853's error estimate (scipy's _estimate_error_norm)."""
     err5 = combo(K, E5, N_STAGES + 1) / scale
     err3 = combo(K, E3, N_STAGES + 1) / scale
-    e5 = np.linalg.norm(err5) ** 2
-    e3 = np.linalg.norm(err3) ** 2
+    e5 = sumsq(err5)
+    e3 = sumsq(err3)
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * scale.size)

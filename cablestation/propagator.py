@@ -24,6 +24,7 @@ path (the same source compiled by numba with its own statement of the RHS,
 """
 
 import os
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -164,8 +165,10 @@ class Propagator:
         self.compiled = k is not None
         self._k = k if k is not None else kernel
         m = model
-        self._P = (kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
-                   if self.compiled else model)
+        self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
+        # what the kernel's primitives get: the flat parameters (compiled), or the model's RHS
+        # with them (numpy path)
+        self._args = self._P if self.compiled else SimpleNamespace(rhs=model.rhs, flat=self._P)
         n_cables = len(m.l0)
         # the integrator's state (layout in cablestation.kernel)
         self._st = np.zeros(kernel.ST_SIZE)
@@ -194,8 +197,7 @@ class Propagator:
 
     def _set_torques(self, T):
         self.model.set_torques(T[0], T[1])
-        if self.compiled:
-            self._P[kernel.P_T1:kernel.P_T1 + 6] = self.model.T_ext.ravel()
+        self._P[kernel.P_T1:kernel.P_T1 + 6] = self.model.T_ext.ravel()
 
     def set_input(self, T1, T2):
         """External torques on body 1 and body 2 (each in its own axes) [N m] from the current
@@ -274,7 +276,7 @@ class Propagator:
         self._st[kernel.ST_T] = self.t
         _, status = self._k.sample(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
                                    self._sub, self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol,
-                                   self._P, bool(self.model.tension_only))
+                                   self._args, bool(self.model.tension_only))
         if status != kernel.OK:
             self.restart()            # back to the last good point, which is untouched
             reason = ("the step size fell below the spacing of floating-point numbers" if status == kernel.FAIL_STEP

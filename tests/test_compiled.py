@@ -81,10 +81,10 @@ def test_paths_agree_on_case1(fig3):
     Ya, Yb = a.run(t), b.run(t)
     assert b.compiled and not a.compiled
     assert a.nfev == b.nfev                  # the same steps
-    # Rounding (BLAS sums on one path, loops on the other) grows slowly along the neutral
-    # rigid-drift modes: measured 1.5e-12 of each component's size over 50-150 s, 1.3e-11 over
-    # 300 s (the issue's 1e-12 holds only for short runs).
-    assert close(Ya, Yb, 3e-11)
+    # The same operations in the same order on both paths: equal to the last bit (the issue
+    # asks for 1e-12 relative).
+    assert close(Ya, Yb, 1e-12)
+    np.testing.assert_array_equal(Ya, Yb)
 
 
 def test_paths_agree_across_slack_kinks(fig3):
@@ -94,7 +94,7 @@ def test_paths_agree_across_slack_kinks(fig3):
     Ya, Yb = a.run(t), b.run(t)
     assert a.events == b.events > 5
     assert a.nfev == b.nfev
-    assert close(Ya, Yb, 1e-11)
+    assert close(Ya, Yb, 1e-12)
 
 
 def test_paths_agree_on_a_damped_case_with_many_slack_cables(fig3):
@@ -105,11 +105,9 @@ def test_paths_agree_on_a_damped_case_with_many_slack_cables(fig3):
     a, b = both(case, 0.0, y0, 1e-9, scale)
     t = np.linspace(0.0, 40.0, 81)
     Ya, Yb = a.run(t), b.run(t)
-    # With 100 kinks the paths' gaps (l - l0, rounded differently) flip some step decisions,
-    # so the steps differ (nfev 22737 and 24048 here) and the results agree to the tolerance,
-    # not to rounding.
     assert a.events == b.events > 50
-    assert close(Ya, Yb, 100 * 1e-9)
+    assert a.nfev == b.nfev
+    assert close(Ya, Yb, 1e-12)
 
 
 def test_paths_agree_with_a_torque_history_and_save_restore(fig3):
@@ -130,7 +128,7 @@ def test_paths_agree_with_a_torque_history_and_save_restore(fig3):
         again = [p.advance(tk) for tk in t[101:]]     # torques held at u[99] from t = 10 s
         out.append((first, np.array(again), p.nfev, p.events))
     (fa, ra, na, ea), (fb, rb, nb, eb) = out
-    assert close(fa, fb, 1e-11) and close(ra, rb, 1e-11)
+    assert close(fa, fb, 1e-12) and close(ra, rb, 1e-12)
     assert na == nb and ea == eb
 
 

@@ -5,6 +5,7 @@ import pytest
 
 from cablestation import SimulationError, coords, propagator, responses
 from cablestation import equilibrium as eqm
+from cablestation.case import Case
 from cablestation.nonlinear import SLICES, Model
 
 
@@ -113,3 +114,24 @@ def test_tolerance_scale_follows_the_perturbation(fig3):
     assert scale[S.omega1][0] == pytest.approx(np.linalg.norm(np.deg2rad([0.1, 0.1, 0.1])), rel=1e-9)
     # Rdot: amplitude times the axial frequency, not Omega |R| = 6.1 m/s
     assert scale[S.Rdot][0] < 0.1 < fig3.Omega * e.separation
+
+
+def test_the_dop853_port_takes_scipys_steps(fig3):
+    # kernel.py ports scipy's DOP853: on a smooth run (two-sided cables) it takes the same steps
+    # as scipy's solver, and agrees with it to rounding (the sums run in another order).
+    from scipy.integrate import DOP853
+
+    two_sided = Case(**{**fig3.__dict__, "tension_only": False})
+    e, y0, scale = start(fig3)
+    prop = propagator.Propagator(Model(two_sided), 0.0, y0, 1e-10, scale, compiled=False)
+    solver = DOP853(Model(two_sided).rhs, 0.0, y0, np.inf, rtol=prop._rtol, atol=prop.atol)
+    times = []
+    while solver.t < 50.0:
+        solver.step()
+        times.append(solver.t)
+    t = 0.5 * (times[-2] + times[-1])                       # inside the last step
+    y = prop.advance(t)
+    assert prop.nfev == solver.nfev + 3 * len(times)          # 12 per step, 3 per interpolant
+    np.testing.assert_allclose(prop._sol[0], times[-1], rtol=1e-13)
+    ref = solver.dense_output()(t)
+    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
