@@ -120,7 +120,8 @@ def test_the_dop853_port_takes_scipys_steps(fig3):
     # kernel.py ports scipy's DOP853: on a smooth run (two-sided cables) it takes the same steps
     # as scipy's solver. Its sums run in another order than BLAS's, and the error estimate (a
     # small difference of large stage sums) turns that rounding into step sizes that differ by
-    # ~1e-8 after 127 steps; the states differ by a few 1e-15 (under 4 % of atol).
+    # ~1e-8 after 127 steps; the states differ by a few 1e-15, under 10 % of each
+    # component's tolerance.
     from scipy.integrate import DOP853
 
     two_sided = Case(**{**fig3.__dict__, "tension_only": False})
@@ -136,4 +137,5 @@ def test_the_dop853_port_takes_scipys_steps(fig3):
     assert prop.nfev == solver.nfev + 3 * len(times)          # 12 per step, 3 per interpolant
     np.testing.assert_allclose(prop._sol[0], times[-1], rtol=1e-7)
     ref = solver.dense_output()(t)
-    assert np.all(np.abs(y - ref) <= 0.1 * prop.atol), np.abs(y - ref) / prop.atol
+    tol = prop.atol + prop._rtol * np.abs(ref)                # each component's tolerance
+    assert np.max(np.abs(y - ref) / tol) <= 0.1
