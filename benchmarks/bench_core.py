@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 import timeit
+from dataclasses import replace
 
 import numpy as np
 
@@ -110,7 +111,7 @@ def main():
     grid = responses.time_grid(300.0, 0.1)
     r = timed(fig3, y0, scale, 1e-10, grid, 1)
     ref = integrate(fig3, y0, scale, 1e-13, grid, paths[-1])[1]
-    two_sided = Case(**{**fig3.__dict__, "tension_only": False})
+    two_sided = replace(fig3, tension_only=False)
     r2 = integrate(two_sided, y0, scale, 1e-10, grid, False)[2]
     for path in paths:
         p = r[path][2]

@@ -265,7 +265,7 @@ def combo(K, a, s):
     """Σ_{j<s} a_j K_j, summed in order j = 0, 1, ... (as :func:`combo_loop`; BLAS's np.dot,
     which scipy uses, sums in another order, and the error estimate, a small difference of
     large stage sums, would show it)."""
-    return (K[:s] * a[:s, None]).sum(axis=0)
+    return np.einsum("ij,i->j", K[:s], a[:s])
 
 
 def sumsq(x):
@@ -291,10 +291,13 @@ def dense_fill(out, i, j, t_eval, t_old, h, D):
 
 # ---------------------------------------------------------------- primitives (compiled path)
 def combo_loop(K, a, s):
-    out = np.zeros(K.shape[1])
+    n = K.shape[1]
+    out = np.zeros(n)
     for j in range(s):
-        if a[j] != 0.0:
-            out += a[j] * K[j]
+        aj = a[j]
+        if aj != 0.0:
+            for i in range(n):
+                out[i] += aj * K[j, i]
     return out
 
 
@@ -688,7 +691,9 @@ def predict_kink(st, sol, D, G, work, P, t0, t1):
     steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
     horizon = t1 + 1.5 * st[ST_H]
     t_c = np.inf
-    if st[ST_NBOUNDS] < 6:
+    # no cable within three times its last rate's reach of its kink: nothing to predict
+    reach = 3.0 * np.abs(G[0] - G[1]) * (horizon - t1) / max(t1 - t0, 1e-300)
+    if st[ST_NBOUNDS] < 6 and t1 > t0 and np.any(np.abs(G[0]) <= reach):
         xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
         gs = np.empty((3, G.shape[1]))
         dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
