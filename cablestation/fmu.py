@@ -20,7 +20,6 @@ from .caseio import load_case
 from .errors import CaseError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
                 "coords", "checks", "kernel", "compiled", "propagator", "responses")
 def _slave_source():
     """fmu_src/cablestation_fmu.py: installed as cablestation.fmu_src, or beside the package in a checkout."""
