@@ -9,14 +9,15 @@ The integrator is restarted only where the right-hand side is not smooth:
 
 - where an input changes (:meth:`Propagator.set_input`), or the state is saved or replaced,
   from the state at that time;
-- at each slack kink of a tension-only cable (l = l0). A step that would cross a kink is first
-  bounded at its predicted crossing, and a trial step rejected across a kink is retried to
-  just past the kink located on it (so the error control does not fight the kink with a
-  cascade of rejected steps); a step that crosses is re-integrated from its start to the
-  crossing located on its interpolant. The integrator restarts exactly there, and the kink
-  costs no accuracy.
+- at each slack kink of a tension-only cable (l = l0). A step that would cross a kink is
+  bounded at its predicted crossing (repeatedly, until a step ends with the cable at l0), and a
+  trial step rejected across a kink is retried to just past the kink located on it (so the
+  error control does not fight the kink with a cascade of rejected steps); a step that crosses
+  anyway is re-integrated from its start to the crossing located on its interpolant. The
+  integrator restarts exactly there, and the kink costs no accuracy.
 
-The algorithm runs on one of two paths, with the same steps and results equal to rounding:
+The algorithm (:mod:`cablestation.kernel`) runs on one of two paths, with the same steps and
+the same results to the bit on the cases tested:
 the numpy path (plain Python calling :meth:`cablestation.nonlinear.Model.rhs`) and the compiled
 path (the same source compiled by numba with its own statement of the RHS,
 :mod:`cablestation.compiled`), used when numba is importable unless the environment variable
