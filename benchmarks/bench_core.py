@@ -6,12 +6,14 @@ Each figure is the best of several repeats (wall time on a shared machine varies
 quoted from one run compare things measured in that run.
 """
 
+import sys
 import time
 import timeit
+from pathlib import Path
 
 import numpy as np
 
-from cablestation import coords, propagator, responses
+from cablestation import CablestationError, coords, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case
@@ -44,6 +46,7 @@ def main():
         print(f"  rhs, N = {case.N:4d}: {t * 1e6:8.1f} us   (target <= {target * 1e6:.0f} us)")
     t = best(lambda: eqm.solve(fig3), 20)
     print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms)")
+    corpus_times()
     e = eqm.solve(fig3)
     q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     y0 = coords.state_from_q(e, fig3.Omega, q0, qdot0)
@@ -75,6 +78,28 @@ def main():
     t_adv = time.perf_counter() - t0
     print(f"  Case I stepped to each 0.1 s point without passing it (as the FMU does): {t_adv:.3f} s, "
           f"{prop.nfev} rhs evaluations; {t_adv / min(walls):.1f}x the free run")
+
+
+def corpus_times(size=200, seed=7):
+    """Solve times over the generated design corpus of tests/test_design_space.py (one run each)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from design_corpus import corpus
+    times, continued, failed = [], 0, []
+    for case in corpus(size, seed=seed):
+        t0 = time.perf_counter()
+        try:
+            e = eqm.solve(case)
+        except CablestationError as exc:
+            failed.append(f"{case.name}: {type(exc).__name__}")
+            continue
+        times.append(time.perf_counter() - t0)
+        continued += e.continuation_steps > 0
+    times = np.array(times)
+    worst = int(np.argmax(times))
+    print(f"  equilibrium solve, generated corpus of {size} designs (seed {seed}): {len(times)} solved, "
+          f"{len(failed)} failed {failed}; median "
+          f"{np.median(times) * 1e3:.1f} ms, 90th percentile {np.percentile(times, 90) * 1e3:.0f} ms, worst "
+          f"{times[worst] * 1e3:.0f} ms; {continued} needed continuation")
 
 
 if __name__ == "__main__":

@@ -5,15 +5,21 @@ Start with ``import cablestation as cs``: ``cs.load_case("fig3")`` reads a case,
 :mod:`cablestation.api`). The facade is imported on first use, so that ``import cablestation``
 (and the command line's start-up) pays for neither numpy nor scipy until they are used; the
 case reader is lazy as well, so that the core the FMU carries imports without it.
+
+The model, and the equation numbers cited throughout, follow *Dynamics of a Spinning Space
+Station with a Counterweight Connected by Multiple Cables* (authors and year are not given in
+the text the project has; its newest reference is from 1968).
 """
 
-from .errors import CablestationError, CaseError, ConvergenceError, InputError, SimulationError
+from .errors import (CablestationError, CaseError, ConvergenceError, InputError, NoEquilibriumError,
+                     SimulationError)
 
 _LAZY = {"Station": "api", "TimeResponse": "api", "Comparison": "api", "load_case": "caseio",
          "bundled_cases": "cases", "Body": "case", "Case": "case", "Scenario": "case", "Q_NAMES": "case"}
 
 __all__ = ["Station", "TimeResponse", "Comparison", "load_case", "bundled_cases", "Body", "Case", "Scenario",
-           "Q_NAMES", "CablestationError", "CaseError", "InputError", "ConvergenceError", "SimulationError"]
+           "Q_NAMES", "CablestationError", "CaseError", "InputError", "ConvergenceError", "NoEquilibriumError",
+           "SimulationError"]
 __version__ = "0.1.0"
 
 

@@ -23,6 +23,15 @@ def vectors(ab, AB, R):
     return R + ab @ AB
 
 
+def geometry(a, b, A, B, R):
+    """Cable vectors l_i = R + Bᵀ b_i - Aᵀ a_i (eq 15), shape (N, 3), and lengths L_i, shape (N,).
+
+    The one home of the cable geometry (works for complex R, A, B: complex-step derivatives).
+    """
+    l = vectors(stack(a, b), np.vstack([A, B]), R)
+    return l, np.sqrt(np.sum(l * l, axis=1))
+
+
 def tensions(k, l0, L, tension_only, damping=None, Ldot=None):
     """Axial tensions t_i = k_i (L_i - l0_i) + c_i dL_i/dt [N] (eq 13 plus optional damping).
 
@@ -56,24 +65,28 @@ def resultants(ab, AB, F):
     return F.sum(axis=0).tolist(), T1, T2
 
 
-def force_partials(a, b, k, l0, A, B, P, Q, l, L):
+def force_partials(a, b, k, l0, A, B, P, Q, l, L, t=None):
     """Partials of F_i, T_1i, T_2i with respect to φ, R, θ, summed over cables (eqs 54-67).
 
     Cables are the two-sided springs of eq 13 (give k_i = 0 to leave one out). P, Q are ∂A/∂φ
-    and ∂B/∂θ (eqs 42, 44), shape (3, 3, 3). Returns a dict of 3x3 blocks keyed like
-    ``"T1_phi"`` (∂T1/∂φ).
+    and ∂B/∂θ (eqs 42, 44), shape (3, 3, 3). With tensions ``t`` (N,) given, the partials are
+    those at fixed tension, F_i = t_i l_i / L_i (∂F/∂l = t (δ - u uᵀ) / L; ``k``, ``l0`` unused).
+    Returns a dict of 3x3 blocks keyed like ``"T1_phi"`` (∂T1/∂φ).
     """
     ratio = 1.0 - l0 / L
-    kt = k
     u = l / L[:, None]
-    # eq 54: ∂F/∂R = ∂F/∂l = k[(1 - l0/L) δ + l0 l lᵀ / L³]
-    dF_dl = kt[:, None, None] * (ratio[:, None, None] * np.eye(3)
-                                 + (l0 / L)[:, None, None] * u[:, :, None] * u[:, None, :])
+    uu = u[:, :, None] * u[:, None, :]
+    if t is None:
+        # eq 54: ∂F/∂R = ∂F/∂l = k[(1 - l0/L) δ + l0 l lᵀ / L³]
+        dF_dl = k[:, None, None] * (ratio[:, None, None] * np.eye(3) + (l0 / L)[:, None, None] * uu)
+        F = (k * ratio)[:, None] * l                   # eq 45
+    else:
+        dF_dl = (t / L)[:, None, None] * (np.eye(3) - uu)
+        F = (t / L)[:, None] * l
     dl_dphi = -np.einsum("jlm,nj->nlm", P, a)          # eq 56
     dl_dtheta = np.einsum("jlm,nj->nlm", Q, b)         # from eq 48
     dF_dphi = dF_dl @ dl_dphi                          # eq 58
     dF_dtheta = dF_dl @ dl_dtheta                      # eq 59
-    F = (kt * ratio)[:, None] * l                      # eq 45
     ta = _skew_rows(a) @ A                             # ã A, (N, 3, 3)
     tb = _skew_rows(b) @ B
     Pf = np.einsum("klm,nl->nkm", P, F)                # P_klm F_l
@@ -87,6 +100,14 @@ def force_partials(a, b, k, l0, A, B, P, Q, l, L):
         "T2_phi": -(tb @ dF_dphi).sum(0),                                # eq 65
         "T2_theta": -(tb @ dF_dtheta + _skew_rows(b) @ Qf).sum(0),       # eq 67
     }
+
+
+def length_partials(a, b, P, Q, l, L):
+    """∂L_i/∂p = u_iᵀ ∂l_i/∂p for p = (φ, R, θ), shape (N, 9) (eqs 15, 56, 48)."""
+    u = l / L[:, None]
+    dl_dphi = -np.einsum("jlm,nj->nlm", P, a)
+    dl_dtheta = np.einsum("jlm,nj->nlm", Q, b)
+    return np.hstack([np.einsum("nl,nlm->nm", u, dl_dphi), u, np.einsum("nl,nlm->nm", u, dl_dtheta)])
 
 
 def _skew_rows(v):

@@ -95,7 +95,9 @@ class Case:
     Attachment points ``a`` (body 1 axes) and ``b`` (body 2 axes) have shape (N, 3) [m];
     ``AE`` [N], ``l0`` [m] and axial ``damping`` [N s/m] (default zeros) have shape (N,);
     ``Omega`` is the spin rate [rad/s]. Validated on construction (CaseError lists every
-    problem); the arrays, the bodies' inertias included, are read-only afterwards.
+    problem); the arrays, the bodies' inertias included, are read-only afterwards. ``units``
+    maps the unit keys the case file declared (e.g. ``"length"``) to (unit name, SI value of
+    one unit), for display only (:mod:`cablestation.report`).
     """
 
     name: str
@@ -110,6 +112,7 @@ class Case:
     tension_only: bool = True
     scenarios: dict[str, Scenario] = field(default_factory=dict)
     description: str = ""
+    units: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
         if self.damping is None:

@@ -217,7 +217,8 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
                     body2=Body(si(bodies[1][0], "mass"), si(bodies[1][1], "inertia")),
                     a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
                     damping=raw.damping * factor["force"] / factor["velocity"], Omega=si(Omega, "rate"),
-                    tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")))
+                    tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")),
+                    units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS})
     except CaseError as exc:
         raise CaseError(exc.problems, source) from None
 

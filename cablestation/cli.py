@@ -30,8 +30,6 @@ examples:
   cablestation simulate fig3 --scenario case1 --t-end 60 --out case1.csv
   cablestation build-fmu fig3 -o CableStation.fmu"""
 
-FT = 0.3048
-
 
 def _say(msg):
     """A progress or status message: standard error, at once."""
@@ -76,26 +74,50 @@ def _plot_path(path):
 def _equilibrium_dict(e):
     return {"phi": e.phi.tolist(), "R": e.R.tolist(), "theta": e.theta.tolist(), "separation": e.separation,
             "tensions": e.tensions.tolist(), "slack": list(e.slack), "iterations": e.iterations,
-            "residual_norm": e.residual_norm}
+            "stretch_iterations": e.stretch_iterations, "continuation_steps": e.continuation_steps,
+            "residual_norm": e.residual_norm, "notes": list(e.notes)}
+
+
+def _solve(case, args):
+    """equilibrium.solve with the command's --tol, --max-iter; --verbose: the history on stderr."""
+    from . import equilibrium as eqm
+    from .errors import ConvergenceError
+    try:
+        e = eqm.solve(case, tol=args.tol, max_iter=args.max_iter)
+    except ConvergenceError as exc:
+        if args.verbose:
+            _say(exc.details())
+        raise
+    if args.verbose:
+        _say("\n".join(f"  {label}: scaled residual {r:.3e}" for label, r in e.history))
+    for note in e.notes:
+        _say(f"cablestation: note: {note}")
+    return e
+
+
+def _count(n, word):
+    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 def cmd_equilibrium(args):
     # The solver directly rather than through Station: the facade imports scipy, which this
     # command does not need (it is the start-up benchmark's command).
-    from . import equilibrium as eqm
+    from . import report
     case = _load(args)
-    e = eqm.solve(case)
+    e = _solve(case, args)
     if args.json:
         print(json.dumps(_equilibrium_dict(e), indent=2))
         return
-    its = f"{e.iterations} Newton iteration" + ("" if e.iterations == 1 else "s")
-    print(f"Equilibrium of {case.name} ({its}, scaled residual {e.residual_norm:.1e})")
-    print(f"  phi    [rad]  {_fmt(e.phi)}")
-    print(f"  R      [m]    {_fmt(e.R)}")
-    print(f"  theta  [rad]  {_fmt(e.theta)}")
-    print(f"  |R|    [m]    {e.separation:.6f}  ({e.separation / FT:.4f} ft)")
+    print(f"Equilibrium of {case.name}: {_count(e.iterations, 'Newton iteration')}, "
+          f"{_count(e.continuation_steps, 'continuation step')}, "
+          f"{_count(e.stretch_iterations, 'pre-stretch iteration')}; "
+          f"largest force or torque imbalance {e.residual_norm:.1e} of the forces present (tol {e.tol:g})")
+    print(f"  phi    {report.values(e.phi, 'angle', case)}")
+    print(f"  R      {report.values(e.R, 'length', case)}")
+    print(f"  theta  {report.values(e.theta, 'angle', case)}")
+    print(f"  |R|    {report.quantity(e.separation, 'length', case)}")
     for i, t in enumerate(e.tensions, 1):
-        print(f"  cable {i} tension [N] {t:.6g}" + ("  SLACK" if i - 1 in e.slack else ""))
+        print(f"  cable {i} tension {report.quantity(t, 'force', case)}" + ("  SLACK" if i - 1 in e.slack else ""))
     if e.slack:
         _say(f"warning: cables {[i + 1 for i in e.slack]} are slack at equilibrium")
 
@@ -141,14 +163,12 @@ def cmd_simulate(args):
         _say(f"wrote {len(r.t)} rows to {out}")
 
 
-def _comparison_lines(diff):
-    import numpy as np
+def _comparison_lines(diff, case):
+    from . import report
     out = []
     for key, (mx, rms) in diff.items():
-        if key == "distance":
-            out.append(f"    distance: max {mx / FT:.4f} ft, RMS {rms / FT:.4f} ft ({mx:.4f} m, {rms:.4f} m)")
-        else:
-            out.append(f"    {key}: max {np.degrees(mx):.4f} deg, RMS {np.degrees(rms):.4f} deg")
+        kind = "length" if key == "distance" else "angle"
+        out.append(f"    {key}: max {report.quantity(mx, kind, case, 4)}, RMS {report.quantity(rms, kind, case, 4)}")
     return out
 
 
@@ -161,7 +181,7 @@ def cmd_compare(args):
     else:
         print(f"{st.case.name} {args.scenario}: linear minus nonlinear over {c.nonlinear.t[-1]:g} s "
               "(distance between centres; angles about body x, y; z angles from the CM line)")
-        print("\n".join(_comparison_lines(c.metrics)))
+        print("\n".join(_comparison_lines(c.metrics, st.case)))
     if plot:
         from . import plots
         sc = st.scenario(args.scenario)
@@ -178,8 +198,9 @@ def cmd_modes(args):
     print("  mode  frequency [rad/s]  period [s]  dominant motion (share of modal kinetic energy)")
     for i, (w, period, text) in enumerate(rows, 1):
         print(f"  {i:4d}  {w:17.6f}  {period:10.2f}  {text}")
-    print(f"  + {modes.rigid_count} zero eigenvalues: the rigid turn of the whole system about z; "
-          + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
+    print(f"  + {modes.rigid_count} zero eigenvalues, two for each rigid motion: "
+          + "; ".join(studies.describe_null_vectors(st.linear, modes)))
+    print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
     if plot:
         from . import plots
         _wrote(plots.mode_shapes(plot, st.linear, rows, title=f"{st.case.name}: mode shapes"))
@@ -208,19 +229,25 @@ def cmd_campbell(args):
     rates = parse_range(args.spin_rates)
     plot = _plot_path(args.plot)
     case = _load(args)
-    result = studies.campbell(case, rates)
+    from . import equilibrium as eqm
+    result = studies.spin_sweep(case, rates, tol=args.tol, max_iter=args.max_iter)
     print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate [rad/s]")
+    print("  modes: " + "; ".join(f"{j + 1} {n}" for j, n in enumerate(result.names) if n))
     for W, row, g, u in zip(result.spin_rates, result.frequencies, result.growth, result.unstable, strict=True):
-        if np.all(np.isnan(row)):
-            print(f"  {W:9.5f}  no equilibrium")
+        if W in result.no_equilibrium:
+            print(f"  {W:9.5f}  no equilibrium (beyond the centrifugal limit {eqm.centrifugal_limit(case):.5g} rad/s)")
             continue
-        freqs = " ".join(f"{w:8.4f}" for w in row if np.isfinite(w))
+        if W in result.solver_failed:
+            print(f"  {W:9.5f}  solver failed (try --max-iter, --tol)")
+            continue
+        freqs = " ".join(f"{w:8.4g}" if np.isfinite(w) else "       -" for w in row)
         print(f"  {W:9.5f}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
     ranges = _runs(result.spin_rates, result.unstable)
     print("unstable spin-rate ranges: " + (", ".join(f"{a:.5g}..{b:.5g} rad/s" for a, b in ranges) or "none"))
     if plot:
         from . import plots
-        _wrote(plots.campbell(plot, result, nominal=case.Omega, title=f"{case.name}: Campbell diagram"))
+        _wrote(plots.campbell(plot, result, nominal=case.Omega, title=f"{case.name}: Campbell diagram",
+                              log=args.log))
 
 
 def _runs(x, mask):
@@ -241,24 +268,28 @@ def cmd_validity(args):
     from . import studies
     plot = _plot_path(args.plot)
     case = _load(args)
-    case.scenario(args.scenario)                 # an unknown name fails now, not after the sweep
+    if args.scenario is not None:
+        case.scenario(args.scenario)             # an unknown name fails now, not after the sweep
     with _heartbeat():
         vm = studies.validity_map(case, args.scenario)
-    print(f"Validity map of {case.name}: the linear model's error against the nonlinear model over 300 s "
-          "(largest |difference| / largest nonlinear excursion)")
-    for line in _validity_lines(vm):
+    print(f"Validity map of {case.name}, scenario {vm.scenario}: the linear model's error against the nonlinear "
+          f"model over {vm.t_end:g} s (largest |difference| / largest nonlinear excursion)")
+    for line in _validity_lines(vm, case):
         print(line)
     if plot:
         from . import plots
         _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds"))
 
 
-def _validity_lines(vm):
+def _validity_lines(vm, case):
     import numpy as np
+
+    from . import report
     out = ["      angular sweep (rates scaled, R at R_e): largest angle [deg] -> relative angle error"]
     for amp, err in zip(vm.angular_amplitude, vm.angular_error, strict=True):
         out.append(f"        {np.degrees(amp):8.3f} deg -> {100 * err:7.2f} %")
-    out.append(f"      radial sweep (rates kept; R - R_e in % of the stretch {vm.stretch / FT:.3f} ft) "
+    stretch = report.quantity(vm.stretch, "length", case, 4)
+    out.append(f"      radial sweep (rates kept; R - R_e in % of the stretch {stretch}) "
                "-> distance, angle errors")
     for f, d, a in sorted(zip(vm.radial_fraction, vm.radial_distance_error, vm.radial_angle_error, strict=True)):
         out.append(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
@@ -327,7 +358,7 @@ def cmd_demo(args):
     import numpy as np
 
     _require("fmpy", "matplotlib", "pythonfmu", extra="demo")
-    from . import fmu, plots, responses, studies
+    from . import fmu, plots, report, responses, studies
     from .api import Station
     from .caseio import load_case
     start = time.perf_counter()
@@ -346,18 +377,17 @@ def cmd_demo(args):
     print(f"      wrote {fmu_path}", flush=True)
     print("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = st.equilibrium
-    print(f"      R_e = {e.separation / FT:.3f} ft = {e.separation:.4f} m (paper: 190.68 ft); "
-          f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {e.iterations} Newton iteration"
-          + ("" if e.iterations == 1 else "s"))
-    print(f"      tensions: {', '.join(f'{t:.1f}' for t in e.tensions)} N "
-          f"({', '.join(f'{t / 4.4482216152605:.1f}' for t in e.tensions)} lbf)")
+    print(f"      R_e = {report.quantity(e.separation, 'length', case)} (paper: 190.68 ft); "
+          f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {_count(e.iterations, 'Newton iteration')} "
+          f"after {_count(e.stretch_iterations, 'pre-stretch iteration')}")
+    print(f"      tensions: {report.values(e.tensions, 'force', case)}")
     lm = st.linear
     modes, rows = studies.mode_table(lm)
     print("[3/6] modes of the linear model (eq 87)")
     print("      mode  freq [rad/s]  period [s]  dominant motion")
     for i, (w, period, text) in enumerate(rows, 1):
         print(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
-    print(f"      + {modes.rigid_count} zero eigenvalues (rigid turn about z); "
+    print(f"      + {modes.rigid_count} zero eigenvalues ({'; '.join(studies.describe_null_vectors(lm, modes))}); "
           + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
     plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
     print("[4/6] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
@@ -382,31 +412,30 @@ def cmd_demo(args):
         li = st.simulate(model="linear", t=t, q0=q0, qdot0=qdot0)
         diff = responses.compare(nl, li, e)
         dist, ang = diff["distance"][0], max(v[0] for k, v in diff.items() if k != "distance")
-        print(f"      {label}: R starts at {sc.separation / FT:.2f} ft; linear - nonlinear: distance max "
-              f"{dist / FT:.4f} ft, angles max {np.degrees(ang):.4f} deg")
-        for line in _comparison_lines(diff):
+        print(f"      {label}: R starts at {report.quantity(sc.separation, 'length', case)}; linear - nonlinear: "
+              f"distance max {report.quantity(dist, 'length', case, 4)}, "
+              f"angles max {report.quantity(ang, 'angle', case, 4)}")
+        for line in _comparison_lines(diff, case):
             print("  " + line, flush=True)
         plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
     print("[5/6] validity map: the linear model's error as the initial perturbation grows", flush=True)
     _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
-    for line in _validity_lines(vm):
+    for line in _validity_lines(vm, case):
         print(line)
     plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
     print("[6/6] Campbell diagram: modal frequencies against spin rate", flush=True)
-    cb = studies.campbell(case, np.linspace(0.01, 0.9, 60))
+    cb = studies.spin_sweep(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
     print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
-          + (f"; no equilibrium from {min(cb.failed):.4g} rad/s (the cables' centrifugal limit)" if cb.failed else ""))
+          + (f"; no equilibrium from {min(cb.no_equilibrium):.4g} rad/s (the cables' centrifugal limit)"
+             if cb.no_equilibrium else "")
+          + (f"; solver failed at {len(cb.solver_failed)} rates" if cb.solver_failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
     figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png")
     print(f"figures: {', '.join(str(out / f) for f in figures)}")
     print(f"done in {time.perf_counter() - start:.1f} s")
-
-
-def _fmt(v):
-    return "  ".join(f"{x: .6e}" for x in v)
 
 
 CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file "
@@ -448,6 +477,18 @@ def _plot_arg(s, what):
                    help=f"also draw {what} into this image file (png, pdf, svg...; needs matplotlib); default: none")
 
 
+def _solver_args(s):
+    """The equilibrium solver's options (equilibrium.solve's tol and max_iter)."""
+    from .defaults import EQ_MAX_ITER as DEFAULT_MAX_ITER
+    from .defaults import EQ_TOL as DEFAULT_TOL
+    s.add_argument("--tol", type=float, default=DEFAULT_TOL, metavar="T",
+                   help=f"relative tolerance of the force and torque balances; default: {DEFAULT_TOL:g}")
+    s.add_argument("--max-iter", type=int, default=DEFAULT_MAX_ITER, metavar="N",
+                   help=f"Newton iterations allowed per Newton run; default: {DEFAULT_MAX_ITER}")
+    s.add_argument("--verbose", action="store_true", help="print the solver's iteration history on standard error")
+    return s
+
+
 def build_parser():
     from . import __version__
     p = argparse.ArgumentParser(prog="cablestation", description=DESCRIPTION, epilog=EPILOG,
@@ -463,6 +504,7 @@ def build_parser():
     s = command("equilibrium", "solve the steady-spin equilibrium (eqs 26-29)", cmd_equilibrium)
     _case_arg(s)
     _json_arg(s, "the equilibrium")
+    _solver_args(s)
     s = command("linearize", "the linear model M, C, K about the equilibrium (eqs 68-87) and its frequencies",
                 cmd_linearize)
     _case_arg(s)
@@ -485,10 +527,13 @@ def build_parser():
     s.add_argument("--spin-rates", required=True, metavar="A:B:N",
                    help="N spin rates from A to B [rad/s], e.g. 0.01:0.8:100 (0 is not allowed)")
     _plot_arg(s, "the Campbell diagram")
+    s.add_argument("--log", action="store_true", help="logarithmic frequency axis in the plot; default: linear")
+    _solver_args(s)
     s = command("validity", "the linear model's error against the size of the initial perturbation",
                 cmd_validity)
     _case_arg(s)
-    s.add_argument("--scenario", default="case1", help="scenario whose rates are swept; default: case1")
+    s.add_argument("--scenario", default=None,
+                   help="scenario whose rates are swept; default: case1 if the case has it, else its first")
     _plot_arg(s, "the validity map")
     s = command("build-fmu", "build the FMI 2.0 co-simulation FMU of a case (needs the fmu extra)", cmd_build_fmu)
     _case_arg(s, optional=True)

@@ -7,3 +7,7 @@ DT = 0.1
 """Output interval of a time response when none is given [s]."""
 RTOL = 1e-10
 """Relative tolerance of the nonlinear integration when none is given."""
+EQ_TOL = 1e-10
+"""Relative tolerance of the equilibrium's force and torque balances (equilibrium.tolerances)."""
+EQ_MAX_ITER = 50
+"""Newton iterations allowed per Newton run of the equilibrium solver."""

@@ -26,14 +26,30 @@ class InputError(CablestationError, ValueError):
 
 
 class ConvergenceError(CablestationError, RuntimeError):
-    """Newton-Raphson did not converge; ``history`` holds (iteration, residual norm) pairs."""
+    """A solver gave up. The message says what it tried and what to change; ``history`` holds
+    (iteration label, scaled residual) pairs and ``last_iterate`` the best iterate, shown by
+    :meth:`details` (the CLI's ``--verbose``)."""
 
     def __init__(self, message, history, last_iterate):
-        self.history = history
+        self.history = list(history)
         self.last_iterate = last_iterate
-        lines = "\n".join(f"  iteration {i}: residual {r:.3e}" for i, r in history)
-        last = ", ".join(f"{float(v):.6g}" for v in last_iterate)
-        super().__init__(f"{message}\n{lines}\n  last iterate: [{last}]")
+        super().__init__(message)
+
+    def details(self):
+        """The iteration history and the best iterate, one line each."""
+        lines = [f"  {label}: scaled residual {r:.3e}" for label, r in self.history]
+        if self.last_iterate is not None:
+            lines.append("  best iterate: [" + ", ".join(f"{float(v):.6g}" for v in self.last_iterate) + "]")
+        return "\n".join(lines)
+
+
+class NoEquilibriumError(CablestationError, ValueError):
+    """The design has no steady spin: the spin rate is at or beyond the centrifugal limit.
+    ``limit`` and ``Omega`` are in rad/s."""
+
+    def __init__(self, message, limit, Omega):
+        self.limit, self.Omega = limit, Omega
+        super().__init__(message)
 
 
 class SimulationError(CablestationError, RuntimeError):

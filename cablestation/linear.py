@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import block_diag
 
+from . import cables
 from . import equilibrium as eqm
 from .case import Q_NAMES, Case
 from .equilibrium import Equilibrium
@@ -71,7 +72,7 @@ class LinearModel:
 
     def tensions(self, q, qdot):
         """Cable tensions to first order in q, q' [N]; q, qdot shape (..., 9) -> (..., N)."""
-        case, active = self.case, np.array([i not in self.equilibrium.slack for i in range(self.case.N)])
+        case, active = self.case, self.equilibrium.active
         dL = np.einsum("ni,nij,...j->...n", self.unit, self.G, q)
         dLdot = np.einsum("ni,nij,...j->...n", self.unit, self.G, qdot)
         t = self.equilibrium.tensions + case.k * dL + case.damping * dLdot
@@ -90,7 +91,15 @@ class LinearModel:
         dominant = tuple(self.q_names[j] for j in np.argmax(weight, axis=0))
         return Modes(eigenvalues=lam, frequencies=lam_k.imag, damping_rates=-lam_k.real,
                      shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()),
-                     growth=float(lam.real[~rigid].max()))
+                     growth=float(lam.real[~rigid].max()), null_vectors=self.null_vectors())
+
+    def null_vectors(self, rtol=1e-9):
+        """Orthonormal basis of K's null space (static rigid motions), shape (9, n0), lengths in
+        units of |R_e| so that angles and lengths weigh alike."""
+        col = np.r_[np.ones(3), np.full(3, self.equilibrium.separation), np.ones(3)]
+        _, s, Vt = np.linalg.svd(self.K * col[None, :])
+        v = Vt[s <= rtol * s[0]].T
+        return v
 
 
 @dataclass(frozen=True)
@@ -100,8 +109,9 @@ class Modes:
     ``eigenvalues`` all 18; ``frequencies`` [rad/s] ascending, one per oscillatory mode (Im λ > 0,
     rigid drift excluded); ``shapes`` (9, n) the q-part of each mode; ``dominant`` the coordinate
     with the largest share of each mode's kinetic energy; ``unstable`` whether any eigenvalue
-    has a positive real part; ``rigid_count`` the number of zero eigenvalues (the drift about z);
-    ``growth`` the largest real part of the others [1/s].
+    has a positive real part; ``rigid_count`` the number of zero eigenvalues (each null vector of
+    K gives two: a rigid displacement and its drift); ``growth`` the largest real part of the
+    others [1/s]; ``null_vectors`` (9, n0) K's null space (see :meth:`LinearModel.null_vectors`).
     """
 
     eigenvalues: np.ndarray
@@ -112,6 +122,7 @@ class Modes:
     unstable: bool
     rigid_count: int
     growth: float = 0.0
+    null_vectors: np.ndarray = None
 
     def distinct_frequencies(self, rtol=1e-6):
         """The distinct positive modal frequencies [rad/s], ascending."""
@@ -138,13 +149,13 @@ def linearize(case, equilibrium=None):
     M = block_diag(I1, m * np.eye(3), I2)                                              # eq 81
     C = block_diag(C1, Ct, C2)                                                         # eq 82
     K_d = block_diag(Kd1, Kt, Kd2)                                                     # eq 83
-    active = np.array([i not in e.slack for i in range(case.N)])
+    active = e.active
     K_c = eqm.grad_c(case, np.array(e.p), active)
     K_c[:, 0:3] = K_c[:, 0:3] @ np.linalg.inv(S_matrix(e.phi))                         # eq 85
     K_c[:, 6:9] = K_c[:, 6:9] @ np.linalg.inv(S_matrix(e.theta))                       # eq 86
     G = cable_jacobians(case, e)
-    l = eqm.cables.vectors(eqm.cables.stack(case.a, case.b), np.vstack([e.A, e.B]), e.R)
-    unit = l / np.linalg.norm(l, axis=1)[:, None]
+    l, L = cables.geometry(case.a, case.b, e.A, e.B, e.R)
+    unit = l / L[:, None]
     c = np.where(active, case.damping, 0.0)
     C = C + np.einsum("n,nki,nk,nl,nlj->ij", c, G, unit, unit, G)
     B_u = np.zeros((9, 6))

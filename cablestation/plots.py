@@ -163,35 +163,40 @@ def mode_shapes(path, lm, rows, title="Mode shapes of the linear model"):
     return path
 
 
-def campbell(path, result, nominal=None, title="Campbell diagram"):
-    """Modal frequencies against spin rate; unstable ranges shaded, the nominal rate marked."""
+def campbell(path, sweep, nominal=None, title="Campbell diagram", log=False):
+    """The Campbell diagram of a :class:`~cablestation.studies.SpinSweep`: each mode followed by
+    its shape and named in the legend; unstable ranges shaded; spin rates beyond the centrifugal
+    limit and those where the solver failed marked apart; the nominal rate marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 5.5))
-    W = result.spin_rates
-    for j in range(result.frequencies.shape[1]):
-        ax.plot(W, result.frequencies[:, j], ".-", ms=3, lw=1)
-    ax.plot(W, W, "k:", lw=0.8, label="frequency = spin rate")
-    if result.unstable.any():
-        for i in np.flatnonzero(result.unstable):
+    fig, ax = plt.subplots(figsize=(9, 5.5))
+    W = sweep.spin_rates
+    ax.plot(W, np.abs(W), color="0.6", ls=(0, (1, 3)), lw=0.8, zorder=1, label="frequency = spin rate")
+    for j in range(sweep.frequencies.shape[1]):
+        if np.isfinite(sweep.frequencies[:, j]).any():
+            ax.plot(W, sweep.frequencies[:, j], ".-", ms=3, lw=1.2, zorder=2,
+                    label=f"{j + 1}: {sweep.names[j]}")
+    if sweep.unstable.any():
+        for i in np.flatnonzero(sweep.unstable):
             lo = W[max(i - 1, 0)] if i > 0 else W[i]
             hi = W[min(i + 1, len(W) - 1)]
             ax.axvspan((lo + W[i]) / 2, (W[i] + hi) / 2, color="red", alpha=0.15, lw=0)
         ax.plot([], [], color="red", alpha=0.3, lw=8, label="unstable (Re λ > 0)")
-    if result.failed:
-        solved = W[np.isfinite(result.separation)]
-        lo = solved.max() if len(solved) else W.min()
-        ax.axvspan(lo, W.max(), color="grey", alpha=0.3, lw=0, label="no equilibrium (centrifugal limit)")
-    ok = np.isfinite(result.frequencies)
-    if ok.any():
-        mid = result.frequencies[: max(1, len(W) // 2)]
-        top = 3 * np.nanmax(mid) if np.isfinite(mid).any() else np.nanmax(result.frequencies)
-        ax.set_ylim(0, min(np.nanmax(result.frequencies) * 1.05, top))
+    if sweep.no_equilibrium:
+        ax.axvspan(min(sweep.no_equilibrium), max(sweep.no_equilibrium), color="grey", alpha=0.3, lw=0,
+                   label="no equilibrium (beyond the centrifugal limit)")
+    for k, Om in enumerate(sweep.solver_failed):
+        ax.axvline(Om, color="k", ls="-.", lw=0.8, label="solver failed" if k == 0 else None)
     if nominal is not None:
-        ax.axvline(nominal, color="C3", ls="--", lw=1, label=f"nominal Ω = {nominal:.4f} rad/s")
+        ax.axvline(nominal, color="C3", ls="--", lw=1, label=f"nominal Ω = {nominal:.4g} rad/s")
+    finite = sweep.frequencies[np.isfinite(sweep.frequencies)]
+    if log:
+        ax.set_yscale("log")
+    elif finite.size:
+        ax.set_ylim(0, 1.05 * finite.max())
     ax.set_xlabel("spin rate Ω [rad/s]")
     ax.set_ylabel("modal frequency [rad/s]")
     ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -1,5 +1,5 @@
-"""Parameter studies on the models: modal descriptions, spin-rate sweeps (Campbell diagram) and
-the validity map of the linear model against the nonlinear one."""
+"""Parameter studies on the models: modal descriptions, spin-rate sweeps (shown as the Campbell
+diagram) and the validity map of the linear model against the nonlinear one."""
 
 import dataclasses
 from dataclasses import dataclass
@@ -9,6 +9,7 @@ import numpy as np
 from . import equilibrium as eqm
 from . import linear, responses
 from .case import Q_NAMES
+from .errors import CaseError, ConvergenceError, NoEquilibriumError
 
 MOTION = {"phi1": "station roll", "phi2": "station pitch", "phi3": "station yaw",
           "r1": "axial stretch", "r2": "sway (y)", "r3": "heave (z)",
@@ -35,6 +36,16 @@ def describe_mode(shape, M):
     return text
 
 
+def mode_name(shape, M):
+    """:func:`describe_mode` without the energy shares: a legend label such as
+    "station yaw + counterweight yaw, anti-phase"."""
+    parts = describe_mode(shape, M).split(" + ")
+    name = parts[0].split(" (")[0]
+    if len(parts) > 1:
+        name += " + " + parts[1].split(" (")[0] + ", " + parts[1].rsplit(", ", 1)[1].rstrip(")")
+    return name
+
+
 def mode_table(lm):
     """Rows (frequency [rad/s], period [s], description) of the oscillatory modes, ascending."""
     modes = lm.modes()
@@ -42,52 +53,123 @@ def mode_table(lm):
                    for k, w in enumerate(modes.frequencies)]
 
 
-@dataclass(frozen=True)
-class Campbell:
-    """Modal frequencies against spin rate.
+def describe_null_vectors(lm, modes=None):
+    """One text per null vector of K: which rigid motion it is (each gives two zero eigenvalues).
 
-    ``spin_rates`` (n,) [rad/s]; ``frequencies`` (n, 8) [rad/s] (NaN where fewer oscillatory
-    modes); ``growth`` (n,) the largest real part of the eigenvalues [1/s], rigid drift
-    excluded; ``unstable`` (n,) bool; ``separation`` (n,) equilibrium |R| [m]; ``failed``
-    the spin rates with no equilibrium (e.g. beyond the cables' centrifugal limit).
+    The known ones are the turn of the whole system about z, (A_e ẑ, ẑ × R_e, B_e ẑ), and the
+    common roll of both bodies about the tether line R_e, (A_e R̂, 0, B_e R̂) (free when neither
+    body's dynamic torque resists it, e.g. Iyy = Izz); what is left is described by its
+    largest components.
+    """
+    e = lm.equilibrium
+    modes = lm.modes() if modes is None else modes
+    N = modes.null_vectors
+    col = np.r_[np.ones(3), np.full(3, 1 / e.separation), np.ones(3)]
+    Rh = np.asarray(e.R) / e.separation
+    known = {"the rigid turn of the whole system about z": np.r_[e.A[:, 2], np.cross([0, 0, 1.0], e.R), e.B[:, 2]],
+             "the common roll of both bodies about the tether line": np.r_[e.A @ Rh, np.zeros(3), e.B @ Rh]}
+    out, basis = [], np.zeros((9, 0))
+    for text, v in known.items():
+        v = v * col / np.linalg.norm(v * col)
+        if N.shape[1] and np.linalg.norm(v - N @ (N.T @ v)) < 1e-6:
+            out.append(text)
+            basis = np.column_stack([basis, v])
+    rest = N - basis @ np.linalg.lstsq(basis, N, rcond=None)[0] if basis.shape[1] else N
+    u, sv, _ = np.linalg.svd(rest, full_matrices=False) if rest.size else (None, np.zeros(0), None)
+    for j in np.flatnonzero(sv > 1e-6):
+        w = u[:, j]
+        big = np.argsort(np.abs(w))[::-1][:3]
+        out.append("a rigid motion " + " ".join(f"{w[i]:+.2f} {Q_NAMES[i]}" for i in big))
+    return out
+
+
+@dataclass(frozen=True)
+class SpinSweep:
+    """Modal frequencies against spin rate (what the Campbell diagram shows).
+
+    ``spin_rates`` (n,) [rad/s]; ``frequencies`` (n, 8) [rad/s], column j one mode followed by
+    its shape (MAC with the previous point), NaN where that mode is absent; ``names`` (8,) the
+    mode each column follows, as :func:`mode_name` names it where first seen; ``growth``
+    (n,) the largest real part of the eigenvalues [1/s], rigid drift excluded; ``unstable``
+    (n,) bool; ``separation`` (n,) equilibrium |R| [m]; ``no_equilibrium`` the spin rates
+    beyond the centrifugal limit; ``solver_failed`` the spin rates where the solver gave up.
     """
 
     spin_rates: np.ndarray
     frequencies: np.ndarray
+    names: tuple
     growth: np.ndarray
     unstable: np.ndarray
     separation: np.ndarray
-    failed: tuple
+    no_equilibrium: tuple
+    solver_failed: tuple
 
 
-def campbell(case, spin_rates):
-    """Solve the equilibrium and the modes at each spin rate (continuing from the previous one)."""
+def mac(U, V, M):
+    """Modal assurance criterion |u_iᴴ M v_j|² / (u_iᴴ M u_i v_jᴴ M v_j), shape (nu, nv)."""
+    d = np.diag(M)
+    G = (U.conj().T * d) @ V
+    nu = np.einsum("ij,i,ij->j", U.conj(), d, U).real
+    nv = np.einsum("ij,i,ij->j", V.conj(), d, V).real
+    return np.abs(G) ** 2 / np.outer(nu, nv)
+
+
+def spin_sweep(case, spin_rates, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_ITER):
+    """Equilibrium and modes at each spin rate, the previous rate's equilibrium as the start.
+
+    The design branch is solved at every rate (a start from the previous rate is accepted on
+    the same terms as one from the design orientation), so the sweep's direction does not
+    matter. Modes are followed from point to point by their shapes (MAC, one-to-one).
+    """
+    from scipy.optimize import linear_sum_assignment
+
     spin_rates = np.asarray(spin_rates, float)
-    n = len(spin_rates)
-    freqs = np.full((n, 8), np.nan)
+    n, width = len(spin_rates), 8
+    freqs = np.full((n, width), np.nan)
     growth, sep = np.full(n, np.nan), np.full(n, np.nan)
     unstable = np.zeros(n, bool)
-    failed = []
-    p = None
+    names = [""] * width
+    none, failed = [], []
+    p, last = None, None              # last: (shapes (9, width) tracked, M)
     for i, Om in enumerate(spin_rates):
         c = dataclasses.replace(case, Omega=float(Om))
         try:
-            e = eqm.solve(c, p0=p)
-        except eqm.ConvergenceError:
+            e = eqm.solve(c, p0=p, tol=tol, max_iter=max_iter)
+        except NoEquilibriumError:
+            none.append(float(Om))
+            continue
+        except ConvergenceError:
             try:
-                e = eqm.solve(c)
-            except eqm.ConvergenceError:
+                e = eqm.solve(c, tol=tol, max_iter=max_iter)
+            except ConvergenceError:
                 failed.append(float(Om))
-                p = None
                 continue
         p = np.array(e.p)
-        modes = linear.linearize(c, e).modes()
-        w = modes.frequencies[:8]
-        freqs[i, :len(w)] = w
+        lm = linear.linearize(c, e)
+        modes = lm.modes()
+        shapes = modes.shapes[:, :width]
+        cols = np.arange(shapes.shape[1])
+        if last is not None and shapes.shape[1]:
+            prev = last
+            present = np.flatnonzero(np.any(prev != 0, axis=0))
+            score = mac(prev[:, present], shapes, lm.M)
+            r, cidx = linear_sum_assignment(-score)
+            cols = np.full(shapes.shape[1], -1)
+            cols[cidx] = present[r]
+            free = [j for j in range(width) if j not in set(cols)]
+            for k in np.flatnonzero(cols < 0):
+                cols[k] = free.pop(0)
+        tracked = np.zeros((9, width), complex) if last is None else last.copy()
+        for k, j in enumerate(cols):
+            freqs[i, j] = modes.frequencies[k]
+            tracked[:, j] = shapes[:, k]
+            if not names[j]:
+                names[j] = mode_name(shapes[:, k], lm.M)
+        last = tracked
         growth[i] = modes.growth
         unstable[i] = modes.unstable
         sep[i] = e.separation
-    return Campbell(spin_rates, freqs, growth, unstable, sep, tuple(failed))
+    return SpinSweep(spin_rates, freqs, tuple(names), growth, unstable, sep, tuple(none), tuple(failed))
 
 
 @dataclass(frozen=True)
@@ -99,7 +181,8 @@ class ValidityMap:
     initial separation from R_e as a fraction of the equilibrium stretch (scenario's rates
     kept), and the relative errors of the distance and of the angles. A relative error is the
     largest |linear − nonlinear| over the run divided by the largest nonlinear excursion.
-    ``marks`` maps scenario names to their (f, distance error, angle error) on the radial sweep.
+    ``marks`` maps scenario names to their (f, distance error, angle error) on the radial sweep;
+    ``scenario`` is the swept scenario and ``t_end`` the length of each run [s].
     """
 
     angular_scale: np.ndarray
@@ -110,6 +193,8 @@ class ValidityMap:
     radial_angle_error: np.ndarray
     stretch: float
     marks: dict
+    scenario: str = ""
+    t_end: float = 0.0
 
 
 def relative_errors(nonlinear, linear_response, equilibrium):
@@ -125,16 +210,31 @@ def relative_errors(nonlinear, linear_response, equilibrium):
     return float(dist), float(ang), float(ang_amp)
 
 
-def validity_map(case, scenario="case1", t_end=300.0, dt=0.5, rtol=1e-9,
+def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
                  scales=(0.1, 0.3, 1, 3, 10, 30), fractions=(-1.2, -1.0, -0.6, -0.3, -0.1, 0.1, 0.3, 0.6, 1.0),
-                 marks=("case1", "case2")):
-    """Sweep the initial perturbation of ``scenario`` and measure the linear model's error."""
+                 marks=None):
+    """Sweep the initial perturbation of ``scenario`` and measure the linear model's error.
+
+    ``scenario`` defaults to the case's "case1" or else its first scenario; ``t_end`` to that
+    scenario's; ``marks`` to all the case's scenarios. The angular sweep scales the scenario's
+    angular dq and its rates, so a scenario with neither is refused (CaseError).
+    """
+    if not case.scenarios:
+        raise CaseError(["scenario: the case has no scenarios; add a [scenario.NAME] table with rates"], case.name)
+    if scenario is None:
+        scenario = "case1" if "case1" in case.scenarios else next(iter(case.scenarios))
+    sc = case.scenario(scenario)
+    ang = np.r_[0:3, 6:9]
+    if not (np.any(np.asarray(sc.rates) != 0) or np.any(np.asarray(sc.dq)[ang] != 0)):
+        raise CaseError([f"scenario.{scenario}: no motion to sweep (rates and angular dq are all zero)"], case.name)
+    t_end = sc.t_end if t_end is None else t_end
+    marks = tuple(case.scenarios) if marks is None else marks
     e = eqm.solve(case)
     lm = linear.linearize(case, e)
-    sc = case.scenario(scenario)
     t = responses.time_grid(t_end, dt)
     stretch = e.separation - float(eqm.start_point(case)[3])      # R_e minus the unstretched separation
     e_hat = np.asarray(e.R) / e.separation
+    dq_ang = np.where(np.isin(np.arange(9), ang), np.asarray(sc.dq, float), 0.0)
 
     def run(q0, qdot0):
         nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
@@ -143,7 +243,7 @@ def validity_map(case, scenario="case1", t_end=300.0, dt=0.5, rtol=1e-9,
 
     ang_amp, ang_err = [], []
     for s in scales:
-        d, a, amp = run(np.zeros(9), s * np.asarray(sc.rates))
+        d, a, amp = run(s * dq_ang, s * np.asarray(sc.rates))
         ang_amp.append(amp)
         ang_err.append(a)
     rad_d, rad_a = [], []
@@ -161,4 +261,4 @@ def validity_map(case, scenario="case1", t_end=300.0, dt=0.5, rtol=1e-9,
             d, a, _ = run(q0, qdot0)
             marked[name] = (f, d, a)
     return ValidityMap(np.array(scales, float), np.array(ang_amp), np.array(ang_err), np.array(fractions, float),
-                       np.array(rad_d), np.array(rad_a), float(stretch), marked)
+                       np.array(rad_d), np.array(rad_a), float(stretch), marked, scenario, float(t[-1]))

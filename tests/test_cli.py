@@ -29,6 +29,33 @@ def test_equilibrium_json(capsys, fig3):
     assert len(data["tensions"]) == fig3.N
 
 
+def test_equilibrium_in_si_and_the_case_units(capsys, fig3, tmp_path):
+    code, out, err = run_cli(capsys, "equilibrium", "fig3", "--verbose")
+    assert code == 0
+    assert "0 Newton iterations, 0 continuation steps, 1 pre-stretch iteration;" in out
+    e = eqm.solve(fig3)
+    assert f"|R|    {e.separation:.6g} m ({e.separation / FT:.6g} ft)" in out       # fig3 declares feet
+    assert f"tension {e.tensions[0]:.6g} N ({e.tensions[0] / 4.4482216152605:.6g} lbf)" in out
+    assert "stretch 1: scaled residual" in err and "newton 0: scaled residual" in err    # --verbose history
+    # A case in SI declares no units: SI alone, %g-style (no 0.0000 for small numbers).
+    si = tmp_path / "si.toml"
+    cables = "".join(f"[[cable]]\na = [10.0, {y}, {z}]\nb = [-10.0, {y}, {z}]\nAE = 1.57e7\nl0 = 100.0\n"
+                     for y, z in ((3.0, 0.0), (-1.5, 2.6), (-1.5, -2.6)))
+    si.write_text("spin_rate = 0.003\n[body1]\nmass = 6e4\ninertia = [[1e6, 0, 0], [0, 2e6, 0], [0, 0, 2.5e6]]\n"
+                  "[body2]\nmass = 6e4\ninertia = [[1e6, 0, 0], [0, 2e6, 0], [0, 0, 2.5e6]]\n" + cables)
+    code, out, _ = run_cli(capsys, "equilibrium", str(si))
+    assert code == 0 and "ft" not in out and "lbf" not in out and "0.0000" not in out
+
+
+def test_solver_options_and_failures(capsys):
+    code, _, err = run_cli(capsys, "equilibrium", "fig3", "--tol", "0")
+    assert code == 2 and "tol: must be a number in (0, 1e-3]" in err
+    code, _, err = run_cli(capsys, "campbell", "fig3", "--spin-rates", "0.1:0.2:2", "--max-iter", "0")
+    assert code == 2 and "max_iter: must be an integer >= 1" in err
+    code, out, _ = run_cli(capsys, "equilibrium", "fig3", "--tol", "1e-6", "--max-iter", "3", "--json")
+    assert code == 0 and json.loads(out)["residual_norm"] <= 1e-6
+
+
 def test_linearize_json(capsys, fig3):
     code, out, _ = run_cli(capsys, "linearize", "fig3", "--json")
     data = json.loads(out)
@@ -72,12 +99,13 @@ def test_compare_reports_max_and_rms(capsys, tmp_path):
 def test_modes_and_campbell(capsys, tmp_path, fig3):
     code, out, _ = run_cli(capsys, "modes", "fig3", "--plot", str(tmp_path / "m.png"))
     assert code == 0 and "axial stretch (r1" in out and (tmp_path / "m.png").exists()
-    code, out, _ = run_cli(capsys, "campbell", "fig3", "--spin-rates", "0.05:0.95:10", "--plot",
+    code, out, _ = run_cli(capsys, "campbell", "fig3", "--spin-rates", "0.05:0.95:10", "--log", "--plot",
                            str(tmp_path / "cb.png"))
     assert code == 0 and "no equilibrium" in out and (tmp_path / "cb.png").exists()
     assert "unstable spin-rate ranges: none" in out
 
 
+@pytest.mark.fmu
 def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
     out_dir = tmp_path / "demo"
     code, out, err = run_cli(capsys, "demo", "--out", str(out_dir))
@@ -88,10 +116,13 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
         assert (out_dir / name).stat().st_size > 1000, name
     # The printed figures agree with the library.
     e = eqm.solve(fig3)
-    R_e = float(re.search(r"R_e = ([0-9.]+) ft", out).group(1))
-    assert R_e == pytest.approx(e.separation / FT, abs=6e-4) and R_e == pytest.approx(190.68, abs=0.005)
-    found = dict(re.findall(r"(Case I+) \(Fig. \d\): R starts .*?distance max ([0-9.]+) ft", out))
-    angles = dict(re.findall(r"(Case I+) \(Fig. \d\): R starts .*?angles max ([0-9.]+) deg", out))
+    R_e = float(re.search(r"R_e = [0-9.]+ m \(([0-9.]+) ft\)", out).group(1))
+    assert R_e == pytest.approx(e.separation / FT, rel=5e-6) and R_e == pytest.approx(190.68, abs=0.005)  # %.6g
+    number = r"([0-9.e+-]+)"
+    found = {k: float(ft) for k, _, ft in
+             re.findall(rf"(Case I+) \(Fig. \d\): R starts .*?distance max {number} m \({number} ft\)", out)}
+    angles = {k: float(deg) for k, _, deg in
+              re.findall(rf"(Case I+) \(Fig. \d\): R starts .*?angles max {number} rad \({number} deg\)", out)}
     # Paper, Fig. 4: Case I "compare quite well"; Fig. 5: Case II "the comparison is poor".
     assert float(found["Case I"]) < 0.05 and float(angles["Case I"]) < 0.1
     assert float(found["Case II"]) > 1.0
@@ -99,8 +130,8 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
     q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
     t = responses.time_grid(300.0, 0.1)
     lib = responses.compare(responses.simulate_nonlinear(fig3, e, q0, qdot0, t),
-                           responses.simulate_linear(lm, q0, qdot0, t), e)
-    assert float(found["Case I"]) == pytest.approx(lib["distance"][0] / FT, abs=1e-4)
+                            responses.simulate_linear(lm, q0, qdot0, t), e)
+    assert float(found["Case I"]) == pytest.approx(lib["distance"][0] / FT, rel=1e-3)   # 4 digits printed
     assert "case2: R - R_e = -100.0 % of the stretch" in out
 
 

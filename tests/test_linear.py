@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -7,7 +9,7 @@ from cablestation import coords, linear
 from cablestation import equilibrium as eqm
 from cablestation.nonlinear import Model
 
-from conftest import cases, general_case
+from conftest import FT, cases, general_case
 
 
 def numerical_linearisation(case, e):
@@ -95,15 +97,25 @@ def test_K_without_the_S_correction_would_be_wrong():
 
 def test_fig3_modes(fig3):
     modes = linear.linearize(fig3).modes()
-    assert not modes.unstable and modes.rigid_count == 2
+    assert not modes.unstable and modes.rigid_count == 2 and modes.null_vectors.shape == (9, 1)
     w = modes.distinct_frequencies()
     assert len(w) == 8
-    # The fastest mode is the axial stretch of the cables (r1), near sqrt(4k/m) (four cables in
-    # parallel on the reduced mass; spin and Coriolis coupling shift it by a few per cent).
-    assert modes.dominant[-1] == "r1"
-    assert modes.frequencies[-1] == pytest.approx(np.sqrt(4 * fig3.k[0] / fig3.m), rel=0.05)
+    assert modes.dominant[-1] == "r1"                  # the fastest mode is the axial stretch
     # A rigid tilt of the whole spinning system appears in the spin frame at exactly Omega.
     assert np.min(np.abs(w - fig3.Omega)) < 1e-9
+
+
+def test_axial_mode_of_centred_parallel_cables_is_exact(fig3):
+    # Cables attached in the bodies' y-z planes through the centres, symmetric about them:
+    # translation decouples from rotation and the lateral stiffness is sum t / L = m Omega^2
+    # (L = |R|), so m(x'' - 2 Omega y' - Omega^2 x) + 4k x = 0 and m(y'' + 2 Omega x') = 0 give
+    # exactly omega^2 = 4k/m + 3 Omega^2 for the axial (r1) mode.
+    a = fig3.a * [0, 1, 1]
+    case = dataclasses.replace(fig3, a=a, b=a.copy(), l0=np.full(4, 188 * FT))
+    modes = linear.linearize(case).modes()
+    k = case.k[0]
+    axial = modes.frequencies[list(modes.dominant).index("r1")]
+    assert axial == pytest.approx(np.sqrt(4 * k / case.m + 3 * case.Omega**2), rel=1e-8)
 
 
 def test_input_matrix_maps_body_torques(fig3):
