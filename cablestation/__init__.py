@@ -11,8 +11,7 @@ Station with a Counterweight Connected by Multiple Cables* (authors and year are
 the text the project has; its newest reference is from 1968).
 """
 
-from .errors import (CablestationError, CaseError, ConvergenceError, InputError, NoEquilibriumError,
-                     SimulationError)
+from .errors import CablestationError, CaseError, ConvergenceError, InputError, NoEquilibriumError, SimulationError
 
 _LAZY = {"Station": "api", "TimeResponse": "api", "Comparison": "api", "load_case": "caseio",
          "bundled_cases": "cases", "Body": "case", "Case": "case", "Scenario": "case", "Q_NAMES": "case"}
