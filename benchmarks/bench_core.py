@@ -14,10 +14,11 @@ import sys
 import time
 import timeit
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from cablestation import coords, kernel, propagator, responses
+from cablestation import CablestationError, coords, kernel, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case
@@ -68,6 +69,7 @@ def main():
         row(f"rhs, N = {case.N}", t_np * 1e6, None if t_c is None else t_c * 1e6, target, "us")
     t = best(lambda: eqm.solve(fig3), 20)
     print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms)")
+    corpus_times()
 
     e = eqm.solve(fig3)
     paths = [False] + ([True] if compiled is not None else [])
@@ -145,6 +147,28 @@ def main():
         print(f"  Case I stepped to each 0.1 s point without passing it (as the FMU does), "
               f"{'compiled' if path else 'numpy'}: {t_adv * 1e3:.1f} ms, {prop.nfev} rhs evaluations; "
               f"{t_adv / t_free:.1f}x the free run")
+
+
+def corpus_times(size=200, seed=7):
+    """Solve times over the generated design corpus of tests/test_design_space.py (one run each)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    from design_corpus import corpus
+    times, continued, failed = [], 0, []
+    for case in corpus(size, seed=seed):
+        t0 = time.perf_counter()
+        try:
+            e = eqm.solve(case)
+        except CablestationError as exc:
+            failed.append(f"{case.name}: {type(exc).__name__}")
+            continue
+        times.append(time.perf_counter() - t0)
+        continued += e.continuation_steps > 0
+    times = np.array(times)
+    worst = int(np.argmax(times))
+    print(f"  equilibrium solve, generated corpus of {size} designs (seed {seed}): {len(times)} solved, "
+          f"{len(failed)} failed {failed}; median "
+          f"{np.median(times) * 1e3:.1f} ms, 90th percentile {np.percentile(times, 90) * 1e3:.0f} ms, worst "
+          f"{times[worst] * 1e3:.0f} ms; {continued} needed continuation")
 
 
 if __name__ == "__main__":
