@@ -41,6 +41,10 @@ def check_tolerance(rtol):
     return float(rtol)
 
 
+AMPLITUDE_FLOOR = 1e-3
+"""Smallest excursion :func:`tolerance_scale` assumes, relative to 1 rad and to |R_e|."""
+
+
 def tolerance_scale(case, equilibrium, y0):
     """Size of each state component's excursion about steady spin, for atol = rtol * scale.
 
@@ -53,9 +57,11 @@ def tolerance_scale(case, equilibrium, y0):
     The excursions are estimated from the initial deviation y0 - y_e: a rotation amplitude
     θ* = max(|δ angles|, |δ rates| / Ω) and a translation amplitude r* = max(|δR|, |δṘ| / ω_a),
     where ω_a = sqrt(k_axial / m) is the axial stretch frequency (eqs 8, 13). Rates scale as
-    amplitude times frequency. Each amplitude is floored at 1e-6 of its kind's natural size (1 rad,
-    |R_e|), so a run starting at rest (driven by inputs only) keeps a sensible atol; a floor
-    too small only costs steps, never accuracy.
+    amplitude times frequency. Each amplitude is floored at AMPLITUDE_FLOOR = 1e-3 of its kind's
+    natural size (1 rad, |R_e|): a run starting at rest (driven by inputs only), or a tiny
+    perturbation, then gets an absolute accuracy of rtol * 1e-3 of that size instead of one so
+    fine that it costs without bound (an instability grown from 1e-7 took 60 times longer with
+    a 1e-6 floor).
 
     Parameters
     ----------
@@ -86,8 +92,8 @@ def tolerance_scale(case, equilibrium, y0):
         return 2.0 * min(np.linalg.norm(q - qe), np.linalg.norm(q + qe))
 
     rot = max(angle(y0[S.quat1], ye[S.quat1]), angle(y0[S.quat2], ye[S.quat2]),
-              np.linalg.norm(d[S.omega1]) / Om, np.linalg.norm(d[S.omega2]) / Om, 1e-6)
-    trans = max(np.linalg.norm(d[S.R]), np.linalg.norm(d[S.Rdot]) / w_a, 1e-6 * L)
+              np.linalg.norm(d[S.omega1]) / Om, np.linalg.norm(d[S.omega2]) / Om, AMPLITUDE_FLOOR)
+    trans = max(np.linalg.norm(d[S.R]), np.linalg.norm(d[S.Rdot]) / w_a, AMPLITUDE_FLOOR * L)
     scale = np.empty(20)
     scale[S.quat1] = scale[S.quat2] = rot / 2          # a quaternion moves by half the angle
     scale[S.omega1] = scale[S.omega2] = rot * Om
