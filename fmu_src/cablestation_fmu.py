@@ -1,9 +1,14 @@
 """pythonfmu slave of the CableStation FMU: maps FMI variables to the cablestation core.
 
-No physics lives here. ``build_fmu.py`` copies this file into the FMU under a unique module
-name (pythonfmu imports the slave by module name, and two FMUs in one process must not share
-one), substitutes CORE_PACKAGE with the name of the core copy it carries in resources/, and
-writes the case's values to resources/case.json as start values (N fixed at build time).
+No physics lives here. ``cablestation.fmu.build`` copies this file into the FMU under a
+unique module name (two FMUs in one process must not share one), with the core it carries
+under a unique package name; resources/python.json beside it names that package ("core"),
+and resources/case.json holds the case's values as start values (N fixed at build time).
+
+The FMU's native layer (fmu_src/native/cablestation_fmi2.c) calls the methods of pythonfmu's
+Fmi2Slave API below. An exception raised here becomes fmi2Error with its message logged;
+CableStationError carries a message meant for the user. ``do_step`` returns False (fmi2Discard)
+when the integrator fails, staying at the last good communication point.
 """
 
 import importlib
@@ -16,7 +21,10 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Real
 
-CORE_PACKAGE = "cablestation"
+_INFO_FILE = Path(__file__).with_name("python.json")
+if not _INFO_FILE.is_file():     # never fall back to whatever "cablestation" the host has
+    raise ImportError(f"{_INFO_FILE} is missing: the slave runs only inside a built CableStation FMU")
+CORE_PACKAGE = json.loads(_INFO_FILE.read_text())["core"]
 
 _core = importlib.import_module(CORE_PACKAGE)
 _case = importlib.import_module(CORE_PACKAGE + ".case")
@@ -42,7 +50,8 @@ UNITS = {  # unit name -> exponents (kg, m, s, rad) for UnitDefinitions
 
 
 class CableStationError(Exception):
-    """Raised out of exitInitializationMode: pythonfmu reports it as fmi2Fatal with this text."""
+    """A call the FMU refuses, with a message for the user: the native layer logs the message
+    and returns fmi2Error."""
 
 
 class CableStation(Fmi2Slave):
@@ -71,10 +80,14 @@ class CableStation(Fmi2Slave):
         self.linear = False
         self.T1, self.T2 = np.zeros(3), np.zeros(3)
         self.t = 0.0
+        self.mode = "instantiated"       # -> "initialization" -> "stepping" -> "terminated"
+        self.tolerance = None            # the host's, from fmi2SetupExperiment, if it defines one
         self.failed = None
         self.out = {}
-        self._stale = set()
+        self._stale = True
         self._register_all()
+        self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._rtol_set = False
 
     # ----------------------------------------------------------------- variables
     def _reg(self, cls, name, causality, unit, description, getter, setter=None, variability=None,
@@ -104,11 +117,10 @@ class CableStation(Fmi2Slave):
 
     def _out(self, causality, name, key, index, unit, description):
         out = self.out
-        group = "invariants" if key in ("energy", "H") else "motion"
 
         def get():
-            if group in self._stale:
-                self._compute(group)
+            if self._stale and hasattr(self, "prop") and not self.failed:
+                self._compute()
             return float(out[key][index]) if key in out else math.nan
         self._reg(Real, name, causality, unit, description, get)
 
@@ -213,111 +225,163 @@ class CableStation(Fmi2Slave):
         return root
 
     # ----------------------------------------------------------------- FMI calls
+    def get_real(self, vrs):
+        """Values of the Real variables ``vrs`` (one call per fmi2GetReal)."""
+        try:
+            getters = [self._real_getters[vr] for vr in vrs]
+        except KeyError as exc:
+            raise CableStationError(f"value reference {exc.args[0]} is not a Real variable") from None
+        return [float(g()) for g in getters]
+
+    def set_real(self, vrs, values):
+        variables = self._settable(vrs, Real)
+        for var, value in zip(variables, values, strict=True):
+            if var.causality == IN and not math.isfinite(value):
+                raise CableStationError(f"{var.name}: must be finite, got {value}")
+        for var, value in zip(variables, values, strict=True):
+            var.setter(float(value))
+            if var.name == "rtol":
+                self._rtol_set = True
+
+    def set_boolean(self, vrs, values):
+        for var, value in zip(self._settable(vrs, Boolean), values, strict=True):
+            var.setter(bool(value))
+
+    def _settable(self, vrs, kind):
+        """The variables of ``vrs``, if every one may be set now (FMI 2.0, sec 3.2.3): fixed
+        parameters before the end of initialisation, inputs until fmi2Terminate."""
+        variables = []
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if not isinstance(var, kind):
+                raise CableStationError(f"value reference {vr} is not a {kind.__name__} variable")
+            if var.causality == P:
+                if self.mode not in ("instantiated", "initialization"):
+                    raise CableStationError(f"{var.name}: a fixed parameter cannot be set after initialisation "
+                                            f"(it stays {var.getter()}); use fmi2Reset to start again")
+            elif var.causality == IN:
+                if self.mode == "terminated":
+                    raise CableStationError(f"{var.name}: cannot be set after fmi2Terminate")
+            else:
+                raise CableStationError(f"{var.name}: an {var.causality.name} cannot be set")
+            variables.append(var)
+        return variables
+
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        if tolerance is not None:
+            try:
+                _propagator.check_tolerance(tolerance)
+            except _core.CaseError as exc:
+                raise CableStationError(f"fmi2SetupExperiment: tolerance = {tolerance} cannot be the "
+                                        f"integrator's rtol ({exc})") from None
         self.t = float(start_time)
+        self.tolerance = tolerance
+
+    def enter_initialization_mode(self):
+        self.mode = "initialization"
 
     def exit_initialization_mode(self):
+        self.mode = "stepping"
         try:
             self._initialize()
-        except Exception as exc:  # every failure ends initialisation with its message
-            msg = f"initialisation failed: {exc}"
-            self.failed = msg
-            self.log(msg, Fmi2Status.error)
-            raise CableStationError(msg) from None
+        except Exception as exc:
+            self.failed = f"initialisation failed: {exc}"
+            if isinstance(exc, _core.CablestationError):
+                raise CableStationError(self.failed) from None
+            raise
+
+    def terminate(self):
+        self.mode = "terminated"
 
     def _initialize(self):
         p = self.p
-        problems = []
-        for key, label in (("dq0", "dq0"), ("dqdot0", "dqdot0")):
-            for i in np.flatnonzero(~np.isfinite(p[key])):
-                problems.append(f"{label}[{i + 1}]: must be finite, got {p[key][i]}")
+        problems = [f"{var.name}: must be finite, got {var.getter()}" for var in self.vars.values()
+                    if var.causality == P and isinstance(var, Real) and not math.isfinite(var.getter())]
         if problems:
-            raise _core.CaseError(problems)
+            raise _core.CaseError(problems, self.case_name)
         case = _case.Case(name=self.case_name,
                           body1=_case.Body(float(p["body1.mass"]), p["body1.inertia"].copy()),
                           body2=_case.Body(float(p["body2.mass"]), p["body2.inertia"].copy()),
                           a=p["a"].copy(), b=p["b"].copy(), AE=p["AE"].copy(), l0=p["l0"].copy(),
                           damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only)
         rtol = _propagator.check_tolerance(float(p["rtol"]))
+        if self.tolerance is not None:
+            if self._rtol_set and self.tolerance != rtol:
+                self.log(f"rtol = {rtol} is overridden by the tolerance {self.tolerance} the host gave "
+                         "fmi2SetupExperiment", Fmi2Status.warning)
+            rtol = float(self.tolerance)
         e = _eqm.solve(case)
         lm = _linear.linearize(case, e)
         self.case, self.eq, self.lm = case, e, lm
         self.model = _nonlinear.Model(case)
         y0 = _coords.state_from_q(e, case.Omega, p["dq0"], p["dqdot0"])
         self.prop = _propagator.Propagator(self.model, self.t, y0, rtol, _propagator.tolerance_scale(case, e, y0))
-        self.x = np.r_[p["dq0"], p["dqdot0"]]
-        self._lin_maps = {}
         self.prop.set_input(self.T1, self.T2)
+        self.x = np.r_[p["dq0"], p["dqdot0"]]
         self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
                         M=lm.M, C=lm.C, K=lm.K)
         if e.slack:
             self.log(f"cables {[i + 1 for i in e.slack]} are slack at equilibrium", Fmi2Status.warning)
-        self._outputs()
+        self._stale = True
 
     def do_step(self, current_time, step_size):
+        """Advance to current_time + step_size; False (fmi2Discard) if the integrator fails there,
+        the FMU then staying at current_time."""
         if self.failed:
-            self.log(f"cannot step: {self.failed}", Fmi2Status.error)
-            return False
+            raise CableStationError(f"cannot step: {self.failed}")
+        if self.mode != "stepping":
+            raise CableStationError(f"fmi2DoStep in the {self.mode} state: initialise first")
+        if abs(current_time - self.t) > 1e-9 * max(1.0, abs(self.t)):
+            raise CableStationError(f"doStep from t = {current_time} s, but the FMU is at t = {self.t} s "
+                                    "(fmi2SetFMUstate goes back to a saved state)")
+        if not (step_size > 0 and math.isfinite(step_size)):
+            raise CableStationError(f"communication step size must be finite and > 0, got {step_size}")
+        t1 = current_time + step_size
         try:
-            if abs(current_time - self.t) > 1e-9 * max(1.0, abs(self.t)):
-                raise _core.SimulationError(f"doStep from t = {current_time} but the FMU is at t = {self.t}")
-            if not (step_size > 0 and math.isfinite(step_size)):
-                raise _core.SimulationError(f"communication step size must be > 0, got {step_size}")
-            t1 = current_time + step_size
             if self.linear:
-                key = round(step_size, 15)
-                if key not in self._lin_maps:
-                    self._lin_maps[key] = _responses.linear_propagator(self.lm, step_size)
-                Phi, Gam = self._lin_maps[key]
-                self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
+                r = _responses.simulate_linear(self.lm, self.x[:9], self.x[9:], np.array([self.t, t1]),
+                                               torques=np.array([self.T1, self.T2]))
+                self.x = np.r_[r.q[-1], r.qdot[-1]]
             else:
-                self.prop.set_input(self.T1, self.T2)   # restarts the integrator if they changed
+                self.prop.set_input(self.T1, self.T2)      # restarts the integrator if they changed
                 self.prop.advance(t1)
-            self.t = t1
-            self._outputs()
-            return True
-        except Exception as exc:  # reported, never raised: an exception here would be fmi2Fatal
-            self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.error)
+        except _core.SimulationError as exc:
+            self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.discard)
             return False
+        self.t = t1
+        self._stale = True
+        return True
 
-    def _outputs(self):
-        """Outputs are computed when first read after a step, the invariants separately."""
-        self._stale = {"motion", "invariants"}
-
-    def _compute(self, group):
-        self._stale.discard(group)
+    def _compute(self):
+        """The outputs at the current point, from the library's response functions."""
+        self._stale = False
+        t = np.array([self.t])
         if self.linear:
-            q, qdot = self.x[:9], self.x[9:]
-            y = _coords.state_from_q(self.eq, self.case.Omega, q, qdot)
+            q, qdot = self.x[None, :9], self.x[None, 9:]
+            r = _responses.linear_outputs(self.lm, t, q, qdot)
+            y = _coords.state_from_q(self.eq, self.case.Omega, q[0], qdot[0])
+            energy, H = [self.model.energy(y)], self.model.angular_momentum(self.t, y)
         else:
-            y = self.prop.y
-        if group == "invariants":
-            self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
-            return
-        if self.linear:
-            r = _responses.linear_outputs(self.lm, np.array([self.t]), q[None, :], qdot[None, :])
-            self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
-                            omega2=r.omega2[0], tension=r.tensions[0])
-        else:
-            q, qdot = _coords.q_from_states(self.eq, self.case.Omega, y[None, :])
-            self.out.update(q=q[0], qdot=qdot[0], separation=[float(np.linalg.norm(y[7:10]))], omega1=y[4:7],
-                            omega2=y[17:20], tension=self.model.cable_tensions(y[None, :])[1][0])
+            r = _responses.nonlinear_outputs(self.model, self.eq, t, self.prop.y[None, :])
+            energy, H = r.energy, r.H[0]
+        self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
+                        omega2=r.omega2[0], tension=r.tensions[0], energy=energy, H=H)
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):
-        if self.failed or not hasattr(self, "prop"):
-            return {"t": self.t, "failed": self.failed}
-        return {"t": self.t, "prop": self.prop.save(), "x": self.x.tolist(), "T1": self.T1.tolist(),
-                "T2": self.T2.tolist(), "failed": self.failed}
+        state = {"t": self.t, "mode": self.mode, "failed": self.failed, "T1": self.T1.tolist(),
+                 "T2": self.T2.tolist()}
+        if hasattr(self, "prop"):
+            state |= {"prop": self.prop.save(), "x": self.x.tolist()}
+        return state
 
     def _set_fmu_state(self, state):
-        self.t, self.failed = state["t"], state["failed"]
-        if "prop" not in state:
-            return
+        self.t, self.mode, self.failed = state["t"], state["mode"], state["failed"]
         self.T1[:], self.T2[:] = state["T1"], state["T2"]
-        self.prop.restore(state["prop"])
-        self.x = np.array(state["x"])
-        self._outputs()
+        if "prop" in state:
+            self.prop.restore(state["prop"])
+            self.x = np.array(state["x"])
+        self._stale = True
 
 
 def _matrix_unit(name, i, j):
