@@ -234,38 +234,40 @@ class CableStation(Fmi2Slave):
         return [float(g()) for g in getters]
 
     def set_real(self, vrs, values):
-        variables = self._settable(vrs, Real)
-        for var, value in zip(variables, values, strict=True):
+        changes = self._changes(vrs, [float(v) for v in values], Real)
+        for var, value in changes:
             if var.causality == IN and not math.isfinite(value):
                 raise CableStationError(f"{var.name}: must be finite, got {value}")
-        for var, value in zip(variables, values, strict=True):
-            var.setter(float(value))
-            if var.name == "rtol":
-                self._rtol_set = True
+        for var, value in changes:
+            var.setter(value)
+            self._rtol_set |= var.name == "rtol"
 
     def set_boolean(self, vrs, values):
-        for var, value in zip(self._settable(vrs, Boolean), values, strict=True):
-            var.setter(bool(value))
+        for var, value in self._changes(vrs, [bool(v) for v in values], Boolean):
+            var.setter(value)
 
-    def _settable(self, vrs, kind):
-        """The variables of ``vrs``, if every one may be set now (FMI 2.0, sec 3.2.3): fixed
-        parameters before the end of initialisation, inputs until fmi2Terminate."""
-        variables = []
-        for vr in vrs:
+    def _changes(self, vrs, values, kind):
+        """(variable, value) pairs to set, if FMI 2.0 allows each now (sec 3.2.3): fixed parameters
+        until initialisation ends (afterwards only to the value they have, as hosts that replay an
+        input file at every step do), inputs until fmi2Terminate, nothing else."""
+        changes = []
+        for vr, value in zip(vrs, values, strict=True):
             var = self.vars.get(vr)
             if not isinstance(var, kind):
                 raise CableStationError(f"value reference {vr} is not a {kind.__name__} variable")
             if var.causality == P:
                 if self.mode not in ("instantiated", "initialization"):
-                    raise CableStationError(f"{var.name}: a fixed parameter cannot be set after initialisation "
-                                            f"(it stays {var.getter()}); use fmi2Reset to start again")
+                    if value == var.getter():
+                        continue
+                    raise CableStationError(f"{var.name} = {value}: a fixed parameter cannot be changed after "
+                                            f"initialisation (it stays {var.getter()}); use fmi2Reset to start again")
             elif var.causality == IN:
                 if self.mode == "terminated":
                     raise CableStationError(f"{var.name}: cannot be set after fmi2Terminate")
             else:
                 raise CableStationError(f"{var.name}: an {var.causality.name} cannot be set")
-            variables.append(var)
-        return variables
+            changes.append((var, value))
+        return changes
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         if tolerance is not None:

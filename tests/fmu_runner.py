@@ -2,21 +2,19 @@
 
     python tests/fmu_runner.py SCENARIO FMU_PATH [JSON_ARGS]
 
-The FMU tests call this in a subprocess: a process that loaded pythonfmu instances can abort
-at exit, which must not decide the test suite's exit status. Each scenario frees its
-instances and the library, prints its result, then leaves with os._exit(0) (skipping the
-embedded interpreter's shaky teardown). It needs only fmpy and numpy, not cablestation.
+The FMU tests call this in a fresh process, as a user's script would run the FMU, and check
+that the process ends normally (exit status 0, the interpreter's own clean-up included).
+It needs only fmpy and numpy, not cablestation.
 """
 
 import json
-import os
 import shutil
 import sys
 import tempfile
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
 
 def _open(path, name="instance"):
@@ -183,6 +181,20 @@ def bad(path, args):
     return {"status": status, "log": log}
 
 
+def fixed_after_init(path, args):
+    """A fixed parameter set after initialisation: the status, the value kept, the log."""
+    fmu, vr, log, unzipdir, _ = _open(path)
+    _init(fmu, vr, {})
+    before = fmu.getReal([vr[args["name"]]])[0]
+    status = fmu.fmi2SetReal(fmu.component, (fmi2ValueReference * 1)(vr[args["name"]]), 1,
+                             (fmi2Real * 1)(args["value"]))
+    after = fmu.getReal([vr[args["name"]]])[0]
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)   # the instance goes on
+    q = fmu.getReal([vr["q[1]"]])
+    _close(fmu, unzipdir)
+    return {"status": int(status), "before": before, "after": after, "q1": q, "log": log}
+
+
 def step_failure(path, args):
     """A torque input that breaks the integration: the step's status, the FMU's time, the log."""
     fmu, vr, log, unzipdir, _ = _open(path)
@@ -204,5 +216,3 @@ if __name__ == "__main__":
     arguments = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}
     result = globals()[scenario](fmu_path, arguments)
     sys.stdout.write("RESULT " + json.dumps(result, default=lambda o: np.asarray(o).tolist()) + "\n")
-    sys.stdout.flush()
-    os._exit(0)

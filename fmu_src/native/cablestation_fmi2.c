@@ -271,51 +271,59 @@ static int ensure_python(const char *resources) {
     const char *override = getenv("CABLESTATION_PYTHON");
     void *handle = NULL;
     py_error[0] = '\0';
+    /* A Python host, or libpython already loaded by the process: use that one. */
     if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
-        handle = RTLD_DEFAULT; /* a Python host, or libpython already loaded: use that one */
-    } else {
-        if (override && *override) {
-            snprintf(path, sizeof path, "%s/python_info.py", resources);
-            info = probe_python(override, path);
-            snprintf(source, sizeof source, "CABLESTATION_PYTHON=%s", override);
-            if (!info) {
-                snprintf(py_error, sizeof py_error,
-                         "CABLESTATION_PYTHON=%s: could not run it as `python -I %s`", override, path);
-                goto done;
-            }
-        } else {
-            snprintf(path, sizeof path, "%s/python.json", resources);
-            info = read_file(path);
-            snprintf(source, sizeof source, "%s", path);
-            if (!info) {
-                snprintf(py_error, sizeof py_error, "cannot read %s", path);
-                goto done;
-            }
-        }
-        if (json_string(info, "libpython", libpython, sizeof libpython) != 0 || !*libpython ||
-            json_string(info, "executable", executable, sizeof executable) != 0 || !*executable) {
-            snprintf(py_error, sizeof py_error,
-                     "%s names no shared libpython for its Python (a Python built without "
-                     "--enable-shared?); set CABLESTATION_PYTHON to a python that has one", source);
-            goto done;
-        }
-        handle = dlopen(libpython, RTLD_NOW | RTLD_GLOBAL);
-        if (!handle) {
-            snprintf(py_error, sizeof py_error,
-                     "cannot load %s (from %s): %s; set CABLESTATION_PYTHON to a python with numpy "
-                     "and scipy", libpython, source, dlerror());
+        handle = RTLD_DEFAULT;
+        if (resolve_api(handle) != 0) goto done;
+        if (py.Py_IsInitialized()) {
+            py_ready = 1;
             goto done;
         }
     }
-    if (resolve_api(handle) != 0) goto done;
+    if (override && *override) {
+        snprintf(path, sizeof path, "%s/python_info.py", resources);
+        info = probe_python(override, path);
+        snprintf(source, sizeof source, "CABLESTATION_PYTHON=%s", override);
+        if (!info) {
+            snprintf(py_error, sizeof py_error, "CABLESTATION_PYTHON=%s: could not run it as `python -I %s`",
+                     override, path);
+            goto done;
+        }
+    } else {
+        snprintf(path, sizeof path, "%s/python.json", resources);
+        info = read_file(path);
+        snprintf(source, sizeof source, "%s", path);
+        if (!info) {
+            snprintf(py_error, sizeof py_error, "cannot read %s", path);
+            goto done;
+        }
+    }
+    if (json_string(info, "libpython", libpython, sizeof libpython) != 0 || !*libpython ||
+        json_string(info, "executable", executable, sizeof executable) != 0 || !*executable) {
+        snprintf(py_error, sizeof py_error,
+                 "%s names no shared libpython for its Python (a Python built without --enable-shared?); "
+                 "set CABLESTATION_PYTHON to a python that has one", source);
+        goto done;
+    }
+    if (!handle) {
+        handle = dlopen(libpython, RTLD_NOW | RTLD_GLOBAL);
+        if (!handle) {
+            snprintf(py_error, sizeof py_error,
+                     "cannot load %s (from %s): %s; set CABLESTATION_PYTHON to a python with numpy and scipy",
+                     libpython, source, dlerror());
+            goto done;
+        }
+        if (resolve_api(handle) != 0) goto done;
+    }
     if (!py.Py_IsInitialized()) {
         const char *version = py.Py_GetVersion();
         char expected[16];
         snprintf(expected, sizeof expected, "%d.%d.", PY_MAJOR_VERSION, PY_MINOR_VERSION);
         if (strncmp(version, expected, strlen(expected)) != 0) {
             snprintf(py_error, sizeof py_error,
-                     "%s is Python %.20s but this FMU's layer was built for Python %d.%d; "
-                     "use a python of that version", libpython, version, PY_MAJOR_VERSION, PY_MINOR_VERSION);
+                     "the libpython loaded (%s) is Python %.20s but this FMU's layer was built for Python %d.%d; "
+                     "use a python of that version", handle == RTLD_DEFAULT ? "by the host" : libpython, version,
+                     PY_MAJOR_VERSION, PY_MINOR_VERSION);
             goto done;
         }
         /* Isolated: the host's PYTHONPATH, PYTHONHOME and user site do not apply; no signal
