@@ -320,6 +320,7 @@ class CableStation(Fmi2Slave):
         self.prop = _propagator.Propagator(self.model, self.t, y0, rtol, _propagator.tolerance_scale(case, e, y0))
         self.prop.set_input(self.T1, self.T2)
         self.x = np.r_[p["dq0"], p["dqdot0"]]
+        self._linear_maps = {}
         self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
                         M=lm.M, C=lm.C, K=lm.K)
         if e.slack:
@@ -341,9 +342,12 @@ class CableStation(Fmi2Slave):
         t1 = current_time + step_size
         try:
             if self.linear:
-                r = _responses.simulate_linear(self.lm, self.x[:9], self.x[9:], np.array([self.t, t1]),
-                                               torques=np.array([self.T1, self.T2]))
-                self.x = np.r_[r.q[-1], r.qdot[-1]]
+                # The library's exact one-step map for this step size (cached: one expm each).
+                key = round(step_size, 12)
+                if key not in self._linear_maps:
+                    self._linear_maps[key] = _responses.linear_propagator(self.lm, step_size)
+                Phi, Gam = self._linear_maps[key]
+                self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
             else:
                 self.prop.set_input(self.T1, self.T2)      # restarts the integrator if they changed
                 self.prop.advance(t1)

@@ -14,7 +14,7 @@ import tempfile
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+from fmpy.fmi2 import FMU2Slave
 
 
 def _open(path, name="instance"):
@@ -85,9 +85,15 @@ def simulate(path, args):
     if args.get("input"):
         names = ["time"] + args["input_names"]
         inp = np.array([tuple(r) for r in args["input"]], dtype=[(n, float) for n in names])
-    res = simulate_fmu(path, stop_time=args["stop_time"], step_size=args.get("step", 0.1),
-                       output_interval=args.get("step", 0.1), output=args["outputs"],
-                       start_values=args.get("start_values", {}), input=inp, logger=logger, debug_logging=True)
+    try:
+        res = simulate_fmu(path, stop_time=args["stop_time"], step_size=args.get("step", 0.1),
+                           output_interval=args.get("step", 0.1), output=args["outputs"],
+                           start_values=args.get("start_values", {}), input=inp, logger=logger, debug_logging=True,
+                           relative_tolerance=args.get("relative_tolerance"))
+    except Exception as exc:
+        if not args.get("expect_error"):
+            raise
+        return {"error": str(exc), "log": log}
     return {"columns": {n: res[n] for n in res.dtype.names}, "log": log}
 
 
@@ -183,11 +189,16 @@ def bad(path, args):
 
 def fixed_after_init(path, args):
     """A fixed parameter set after initialisation: the status, the value kept, the log."""
+    from fmpy.fmi1 import FMICallException
+
     fmu, vr, log, unzipdir, _ = _open(path)
     _init(fmu, vr, {})
     before = fmu.getReal([vr[args["name"]]])[0]
-    status = fmu.fmi2SetReal(fmu.component, (fmi2ValueReference * 1)(vr[args["name"]]), 1,
-                             (fmi2Real * 1)(args["value"]))
+    try:
+        fmu.setReal([vr[args["name"]]], [args["value"]])
+        status = 0
+    except FMICallException as exc:
+        status = exc.status
     after = fmu.getReal([vr[args["name"]]])[0]
     fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)   # the instance goes on
     q = fmu.getReal([vr["q[1]"]])
@@ -196,19 +207,33 @@ def fixed_after_init(path, args):
 
 
 def step_failure(path, args):
-    """A torque input that breaks the integration: the step's status, the FMU's time, the log."""
-    fmu, vr, log, unzipdir, _ = _open(path)
+    """A torque input that breaks the integration at t = 1: the step's status, where the FMU
+    stays, and the run going on once the torque is back to zero, beside a run without it."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2LastSuccessfulTime
+
+    names = ["q[1]", "q[4]", "separation"]
+    fmu, vr, log, unzipdir, _ = _open(path, "failing")
     _init(fmu, vr, {})
-    _run(fmu, vr, ["q[1]"], 0.0, 1.0, 0.1)
+    _run(fmu, vr, names, 0.0, 1.0, 0.1)
+    before = fmu.getReal([vr[n] for n in names])
     fmu.setReal([vr["T1[1]"]], [args["torque"]])
-    status = "ok"
     try:
         fmu.doStep(currentCommunicationPoint=1.0, communicationStepSize=0.1)
-    except Exception as exc:
-        status = str(exc)
-    q = fmu.getReal([vr["q[1]"]])
+        status = 0
+    except FMICallException as exc:
+        status = exc.status
+    after = fmu.getReal([vr[n] for n in names])
+    last_time = fmu.getRealStatus(fmi2LastSuccessfulTime)
+    fmu.setReal([vr["T1[1]"]], [0.0])
+    resumed = _run(fmu, vr, names, 1.0, 2.0, 0.1)
     _close(fmu, unzipdir)
-    return {"status": status, "q1": q, "log": log}
+    fmu, vr, _, unzipdir, _ = _open(path, "plain")
+    _init(fmu, vr, {})
+    plain = _run(fmu, vr, names, 0.0, 2.0, 0.1)[10:]
+    _close(fmu, unzipdir)
+    return {"status": status, "before": before, "after": after, "last_time": last_time, "resumed": resumed,
+            "plain": plain, "log": log}
 
 
 if __name__ == "__main__":

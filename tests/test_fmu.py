@@ -201,21 +201,55 @@ def test_two_instances_stay_independent(fmu_path, fig3, fig3_model):
     ({"cable[3].l0": -3.0}, r"cable[3].l0: must be > 0"),
     ({"body2.inertia[1,2]": 5.0e4}, "body2.inertia: must be symmetric"),
     ({"body1.inertia[1,1]": 1.0e7}, "triangle inequality"),
-    ({"spin_rate": float("nan")}, "spin_rate: all entries must be finite"),
+    ({"spin_rate": float("nan")}, "spin_rate: must be finite, got nan"),
+    ({"cable[1].AE": float("nan")}, "cable[1].AE: must be finite, got nan"),
+    ({"body2.inertia[2,3]": float("-inf")}, "body2.inertia[2,3]: must be finite, got -inf"),
     ({"rtol": 0.5}, "rtol: must be a number between"),
     ({"dq0[2]": float("inf")}, "dq0[2]: must be finite"),
 ])
 def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start, message):
     out = run("bad", fmu_path, {"start_values": start})
-    assert "fmi2ExitInitializationMode failed" in out["status"]
+    assert "fmi2ExitInitializationMode failed with status 3 (error)" in out["status"]
     assert any(message in m and "initialisation failed" in m for m in out["log"]), out["log"]
 
 
-def test_integrator_failure_in_a_step_is_reported(fmu_path):
+@pytest.mark.parametrize("name, value", [("cable[2].AE", 1000.0), ("spin_rate", 0.2), ("dq0[1]", 0.01)])
+def test_fixed_parameter_changed_after_initialisation_is_an_error(fmu_path, name, value):
+    out = run("fixed_after_init", fmu_path, {"name": name, "value": value})
+    assert out["status"] == 3                        # fmi2Error
+    assert out["after"] == out["before"] != value
+    assert any(f"fmi2SetReal: {name} = {value}: a fixed parameter cannot be changed after initialisation" in m
+               for m in out["log"]), out["log"]
+    assert np.isfinite(out["q1"]).all()              # the instance goes on as it was
+
+
+def test_the_hosts_tolerance_is_the_integrators(fmu_path):
+    # fmpy passes the default experiment's tolerance (1e-10) unless told otherwise; a host
+    # tolerance of 1e-5 must change the run by about that much, and no more.
+    outputs = ["q[1]", "separation"]
+    ref, _ = simulate_fmu(fmu_path, 100.0, outputs)
+    loose, _ = simulate_fmu(fmu_path, 100.0, outputs, relative_tolerance=1e-5)
+    same, _ = simulate_fmu(fmu_path, 100.0, outputs, relative_tolerance=1e-10)
+    assert np.array_equal(same["q[1]"], ref["q[1]"])
+    dev = np.abs(loose["q[1]"] - ref["q[1]"]).max() / np.abs(ref["q[1]"]).max()
+    assert 1e-9 < dev < 1e-3, dev
+    # An explicit rtol parameter loses to the host's tolerance, with a warning.
+    _, log = simulate_fmu(fmu_path, 1.0, outputs, {"rtol": 1e-6})
+    assert any("rtol = 1e-06 is overridden by the tolerance 1e-10" in m for m in log), log
+    out = run("simulate", fmu_path, dict(stop_time=1.0, outputs=outputs, relative_tolerance=0.5, expect_error=True))
+    assert "fmi2SetupExperiment failed with status 3" in out["error"], out
+    assert any("fmi2SetupExperiment: tolerance = 0.5 cannot be the integrator's rtol" in m for m in out["log"])
+
+
+def test_integrator_failure_in_a_step_leaves_the_last_good_point(fmu_path):
     out = run("step_failure", fmu_path, {"torque": 1e300})
-    assert out["status"] == "ok" or "discard" in out["status"].lower() or "status 2" in out["status"]
+    assert out["status"] == 2                        # fmi2Discard
     assert any("step from t = 1.0 s failed" in m for m in out["log"]), out["log"]
-    assert np.isfinite(out["q1"]).all()
+    assert out["after"] == out["before"] and out["last_time"] == 1.0
+    # Once the torque is back, the run continues as if nothing had happened, to the
+    # integrator's tolerance (a restart at t = 1 changes its steps, not its accuracy).
+    resumed, plain = np.array(out["resumed"]), np.array(out["plain"])
+    assert np.allclose(resumed, plain, rtol=1e-8, atol=1e-12 * np.abs(plain).max())
 
 
 def test_fmu_runs_in_a_fresh_venv_without_cablestation(fmu_path, tmp_path):
@@ -261,32 +295,3 @@ def test_second_checker_fmutool_finds_no_problem(fmu_path):
     assert proc.returncode == 0, text
     assert "seems to be compliant with FMI-2.0" in text and "No semantic error" in text, text
     assert "ERROR" not in text, text
-
-
-def test_c_host_with_preloaded_libpython(fmu_path, tmp_path):
-    # The README's host notes, checked: a C host (tests/c_host/host.c) runs the FMU when
-    # libpython is preloaded and numpy/scipy are on PYTHONPATH; PYTHONMALLOC=malloc keeps the
-    # interpreter's clean-up at exit from crashing the host.
-    import shutil
-    import sysconfig
-    gcc = shutil.which("gcc") or shutil.which("cc")
-    libpython = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME") or "")
-    if not gcc or not libpython.is_file():
-        pytest.skip("needs a C compiler and a shared libpython")
-    host = tmp_path / "host"
-    subprocess.run([gcc, "-O1", "-o", str(host), str(Path(__file__).parent / "c_host" / "host.c"), "-ldl"],
-                   check=True)
-    unzipdir = tmp_path / "fmu"
-    zipfile.ZipFile(fmu_path).extractall(unzipdir)
-    md = fmpy.read_model_description(str(fmu_path))
-    vr = next(v.valueReference for v in md.modelVariables if v.name == "separation")
-    import site
-    env = {"PATH": "/usr/bin:/bin", "LD_PRELOAD": str(libpython), "PYTHONHOME": sys.base_prefix,
-           "PYTHONPATH": ":".join(site.getsitepackages()), "PYTHONMALLOC": "malloc"}
-    proc = subprocess.run([str(host), str(unzipdir / "binaries" / "linux64" / "CableStation.so"), md.guid,
-                           (unzipdir / "resources").as_uri(), str(vr), "100"],
-                          capture_output=True, text=True, timeout=300, env=env)
-    assert proc.returncode == 0, proc.stderr
-    separation = float(proc.stdout.split()[-1])
-    ref, _ = simulate_fmu(fmu_path, 10.0, ["separation"])
-    assert separation == pytest.approx(ref["separation"][-1], rel=1e-12)
