@@ -1,4 +1,5 @@
-"""The CableStation FMU, built once per session, driven by fmpy in subprocesses (tests/fmu_runner.py)."""
+"""The CableStation FMU, built once per session, driven by fmpy in fresh processes (tests/fmu_runner.py),
+each of which must exit normally."""
 
 import json
 import subprocess
@@ -34,6 +35,8 @@ def run(scenario, path, args=None, python=sys.executable, cwd=None):
                           capture_output=True, text=True, timeout=900, cwd=cwd)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
     assert lines, f"runner produced no result (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    # The process ends normally, the interpreter's own clean-up included.
+    assert proc.returncode == 0, f"runner exit {proc.returncode}:\n{proc.stderr}"
     return json.loads(lines[-1][len("RESULT "):])
 
 

@@ -75,6 +75,14 @@ def test_fmucheck_runs_consecutively_and_matches_fmpy(fmu_path, fmucheck, refere
         assert_matches(cols, reference, cols["time"])
 
 
+def test_fmpy_in_fresh_processes_exits_normally_and_reproduces_itself(fmu_path, reference):
+    for k in range(RUNS):
+        proc, cols = hosts.fmpy_simulate(fmu_path, STOP, COMPARED)
+        assert proc.returncode == 0 and cols is not None, f"run {k}: {hosts.describe(proc)}"
+        for name in ["time", *COMPARED]:
+            assert np.array_equal(cols[name], reference[name]), name
+
+
 @pytest.mark.parametrize("name, value, message", [
     ("cable[2].AE", -5.0, "cable[2].AE: must be > 0, got -5.0"),
     ("cable[1].AE", float("nan"), "cable[1].AE: must be finite, got nan"),
@@ -116,12 +124,15 @@ def test_omsimulator_runs_consecutively_and_matches_fmpy(fmu_path, oms, referenc
         assert_matches(cols, reference, cols["time"])
 
 
+# OMSimulator's Lua models pass their tolerance (default 1e-4) to fmi2SetupExperiment; the
+# FMU takes it as its rtol, so the script sets fmpy's (the default experiment's 1e-10).
 LUA = """
 oms_newModel("m")
 oms_addSystem("m.root", 1)
 oms_addSubModel("m.root.cs", "{fmu}")
 oms_setStopTime("m", {stop})
 oms_setFixedStepSize("m.root", 0.1)
+oms_setTolerance("m", 1e-10)
 {before}
 oms_instantiate("m")
 status = oms_initialize("m")
