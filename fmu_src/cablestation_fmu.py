@@ -88,6 +88,7 @@ class CableStation(Fmi2Slave):
         self._register_all()
         self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
         self._rtol_set = False
+        self._inputs_set = False         # T1 or T2 set since the propagator last took them
 
     # ----------------------------------------------------------------- variables
     def _reg(self, cls, name, causality, unit, description, getter, setter=None, variability=None,
@@ -241,6 +242,7 @@ class CableStation(Fmi2Slave):
         for var, value in changes:
             var.setter(value)
             self._rtol_set |= var.name == "rtol"
+            self._inputs_set |= var.causality == IN
 
     def set_boolean(self, vrs, values):
         for var, value in self._changes(vrs, [bool(v) for v in values], Boolean):
@@ -349,7 +351,9 @@ class CableStation(Fmi2Slave):
                 Phi, Gam = self._linear_maps[key]
                 self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
             else:
-                self.prop.set_input(self.T1, self.T2)      # restarts the integrator if they changed
+                if self._inputs_set:
+                    self.prop.set_input(self.T1, self.T2)      # restarts the integrator if they changed
+                    self._inputs_set = False
                 self.prop.advance(t1)
         except _core.SimulationError as exc:
             self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.discard)
@@ -387,7 +391,7 @@ class CableStation(Fmi2Slave):
         if "prop" in state:
             self.prop.restore(state["prop"])
             self.x = np.array(state["x"])
-        self._stale = True
+        self._stale = self._inputs_set = True
 
 
 def _matrix_unit(name, i, j):

@@ -298,3 +298,32 @@ def test_second_checker_fmutool_finds_no_problem(fmu_path):
     assert proc.returncode == 0, text
     assert "seems to be compliant with FMI-2.0" in text and "No semantic error" in text, text
     assert "ERROR" not in text, text
+
+
+def test_without_a_c_compiler_the_build_warns_and_falls_back(tmp_path, monkeypatch):
+    from pythonfmu import builder
+
+    from cablestation.fmu import FmuBuildWarning, build
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    with pytest.warns(FmuBuildWarning, match=r"no C compiler .* falls back to pythonfmu 0\.7\.0's binary.*LD_PRELOAD"):
+        path = build("fig3", tmp_path / "CableStation.fmu")
+    pythonfmu_binary = next((Path(builder.__file__).parent / "resources" / "binaries" / "linux64").glob("*.so"))
+    assert zipfile.ZipFile(path).read("binaries/linux64/CableStation.so") == pythonfmu_binary.read_bytes()
+
+
+def test_the_native_layer_replaces_pythonfmus_binary_and_links_no_python(fmu_path, tmp_path):
+    from pythonfmu import builder
+    pythonfmu_binary = next((Path(builder.__file__).parent / "resources" / "binaries" / "linux64").glob("*.so"))
+    native = zipfile.ZipFile(fmu_path).read("binaries/linux64/CableStation.so")
+    assert native != pythonfmu_binary.read_bytes()
+    info = json.loads(zipfile.ZipFile(fmu_path).read("resources/python.json"))
+    md = fmpy.read_model_description(str(fmu_path))
+    assert info["guid"] == md.guid and info["executable"] == sys.executable and Path(info["libpython"]).is_file()
+    # Loadable by a process without libpython (RTLD_NOW resolves every symbol at load).
+    lib = tmp_path / "CableStation.so"
+    lib.write_bytes(native)
+    probe = subprocess.run(["/bin/sh", "-c", f"command -v ldd >/dev/null && ldd -r {lib}"], capture_output=True,
+                           text=True)
+    if probe.returncode == 0:
+        assert "undefined symbol" not in probe.stdout + probe.stderr and "libpython" not in probe.stdout
+
