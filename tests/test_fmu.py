@@ -216,6 +216,18 @@ def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start,
     assert any(message in m and "initialisation failed" in m for m in out["log"]), out["log"]
 
 
+def test_messages_logged_before_a_failure_come_first_and_the_failure_keeps_its_reason(fmu_path):
+    # rtol set beside the host's tolerance logs a warning; the spin rate, past the cables'
+    # centrifugal limit (0.885 rad/s), then ends initialisation.
+    out = run("simulate", fmu_path, dict(stop_time=1.0, outputs=["q[1]"], start_values={"rtol": 1e-6, "spin_rate": 2.0},
+                                         expect_error=True))
+    assert "fmi2ExitInitializationMode failed with status 3 (error)" in out["error"]
+    warning = next(i for i, m in enumerate(out["log"]) if "rtol = 1e-06 is overridden" in m)
+    error = next(i for i, m in enumerate(out["log"]) if m.startswith("fmi2ExitInitializationMode: initialisation "
+                                                                         "failed: ") and "spin" in m)
+    assert warning < error, out["log"]
+
+
 @pytest.mark.parametrize("name, value", [("cable[2].AE", 1000.0), ("spin_rate", 0.2), ("dq0[1]", 0.01)])
 def test_fixed_parameter_changed_after_initialisation_is_an_error(fmu_path, name, value):
     out = run("fixed_after_init", fmu_path, {"name": name, "value": value})

@@ -54,7 +54,7 @@ extern char **environ;
     X(PyLong_FromUnsignedLong) X(PyLong_FromLong) X(PyLong_AsLong) X(PyFloat_FromDouble)       \
     X(PyFloat_AsDouble) X(PyBool_FromLong) X(PyUnicode_FromString) X(PyUnicode_AsUTF8AndSize)  \
     X(PyBytes_FromStringAndSize) X(PyBytes_AsStringAndSize) X(PyObject_IsTrue) X(PyObject_Str) \
-    X(Py_DecRef) X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Clear)
+    X(Py_DecRef) X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Restore) X(PyErr_Clear)
 
 #define PY_DECLARE(name) __typeof__(name) *name;
 static struct { PY_API(PY_DECLARE) } py;
@@ -364,14 +364,13 @@ done:
 #define GIL_END py.PyGILState_Release(gil_)
 
 /* Passes the slave's queued log messages (pythonfmu LogMsg: status, category, msg) to the
- * host, then empties the queue (GIL held). */
+ * host, then empties the queue (GIL held; a pending exception stays pending). */
 static void drain_log(Instance *c) {
     if (!c->queue) return;
+    PyObject *type, *value, *tb; /* a pending exception (from the call) is kept for the caller */
+    py.PyErr_Fetch(&type, &value, &tb);
     Py_ssize_t n = py.PyList_Size(c->queue);
-    if (n <= 0) {
-        if (n < 0) py.PyErr_Clear();
-        return;
-    }
+    if (n < 0) py.PyErr_Clear();
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *m = py.PyList_GetItem(c->queue, i); /* borrowed */
         PyObject *status = m ? py.PyObject_GetAttrString(m, "status") : NULL;
@@ -390,7 +389,8 @@ static void drain_log(Instance *c) {
         py.Py_DecRef(text_str);
         py.Py_DecRef(cat_str);
     }
-    if (py.PyList_SetSlice(c->queue, 0, n, NULL) != 0) py.PyErr_Clear();
+    if (n > 0 && py.PyList_SetSlice(c->queue, 0, n, NULL) != 0) py.PyErr_Clear();
+    py.PyErr_Restore(type, value, tb);
 }
 
 /* Logs the pending Python exception as `fn: message` (the slave's CableStationError, meant
