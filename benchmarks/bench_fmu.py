@@ -121,7 +121,9 @@ def main():
           f"ratio = {t_fine / t_coarse:.1f}   (target <= 10)")
     print(f"    error of the 1 ms run against rtol 1e-13: {error(cols_fine, tight_fine, R_e):.2e}")
     print(f"  one 1 ms communication step: fmi2DoStep {do_step * 1e6:.0f} us, fmi2GetReal of {len(OUTPUTS)} "
-          f"outputs {get_real * 1e6:.0f} us; a bare call through the native layer {bare * 1e6:.1f} us")
+          f"outputs {get_real * 1e6:.0f} us (the outputs of the new point), fmpy's own work "
+          f"{(t_fine / 30000 - do_step - get_real) * 1e6:.0f} us; a bare call through the native layer "
+          f"{bare * 1e6:.1f} us")
 
 
 if __name__ == "__main__":
