@@ -59,13 +59,15 @@ def time_grid(t_end, dt):
     return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
 
 
-def nonlinear_outputs(model, equilibrium, t, Y):
-    """Response quantities of nonlinear states Y (n, 20) at times t."""
+def nonlinear_outputs(model, equilibrium, t, Y, invariants=True):
+    """Response quantities of nonlinear states Y (n, 20) at times t; energy and H only with
+    ``invariants`` (they cost as much again, and a co-simulation step rarely reads them)."""
     q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
     S = SLICES
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
                     omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(), tensions=model.cable_tensions(Y)[1],
-                    states=Y, energy=model.energy(Y), H=model.angular_momentum(t, Y))
+                    states=Y, energy=model.energy(Y) if invariants else None,
+                    H=model.angular_momentum(t, Y) if invariants else None)
 
 
 def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):

@@ -84,7 +84,7 @@ class CableStation(Fmi2Slave):
         self.tolerance = None            # the host's, from fmi2SetupExperiment, if it defines one
         self.failed = None
         self.out = {}
-        self._stale = True
+        self._stale = {"motion", "invariants"}
         self._register_all()
         self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
         self._rtol_set = False
@@ -119,9 +119,11 @@ class CableStation(Fmi2Slave):
     def _out(self, causality, name, key, index, unit, description):
         out = self.out
 
+        group = "invariants" if key in ("energy", "H") else "motion"
+
         def get():
-            if self._stale and hasattr(self, "prop") and not self.failed:
-                self._compute()
+            if group in self._stale and hasattr(self, "prop") and not self.failed:
+                self._compute(group)
             return float(out[key][index]) if key in out else math.nan
         self._reg(Real, name, causality, unit, description, get)
 
@@ -327,7 +329,7 @@ class CableStation(Fmi2Slave):
                         M=lm.M, C=lm.C, K=lm.K)
         if e.slack:
             self.log(f"cables {[i + 1 for i in e.slack]} are slack at equilibrium", Fmi2Status.warning)
-        self._stale = True
+        self._stale = {"motion", "invariants"}
 
     def do_step(self, current_time, step_size):
         """Advance to current_time + step_size; False (fmi2Discard) if the integrator fails there,
@@ -359,23 +361,25 @@ class CableStation(Fmi2Slave):
             self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.discard)
             return False
         self.t = t1
-        self._stale = True
+        self._stale = {"motion", "invariants"}
         return True
 
-    def _compute(self):
-        """The outputs at the current point, from the library's response functions."""
-        self._stale = False
+    def _compute(self, group):
+        """The outputs of one group ("motion" or "invariants") at the current point, from the
+        library's functions; the invariants are computed only when one of them is read."""
+        self._stale.discard(group)
         t = np.array([self.t])
+        if group == "invariants":
+            y = (_coords.state_from_q(self.eq, self.case.Omega, self.x[:9], self.x[9:]) if self.linear
+                 else self.prop.y)
+            self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
+            return
         if self.linear:
-            q, qdot = self.x[None, :9], self.x[None, 9:]
-            r = _responses.linear_outputs(self.lm, t, q, qdot)
-            y = _coords.state_from_q(self.eq, self.case.Omega, q[0], qdot[0])
-            energy, H = [self.model.energy(y)], self.model.angular_momentum(self.t, y)
+            r = _responses.linear_outputs(self.lm, t, self.x[None, :9], self.x[None, 9:])
         else:
-            r = _responses.nonlinear_outputs(self.model, self.eq, t, self.prop.y[None, :])
-            energy, H = r.energy, r.H[0]
+            r = _responses.nonlinear_outputs(self.model, self.eq, t, self.prop.y[None, :], invariants=False)
         self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
-                        omega2=r.omega2[0], tension=r.tensions[0], energy=energy, H=H)
+                        omega2=r.omega2[0], tension=r.tensions[0])
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):
@@ -391,7 +395,7 @@ class CableStation(Fmi2Slave):
         if "prop" in state:
             self.prop.restore(state["prop"])
             self.x = np.array(state["x"])
-        self._stale = self._inputs_set = True
+        self._stale, self._inputs_set = {"motion", "invariants"}, True
 
 
 def _matrix_unit(name, i, j):

@@ -29,6 +29,7 @@
 
 #include <dlfcn.h>
 #include <errno.h>
+#include <fcntl.h>
 #include <pthread.h>
 #include <spawn.h>
 #include <stdarg.h>
@@ -208,14 +209,14 @@ static char *read_file(const char *path) {
 /* Runs `python python_info.py` (no shell) and returns its standard output. */
 static char *probe_python(const char *python, const char *script) {
     int fd[2];
-    if (pipe(fd) != 0) return NULL;
+    if (pipe2(fd, O_CLOEXEC) != 0) return NULL;   /* no leak into a child another thread forks */
     posix_spawn_file_actions_t fa;
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_adddup2(&fa, fd[1], 1);
     posix_spawn_file_actions_addclose(&fa, fd[0]);
     char *argv[] = {(char *)python, "-I", (char *)script, NULL};
     pid_t pid;
-    int rc = posix_spawn(&pid, python, &fa, NULL, argv, environ);
+    int rc = posix_spawnp(&pid, python, &fa, NULL, argv, environ);   /* a bare name is looked up on PATH */
     posix_spawn_file_actions_destroy(&fa);
     close(fd[1]);
     if (rc != 0) {
@@ -270,9 +271,13 @@ static int ensure_python(const char *resources) {
     char *info = NULL;
     const char *override = getenv("CABLESTATION_PYTHON");
     void *handle = NULL;
+    /* RTLD_DEFAULT is NULL, so whether the process had a libpython is its own flag: loading
+     * the recorded one beside it would mix two Python runtimes (a segfault in PyType_Ready). */
+    int host_python = 0;
     py_error[0] = '\0';
     /* A Python host, or libpython already loaded by the process: use that one. */
     if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        host_python = 1;
         handle = RTLD_DEFAULT;
         if (resolve_api(handle) != 0) goto done;
         if (py.Py_IsInitialized()) {
@@ -305,7 +310,7 @@ static int ensure_python(const char *resources) {
                  "set CABLESTATION_PYTHON to a python that has one", source);
         goto done;
     }
-    if (!handle) {
+    if (!host_python) {
         handle = dlopen(libpython, RTLD_NOW | RTLD_GLOBAL);
         if (!handle) {
             snprintf(py_error, sizeof py_error,
@@ -322,7 +327,7 @@ static int ensure_python(const char *resources) {
         if (strncmp(version, expected, strlen(expected)) != 0) {
             snprintf(py_error, sizeof py_error,
                      "the libpython loaded (%s) is Python %.20s but this FMU's layer was built for Python %d.%d; "
-                     "use a python of that version", handle == RTLD_DEFAULT ? "by the host" : libpython, version,
+                     "use a python of that version", host_python ? "by the host" : libpython, version,
                      PY_MAJOR_VERSION, PY_MINOR_VERSION);
             goto done;
         }
@@ -831,10 +836,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component component, fmi2FMUstate *state) {
     if (!state) return fmi2Error;
     GIL_BEGIN;
     PyObject *s = call(c, "fmi2GetFMUstate", "_get_fmu_state", "()");
-    if (s) {
-        py.Py_DecRef((PyObject *)*state);
-        *state = s;
-    }
+    if (s) *state = s;   /* *state is an output here, possibly uninitialised: never released */
     GIL_END;
     return s ? fmi2OK : fmi2Error;
 }
@@ -970,9 +972,16 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return unsupported(c, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending");
 }
 
+/* FMI 2.0.2, 4.2.3: a slave that cannot give the status asked for returns fmi2Discard. */
+static fmi2Status no_status(fmi2Component component, const char *fn, const char *why) {
+    CHECK(c, fn);
+    logf_(c, fmi2Discard, NULL, "%s: no such status (%s)", fn, why);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     (void)s, (void)value;
-    return unsupported(c, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending");
+    return no_status(c, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value) {
@@ -998,7 +1007,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fm
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     (void)s, (void)value;
-    return unsupported(c, "fmi2GetIntegerStatus", "no integer status is defined");
+    return no_status(c, "fmi2GetIntegerStatus", "no integer status is defined");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value) {
@@ -1013,5 +1022,5 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s,
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)s, (void)value;
-    return unsupported(c, "fmi2GetStringStatus", "fmi2DoStep never returns fmi2Pending");
+    return no_status(c, "fmi2GetStringStatus", "fmi2DoStep never returns fmi2Pending");
 }
