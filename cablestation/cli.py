@@ -438,6 +438,23 @@ def cmd_demo(args):
     print(f"done in {time.perf_counter() - start:.1f} s")
 
 
+def cmd_sweep(args):
+    _require("dask", "distributed", "pyarrow", extra="sweep")
+    from . import sweep
+    spec = sweep.load_sweep(args.sweep_file)
+    _output_path(args.out, "--out")
+    if args.plot:
+        sweep.check_plot(spec, *args.plot[:3])
+        _plot_path(args.plot[3])
+    result = sweep.run(spec, args.out, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
+                       chunk=args.chunk, timeout=args.timeout, quiet=args.quiet)
+    _wrote(f"{result.out}: {result.total} points ({result.failed} with an error), {result.computed} computed in "
+           f"{result.seconds:.1f} s")
+    if args.plot:
+        x, y, metric, path = args.plot
+        _wrote(sweep.plot(result.out, x, y, metric, path))
+
+
 CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file "
              "(see the README's 'Case files')")
 
@@ -544,6 +561,22 @@ def build_parser():
     s.add_argument("--with-reference", action="store_true",
                    help="also write <name>_ref.csv, _in.csv, _ref.opt and ReadMe.txt beside the FMU "
                         "(FMI cross-check layout)")
+    s = command("sweep", "design sweep or Monte Carlo on dask.distributed, results as Parquet (needs the sweep "
+                "extra)", cmd_sweep)
+    s.add_argument("sweep_file", metavar="SWEEP.toml",
+                   help="[grid] and/or [random] over the FMU's parameter names (see the README's 'Sweeps')")
+    s.add_argument("--out", required=True, metavar="FILE.parquet", help="results; an unfinished one is resumed")
+    cluster = s.add_mutually_exclusive_group()
+    cluster.add_argument("--workers", type=int, metavar="N", help="local worker processes; default: one per core")
+    cluster.add_argument("--scheduler", metavar="ADDRESS",
+                         help="a running dask scheduler, e.g. tcp://HOST:8786; default: none (a local cluster)")
+    s.add_argument("--engine", choices=["library", "fmu"], default="library",
+                   help="compute each point with the core or through the FMU (fmpy); default: library")
+    s.add_argument("--plot", nargs=4, metavar=("X", "Y", "METRIC", "FILE.png"),
+                   help="heat map of METRIC over parameters X and Y (Y = - for a line over X); default: none")
+    s.add_argument("--chunk", type=int, metavar="N", help="points per task; default: about 8 tasks per worker, <= 50")
+    s.add_argument("--timeout", type=float, metavar="S", help="wall-time limit of one point [s]; default: none")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
     s = command("demo", "the paper's Fig. 3 case end to end, with figures (needs the demo extra)", cmd_demo)
     s.add_argument("--out", default="cablestation-demo", metavar="DIR",
                    help="folder for the FMU and the figures (created); default: cablestation-demo")

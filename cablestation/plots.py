@@ -233,3 +233,94 @@ def validity(path, vm, title="Where the linear model holds"):
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None):
+    """A metric over one or two swept parameters, invalid points and the centrifugal limit marked.
+
+    ``x``, ``y`` are (name, values (n,)) with y None for a line; ``metric`` (name, values (n,));
+    ``failed`` (n,) bool, the points with an error; ``ratio`` (n,) = |Ω| / the point's
+    centrifugal limit (NaN where unknown), whose level 1 is drawn as the limit. Points that
+    share a cell (Monte Carlo draws on top of a grid) are averaged. ``labels`` maps names to
+    axis labels (with units). Grid axes are evenly spaced by index, ticks showing the values.
+    """
+    plt = _plt()
+    labels = labels or {}
+    (xn, xv), (mn, mv) = x, metric
+    good = ~failed & np.isfinite(mv)
+    fig, ax = plt.subplots(figsize=(8.5, 5.5))
+    if y is None:
+        ux = np.unique(xv)
+        mean = np.array([np.mean(mv[good & (xv == u)]) if (good & (xv == u)).any() else np.nan for u in ux])
+        if len(ux) < len(xv):
+            ax.plot(xv[good], mv[good], ".", color="C0", alpha=0.3, ms=4, label="points")
+        ax.plot(ux, mean, "o-", color="C0", ms=4, label=mn if len(ux) == len(xv) else f"mean {mn}")
+        bad = np.unique(xv[failed])
+        if len(bad):
+            ax.plot(bad, np.full(len(bad), np.nanmin(mv[good]) if good.any() else 0.0), "x", color="C3", ms=8,
+                    mew=2, label=f"invalid or failed ({int(failed.sum())} points)")
+        r = np.array([np.nanmean(ratio[xv == u]) if np.isfinite(ratio[xv == u]).any() else np.nan for u in ux])
+        for k in np.flatnonzero((r[:-1] - 1) * (r[1:] - 1) <= 0):
+            if np.isfinite(r[k]) and np.isfinite(r[k + 1]) and r[k] != r[k + 1]:
+                xc = ux[k] + (1 - r[k]) * (ux[k + 1] - ux[k]) / (r[k + 1] - r[k])
+                ax.axvline(xc, color="k", ls="--", lw=1, label="centrifugal limit")
+                break
+        ax.set_xlabel(labels.get(xn, xn))
+        ax.set_ylabel(labels.get(mn, mn))
+        ax.legend(fontsize=8)
+    else:
+        yn, yv = y
+        ux, uy = np.unique(xv), np.unique(yv)
+        ix, iy = np.searchsorted(ux, xv), np.searchsorted(uy, yv)
+        if len(ux) * len(uy) <= len(xv) and len(ux) <= 60 and len(uy) <= 60:
+            Z = np.full((len(uy), len(ux)), np.nan)
+            R = np.full_like(Z, np.nan)
+            all_failed = np.zeros_like(Z, bool)
+            for j in range(len(uy)):
+                for i in range(len(ux)):
+                    cell = (ix == i) & (iy == j)
+                    if (cell & good).any():
+                        Z[j, i] = np.mean(mv[cell & good])
+                    if np.isfinite(ratio[cell]).any():
+                        R[j, i] = np.nanmean(ratio[cell])
+                    all_failed[j, i] = cell.any() and failed[cell].all()
+            norm = _norm(plt, Z)
+            mesh = ax.pcolormesh(np.arange(len(ux) + 1) - 0.5, np.arange(len(uy) + 1) - 0.5, Z, norm=norm,
+                                 cmap="viridis", shading="flat")
+            fig.colorbar(mesh, ax=ax, label=labels.get(mn, mn) + (" (mean per cell)" if len(xv) > Z.size else ""))
+            jj, ii = np.nonzero(all_failed)
+            if len(ii):
+                ax.plot(ii, jj, "x", color="C3", ms=9, mew=2, label=f"invalid or failed ({int(failed.sum())} points)")
+            if np.isfinite(R).sum() >= 4 and np.nanmin(R) < 1 < np.nanmax(R) and min(R.shape) >= 2:
+                ax.contour(np.arange(len(ux)), np.arange(len(uy)), R, levels=[1.0], colors="k", linestyles="--")
+                ax.plot([], [], "k--", label="centrifugal limit")
+            ax.set_xticks(range(len(ux)), [f"{u:.4g}" for u in ux], rotation=45 if len(ux) > 8 else 0, fontsize=8)
+            ax.set_yticks(range(len(uy)), [f"{u:.4g}" for u in uy], fontsize=8)
+        else:                                   # continuous (Monte Carlo) axes: a scatter plot
+            sc = ax.scatter(xv[good], yv[good], c=mv[good], s=12, cmap="viridis",
+                            norm=_norm(plt, mv[good]))
+            fig.colorbar(sc, ax=ax, label=labels.get(mn, mn))
+            if failed.any():
+                ax.plot(xv[failed], yv[failed], "x", color="C3", ms=6, label=f"invalid or failed ({int(failed.sum())})")
+            fin = np.isfinite(ratio)
+            if fin.sum() >= 3 and np.nanmin(ratio) < 1 < np.nanmax(ratio):
+                ax.tricontour(xv[fin], yv[fin], ratio[fin], levels=[1.0], colors="k", linestyles="--")
+                ax.plot([], [], "k--", label="centrifugal limit")
+        ax.set_xlabel(labels.get(xn, xn))
+        ax.set_ylabel(labels.get(yn, yn))
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="upper left", framealpha=0.8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _norm(plt, values):
+    """A logarithmic colour scale for positive values spanning more than three decades."""
+    from matplotlib.colors import LogNorm
+    v = np.asarray(values)[np.isfinite(values)]
+    if v.size and v.min() > 0 and v.max() / v.min() > 1e3:
+        return LogNorm(v.min(), v.max())
+    return None
