@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import equilibrium as eqm
-from . import linear, simulate
+from . import linear, propagator, responses
 from .case import Body, Case
 from .caseio import _unit_factors, case_from_dict
 from .errors import CablestationError, CaseError
@@ -147,7 +147,7 @@ class Sweep:
         numbers), so the ids and values depend only on the sweep file.
         """
         grid = [self.grid[p.name] for p in self.parameters if p.name in self.grid]
-        combos = np.array(list(itertools.product(*grid)), float).reshape(-1, len(grid))
+        combos = np.array(list(itertools.product(*grid)), float).reshape(math.prod(map(len, grid)), len(grid))
         rng = np.random.default_rng(self.seed)
         draws = []
         for p in self.parameters:
@@ -245,7 +245,7 @@ def sweep_from_dict(data, source="sweep", text="", base=Path(".")):
     dt = positive("dt", "time", 0.1 / factor["time"])
     rtol = data.get("rtol", 1e-10)
     try:
-        rtol = simulate.check_tolerance(rtol)
+        rtol = propagator.check_tolerance(rtol)
     except CaseError as exc:
         problems += exc.problems
         rtol = 1e-10
@@ -419,15 +419,15 @@ def response_metrics(nonlinear, linear_response, equilibrium):
     |E(t) − E(0)| / |E(0)| of the nonlinear run (zero but for integration error when the cables
     are undamped).
     """
-    q = simulate.paper_quantities(nonlinear, equilibrium)
+    q = responses.paper_quantities(nonlinear, equilibrium)
     # The z angles are differences of angles each in (-pi, pi]: unwrap the jumps of 2 pi that a
     # large drift of the line of centres about z brings (the output interval is short).
     angle = max(float(np.abs(np.unwrap(q[k]) if k.startswith("psi") else q[k]).max())
-                for k in simulate.PAPER_QUANTITIES if k != "distance")
+                for k in responses.PAPER_QUANTITIES if k != "distance")
     T = np.asarray(nonlinear.tensions)
     E = np.asarray(nonlinear.energy)
     return {"max_angle": angle, "max_tension": float(T.max()), "slack_fraction": float(np.mean((T <= 0).any(axis=1))),
-            "linear_error": simulate.compare(nonlinear, linear_response, equilibrium)["distance"][0],
+            "linear_error": responses.compare(nonlinear, linear_response, equilibrium)["distance"][0],
             "energy_drift": float(np.abs(E - E[0]).max() / abs(E[0]))}
 
 
@@ -440,10 +440,10 @@ def library_point(sweep, values, row):
     lm = linear.linearize(case, e)
     row.update(equilibrium_metrics(e, lm.modes()))
     if scenario is not None:
-        t = simulate.time_grid(sweep.t_end or scenario.t_end, sweep.dt)
-        q0, qdot0 = simulate.initial_q(e, scenario)
-        nl = simulate.simulate_nonlinear(case, e, q0, qdot0, t, rtol=sweep.rtol)
-        li = simulate.simulate_linear(lm, q0, qdot0, t)
+        t = responses.time_grid(sweep.t_end or scenario.t_end, sweep.dt)
+        q0, qdot0 = responses.initial_q(e, scenario)
+        nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=sweep.rtol)
+        li = responses.simulate_linear(lm, q0, qdot0, t)
         row.update(response_metrics(nl, li, e))
 
 
@@ -459,7 +459,8 @@ class FmuInstance:
     The FMU is written and extracted once when the instance is made; each point resets the
     instance (fmi2Reset) and initialises it with the point's parameters. After a failed
     initialisation (pythonfmu reports it as fmi2Fatal) the instance is freed and a new one is
-    made from the same extracted files.
+    made from the same extracted files. ``extractions``, ``instantiations`` and
+    ``initializations`` count what was done.
     """
 
     def __init__(self, blob):
@@ -477,6 +478,7 @@ class FmuInstance:
         self.log = []
         self.fmu = None
         self.fresh = False
+        self.extractions, self.instantiations, self.initializations = 1, 0, 0
         atexit.register(self.close)
 
     def _instantiate(self):
@@ -500,6 +502,7 @@ class FmuInstance:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
+        self.instantiations += 1
         self.fresh = True
 
     def initialize(self, values):
@@ -511,6 +514,7 @@ class FmuInstance:
             else:
                 self._instantiate()
         self.fresh = False
+        self.initializations += 1
         self.log.clear()
         fmu, vr = self.fmu, self.vr
         reals = {k: v for k, v in values.items() if not isinstance(v, bool)}
@@ -610,17 +614,17 @@ def fmu_point(sweep, values, row, blob):
     row.update(equilibrium_metrics(e, lm.modes()))
     if scenario is None:
         return
-    t = simulate.time_grid(sweep.t_end or scenario.t_end, sweep.dt)
+    t = responses.time_grid(sweep.t_end or scenario.t_end, sweep.dt)
     if scenario.separation is not None:
-        q0, qdot0 = simulate.initial_q(e, scenario)
+        q0, qdot0 = responses.initial_q(e, scenario)
         inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol))
     qn = [f"q[{i}]" for i in range(1, 10)]
     Y = inst.run(t, qn + ["separation", "energy"] + [f"tension[{k}]" for k in range(1, N + 1)])
-    nl = simulate.Response(model="nonlinear", t=t, q=Y[:, :9], qdot=None, separation=Y[:, 9], omega1=None,
+    nl = responses.Response(model="nonlinear", t=t, q=Y[:, :9], qdot=None, separation=Y[:, 9], omega1=None,
                            omega2=None, tensions=Y[:, 11:], energy=Y[:, 10])
     inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol, linear_model=True))
     X = inst.run(t, qn + ["separation"])
-    li = simulate.Response(model="linear", t=t, q=X[:, :9], qdot=None, separation=X[:, 9], omega1=None,
+    li = responses.Response(model="linear", t=t, q=X[:, :9], qdot=None, separation=X[:, 9], omega1=None,
                            omega2=None, tensions=None)
     row.update(response_metrics(nl, li, e))
 
@@ -920,7 +924,7 @@ def _start_client(workers, scheduler):
                                     "(start some with: dask worker ADDRESS)") from None
         return client, None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster), cluster
 
 
