@@ -50,7 +50,7 @@ def main():
     blocks = max(1, min(args.blocks, args.points))
     sizes = [args.points // blocks + (b < args.points % blocks) for b in range(blocks)]
     print(f"cablestation sweep benchmark: {args.points} Case I points (300 s, rtol 1e-10, outputs every 0.1 s) "
-          f"in {blocks} interleaved blocks; {cores} cores, load average {os.getloadavg()[0]:.2f} at start")
+          f"in {blocks} interleaved blocks; {cores} cores, load average {os.getloadavg()[0]:.2f} at start", flush=True)
     clusters, startup = {}, {}
     serial = inside_serial = 0.0
     wall = dict.fromkeys(counts, 0.0)
@@ -72,13 +72,16 @@ def main():
                 serial += time.perf_counter() - t0
                 inside_serial += sum(r["seconds"] for r in rows)
                 failed["serial"] += sum(r["error"] is not None for r in rows)
+                line = [f"    block {b}/{blocks}, {size} points: in one process {time.perf_counter() - t0:.1f} s"]
                 for n in counts:
                     out = Path(tmp) / f"block{b}_w{n}.parquet"
                     t0 = time.perf_counter()
                     run = sweep.run(s, out, scheduler=clusters[n].scheduler_address, quiet=True)
                     wall[n] += time.perf_counter() - t0
+                    line.append(f"{n} worker{'s' if n > 1 else ''} {time.perf_counter() - t0:.1f} s")
                     inside[n] += float(sweep.read_results(out)[0]["seconds"].sum())
                     failed[n] += run.failed
+                print(", ".join(line) + f" (load average {os.getloadavg()[0]:.2f})", flush=True)
         finally:
             for c in clusters.values():
                 c.close()

@@ -447,188 +447,6 @@ def library_point(sweep, values, row):
         row.update(response_metrics(nl, li, e))
 
 
-# ----------------------------------------------------------------------------- the FMU engine
-_FMU_INSTANCES = {}
-"""This process's FMU instance per FMU (keyed by the FMU's SHA-256): extracted once, reset
-between points."""
-
-
-class FmuInstance:
-    """One instance of a CableStation FMU in this process, driven through fmpy's FMU2Slave.
-
-    The FMU is written and extracted once when the instance is made; each point resets the
-    instance (fmi2Reset) and initialises it with the point's parameters. After a failed
-    initialisation (pythonfmu reports it as fmi2Fatal) the instance is freed and a new one is
-    made from the same extracted files. ``extractions``, ``instantiations`` and
-    ``initializations`` count what was done.
-    """
-
-    def __init__(self, blob):
-        import atexit
-        import tempfile
-
-        from fmpy import extract, read_model_description
-
-        self.dir = Path(tempfile.mkdtemp(prefix="cablestation_sweep_fmu_"))
-        path = self.dir / "CableStation.fmu"
-        path.write_bytes(blob)
-        self.md = read_model_description(str(path))
-        self.unzipdir = extract(str(path), str(self.dir / "extracted"))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.log = []
-        self.fmu = None
-        self.fresh = False
-        self.extractions, self.instantiations, self.initializations = 1, 0, 0
-        atexit.register(self.close)
-
-    def _instantiate(self):
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (
-            FMU2Slave,
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        def logger(env, instance, status, category, message):
-            self.log.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
-
-        if self.fmu is None:
-            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                 modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="sweep")
-        self._callbacks = fmi2CallbackFunctions()       # kept referenced while the instance lives
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu.instantiate(loggingOn=True, callbacks=self._callbacks)
-        self.instantiations += 1
-        self.fresh = True
-
-    def initialize(self, values):
-        """Reset (or make) the instance and initialise it with ``values``: name -> float or bool."""
-        from .errors import SimulationError
-        if not self.fresh:
-            if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
-                self.fmu.reset()
-            else:
-                self._instantiate()
-        self.fresh = False
-        self.initializations += 1
-        self.log.clear()
-        fmu, vr = self.fmu, self.vr
-        reals = {k: v for k, v in values.items() if not isinstance(v, bool)}
-        bools = {k: v for k, v in values.items() if isinstance(v, bool)}
-        try:
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.setReal([vr[k] for k in reals], [float(v) for v in reals.values()])
-            fmu.setBoolean([vr[k] for k in bools], list(bools.values()))
-            fmu.exitInitializationMode()
-        except Exception as exc:
-            # fmi2Fatal: this instance is done for; the next point makes a new one.
-            fmu.freeInstance()
-            fmu.component = None
-            raise SimulationError(f"FMU initialisation failed ({exc}): " + " | ".join(self.log)) from None
-
-    def get(self, names):
-        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
-
-    def run(self, t, names):
-        """Step through the times t (from t[0] = 0), reading ``names`` at each; (len(t), len(names))."""
-        from .errors import SimulationError
-        out = np.empty((len(t), len(names)))
-        out[0] = self.get(names)
-        for k in range(1, len(t)):
-            try:
-                self.fmu.doStep(currentCommunicationPoint=t[k - 1], communicationStepSize=t[k] - t[k - 1])
-            except Exception as exc:
-                self.fresh = False
-                raise SimulationError(f"FMU step from t = {t[k - 1]:g} s failed ({exc}): "
-                                      + " | ".join(self.log)) from None
-            out[k] = self.get(names)
-        return out
-
-    def close(self):
-        import shutil
-        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
-            self.fmu.terminate()
-            self.fmu.freeInstance()
-            self.fmu.component = None
-        shutil.rmtree(self.dir, ignore_errors=True)
-
-
-def fmu_instance(blob):
-    """This process's instance of the FMU ``blob`` (bytes), made on first use."""
-    key = hashlib.sha256(blob).hexdigest()
-    if key not in _FMU_INSTANCES:
-        _FMU_INSTANCES[key] = FmuInstance(blob)
-    return _FMU_INSTANCES[key]
-
-
-def fmu_start_values(case, q0, qdot0, rtol, linear_model=False):
-    """The FMU's parameters for ``case`` (SI), by the FMU's variable names."""
-    v = {"spin_rate": case.Omega, "tension_only": bool(case.tension_only), "linear": bool(linear_model),
-         "rtol": rtol}
-    for body in ("body1", "body2"):
-        b = getattr(case, body)
-        v[f"{body}.mass"] = b.mass
-        v.update({f"{body}.inertia[{i + 1},{j + 1}]": b.inertia[i, j] for i in range(3) for j in range(3)})
-    for k in range(case.N):
-        v.update({f"cable[{k + 1}].a[{i + 1}]": case.a[k, i] for i in range(3)})
-        v.update({f"cable[{k + 1}].b[{i + 1}]": case.b[k, i] for i in range(3)})
-        v.update({f"cable[{k + 1}].AE": case.AE[k], f"cable[{k + 1}].l0": case.l0[k],
-                  f"cable[{k + 1}].damping": case.damping[k]})
-    v.update({f"dq0[{i + 1}]": q0[i] for i in range(9)})
-    v.update({f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)})
-    return v
-
-
-def fmu_point(sweep, values, row, blob):
-    """Evaluate one point through the FMU (same columns as :func:`library_point`).
-
-    The equilibrium, M, C and K are the FMU's calculated parameters; the responses are the
-    FMU's nonlinear run and, after a reset, its exact linear run (``linear = true``). A
-    scenario with a ``separation`` needs the equilibrium first: the FMU is initialised once
-    to read it, then reset and started from the scenario's deviation.
-    """
-    from .rotations import euler123
-
-    case, scenario = sweep.design(values)
-    row["spin_limit"] = spin_limit(case)
-    inst = fmu_instance(blob)
-    zeros = np.zeros(9)
-    q0, qdot0 = (zeros, zeros) if scenario is None else (np.array(scenario.dq), np.array(scenario.rates))
-    inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol))
-    N = case.N
-    p = inst.get([f"eq.{n}[{i}]" for n in ("phi", "R", "theta") for i in (1, 2, 3)])
-    tensions = inst.get([f"eq.tension[{k}]" for k in range(1, N + 1)])
-    M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
-               for m in ("M", "C", "K"))
-    e = eqm.Equilibrium(p=p, A=euler123(p[0:3]), B=euler123(p[6:9]), tensions=tensions, lengths=None,
-                        slack=tuple(int(i) for i in np.flatnonzero(tensions <= 0)), iterations=0,
-                        residual_norm=math.nan, history=())
-    # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
-    lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((9, 6)),
-                            G=None, unit=None)
-    row.update(equilibrium_metrics(e, lm.modes()))
-    if scenario is None:
-        return
-    t = responses.time_grid(sweep.t_end or scenario.t_end, sweep.dt)
-    if scenario.separation is not None:
-        q0, qdot0 = responses.initial_q(e, scenario)
-        inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol))
-    qn = [f"q[{i}]" for i in range(1, 10)]
-    Y = inst.run(t, qn + ["separation", "energy"] + [f"tension[{k}]" for k in range(1, N + 1)])
-    nl = responses.Response(model="nonlinear", t=t, q=Y[:, :9], qdot=None, separation=Y[:, 9], omega1=None,
-                           omega2=None, tensions=Y[:, 11:], energy=Y[:, 10])
-    inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol, linear_model=True))
-    X = inst.run(t, qn + ["separation"])
-    li = responses.Response(model="linear", t=t, q=X[:, :9], qdot=None, separation=X[:, 9], omega1=None,
-                           omega2=None, tensions=None)
-    row.update(response_metrics(nl, li, e))
-
-
 # ----------------------------------------------------------------------------- one chunk of points
 class PointTimeout(Exception):
     """A point ran past its time limit."""
@@ -688,6 +506,7 @@ def run_chunk(sweep, ids, values, engine="library", timeout=None, blob=None):
         try:
             with deadline:
                 if engine == "fmu":
+                    from .sweep_fmu import fmu_point
                     fmu_point(sweep, v, metrics, blob)
                 else:
                     library_point(sweep, v, metrics)
@@ -973,7 +792,8 @@ def _compute(sweep, store, ids, values, engine, workers, scheduler, chunk, timeo
 
     blob = None
     if engine == "fmu":
-        blob = _build_fmu(sweep, say)
+        from .sweep_fmu import build_fmu
+        blob = build_fmu(sweep, say)
     client, cluster = _start_client(workers, scheduler)
     progress = Progress(len(ids), stream, enabled=not quiet)
     computed = 0
@@ -1018,29 +838,13 @@ def _compute(sweep, store, ids, values, engine, workers, scheduler, chunk, timeo
         progress.close()
         say(f"interrupted: {computed} points saved in {store.parts}; run the same command to resume")
         raise
-    finally:
+    else:
         progress.close()
+    finally:
         client.close()
         if cluster is not None:
             cluster.close()
     return computed
-
-
-def _build_fmu(sweep, say):
-    """Build the FMU of the sweep's base case once (pythonfmu) and return its bytes."""
-    import tempfile
-
-    from . import fmu
-    try:
-        import fmpy  # noqa: F401
-        import pythonfmu  # noqa: F401
-    except ImportError as exc:
-        raise CaseError([f"--engine fmu: needs the fmu extra ({exc.name} is missing): "
-                         "pip install 'cablestation[fmu]'"]) from None
-    say("building the FMU ...")
-    with tempfile.TemporaryDirectory(prefix="cablestation_sweep_") as tmp:
-        path = fmu.build(sweep.case, Path(tmp) / "CableStation.fmu", scenario=None, rtol=sweep.rtol)
-        return Path(path).read_bytes()
 
 
 # ----------------------------------------------------------------------------- plots

@@ -433,6 +433,33 @@ spin_rate = { start = 3.0, stop = 9.0, num = 30 }
     assert result["run"].computed == 30
 
 
+def test_a_cluster_started_with_the_readme_commands(capsys, tmp_path):
+    """`dask scheduler` and `dask worker ADDRESS`, as the README starts them, then --scheduler."""
+    dask_cli = Path(sys.executable).with_name("dask")
+    if not dask_cli.exists():
+        pytest.skip(f"no dask command beside {sys.executable}")
+    info = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 60
+        while not info.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        procs.append(subprocess.Popen([str(dask_cli), "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        path = write(tmp_path / "remote.toml", 'case = "fig3"\n[units]\nangle = "deg"\n[grid]\n'
+                                               'spin_rate = { values = [3.0, 6.0, 60.0] }')
+        out = tmp_path / "remote.parquet"
+        code, _, err = cli(capsys, "sweep", path, "--out", out, "--scheduler", address, "--quiet")
+        assert code == 0 and "3 points (1 with an error)" in err
+        assert [r["error"] is None for r in rows_of(out)] == [True, True, False]
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            p.wait(timeout=60)
+
+
 # ----------------------------------------------------------------------------- the FMU engine
 @pytest.mark.fmu
 def test_fmu_engine_gives_the_library_columns(tmp_path, cluster):
@@ -478,9 +505,11 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
     # reset and initialised again for every point (twice with a scenario: nonlinear, linear;
     # once more first for a scenario with a separation, to read the equilibrium).
     from dask.distributed import Client
+
+    from cablestation import sweep_fmu
     with Client(cluster.scheduler_address) as client:
         counts = client.run(lambda: [(v.extractions, v.instantiations, v.initializations)
-                                     for v in sweep._FMU_INSTANCES.values()])
+                                     for v in sweep_fmu._INSTANCES.values()])
     used = [c[0] for c in counts.values() if c]
     assert used and all(len(c) == 1 for c in counts.values() if c)
     assert all(ext == 1 for ext, _, _ in used)
