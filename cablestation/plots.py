@@ -235,14 +235,15 @@ def validity(path, vm, title="Where the linear model holds"):
     return path
 
 
-def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None):
+def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None, grid=True):
     """A metric over one or two swept parameters, invalid points and the centrifugal limit marked.
 
     ``x``, ``y`` are (name, values (n,)) with y None for a line; ``metric`` (name, values (n,));
     ``failed`` (n,) bool, the points with an error; ``ratio`` (n,) = |Ω| / the point's
     centrifugal limit (NaN where unknown), whose level 1 is drawn as the limit. Points that
     share a cell (Monte Carlo draws on top of a grid) are averaged. ``labels`` maps names to
-    axis labels (with units). Grid axes are evenly spaced by index, ticks showing the values.
+    axis labels (with units). With ``grid`` (both axes grid parameters) a heat map, its axes
+    evenly spaced by index with ticks at the values; else a scatter plot.
     """
     plt = _plt()
     labels = labels or {}
@@ -272,10 +273,11 @@ def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None):
         yn, yv = y
         ux, uy = np.unique(xv), np.unique(yv)
         ix, iy = np.searchsorted(ux, xv), np.searchsorted(uy, yv)
-        if len(ux) * len(uy) <= len(xv) and len(ux) <= 60 and len(uy) <= 60:
+        if grid:
             Z = np.full((len(uy), len(ux)), np.nan)
             R = np.full_like(Z, np.nan)
             all_failed = np.zeros_like(Z, bool)
+            some_failed = np.zeros_like(Z, bool)
             for j in range(len(uy)):
                 for i in range(len(ux)):
                     cell = (ix == i) & (iy == j)
@@ -284,6 +286,7 @@ def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None):
                     if np.isfinite(ratio[cell]).any():
                         R[j, i] = np.nanmean(ratio[cell])
                     all_failed[j, i] = cell.any() and failed[cell].all()
+                    some_failed[j, i] = failed[cell].any() and not all_failed[j, i]
             norm = _norm(plt, Z)
             mesh = ax.pcolormesh(np.arange(len(ux) + 1) - 0.5, np.arange(len(uy) + 1) - 0.5, Z, norm=norm,
                                  cmap="viridis", shading="flat")
@@ -291,6 +294,9 @@ def sweep_map(path, x, y, metric, failed, ratio, title="", labels=None):
             jj, ii = np.nonzero(all_failed)
             if len(ii):
                 ax.plot(ii, jj, "x", color="C3", ms=9, mew=2, label=f"invalid or failed ({int(failed.sum())} points)")
+            jj, ii = np.nonzero(some_failed)
+            if len(ii):
+                ax.plot(ii, jj, "x", color="C3", ms=5, mew=1, label="some draws invalid or failed")
             if np.isfinite(R).sum() >= 4 and np.nanmin(R) < 1 < np.nanmax(R) and min(R.shape) >= 2:
                 ax.contour(np.arange(len(ux)), np.arange(len(uy)), R, levels=[1.0], colors="k", linestyles="--")
                 ax.plot([], [], "k--", label="centrifugal limit")

@@ -568,6 +568,7 @@ class ResultStore:
         units = {p.name: SI_UNITS[p.unit] for p in sweep.parameters}
         self.metadata = {"fingerprint": self.fingerprint, "engine": engine, "sweep_file": sweep.text,
                          "sweep_path": sweep.source, "case_file": sweep.case_text, "scenario": sweep.scenario,
+                         "grid": list(sweep.grid), "random": list(sweep.random),
                          "points": sweep.size, "units": {n: units.get(n, COLUMN_UNITS.get(n)) for n in self.names},
                          "versions": versions(engine)}
         self._count = 0
@@ -885,4 +886,6 @@ def plot(results, x, y, metric, path):
     yy = None if y == "-" or len(np.unique(cols[y])) < 2 else (y, cols[y])
     title = (f"{Path(meta.get('sweep_path', results)).name}: {metric}, {len(failed)} points "
              f"({int(failed.sum())} invalid or failed), engine {meta.get('engine')}")
-    return plots.sweep_map(path, (x, cols[x]), yy, (metric, cols[metric]), failed, ratio, title=title, labels=labels)
+    grid = yy is not None and {x, y} <= set(meta.get("grid", ()))
+    return plots.sweep_map(path, (x, cols[x]), yy, (metric, cols[metric]), failed, ratio, title=title, labels=labels,
+                           grid=grid)
