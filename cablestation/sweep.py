@@ -28,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from . import defaults, linear, propagator, responses
 from . import equilibrium as eqm
-from . import linear, propagator, responses
 from .case import Body, Case
 from .caseio import _unit_factors, case_from_dict
-from .errors import CablestationError, CaseError
+from .errors import CablestationError, CaseError, InputError
 
 TOP_KEYS = {"case", "scenario", "t_end", "dt", "rtol", "units", "grid", "random"}
 EQUILIBRIUM_COLUMNS = ("separation", "tension_min", "tension_max", "freq_min", "freq_max", "growth_max",
@@ -242,13 +242,13 @@ def sweep_from_dict(data, source="sweep", text="", base=Path(".")):
         return float(v) * factor[unit]
 
     t_end = positive("t_end", "time", None)
-    dt = positive("dt", "time", 0.1 / factor["time"])
-    rtol = data.get("rtol", 1e-10)
+    dt = positive("dt", "time", defaults.DT / factor["time"])
+    rtol = data.get("rtol", defaults.RTOL)
     try:
         rtol = propagator.check_tolerance(rtol)
     except CaseError as exc:
         problems += exc.problems
-        rtol = 1e-10
+        rtol = defaults.RTOL
     for key in ("t_end", "dt", "rtol"):
         if key in data and "scenario" not in data:
             problems.append(f"{key}: only used with a scenario (add scenario = \"NAME\")")
@@ -327,7 +327,7 @@ def _load_case_text(ref, base, problems):
     """The base case and its TOML text, from a bundled name or a path (relative to the sweep file)."""
     from importlib import resources
 
-    from .caseio import bundled_cases
+    from .cases import bundled_cases
     if not Path(ref).suffix and ref in bundled_cases():
         text, source = resources.files("cablestation.cases").joinpath(f"{ref}.toml").read_text(), ref
     else:
@@ -590,10 +590,10 @@ class ResultStore:
             meta = pq.read_schema(path).metadata or {}
             theirs = json.loads(meta[META_KEY]).get("fingerprint") if META_KEY in meta else None
         except Exception as exc:
-            raise CaseError([f"--out: cannot read {path} as the results of a sweep ({exc})"]) from None
+            raise InputError(f"--out: cannot read {path} as the results of a sweep ({exc})") from None
         if theirs != self.fingerprint:
-            raise CaseError([f"--out: {path} holds the results of a different sweep (its sweep file, case, engine "
-                             f"or cablestation version differ); give another --out or remove it"])
+            raise InputError(f"--out: {path} holds the results of a different sweep (its sweep file, case, engine "
+                             f"or cablestation version differ); give another --out or remove it")
 
     def _existing(self):
         files = [self.out] if self.out.exists() else []
@@ -735,12 +735,12 @@ def _start_client(workers, scheduler):
         try:
             client = Client(scheduler, timeout="20s")
         except OSError as exc:
-            raise CablestationError(f"--scheduler: cannot connect to {scheduler}: {exc}") from None
+            raise InputError(f"--scheduler: cannot connect to {scheduler}: {exc}") from None
         try:
             client.wait_for_workers(1, timeout=60)
         except TimeoutError:
             client.close()
-            raise CablestationError(f"--scheduler: no worker joined {scheduler} within 60 s "
+            raise InputError(f"--scheduler: no worker joined {scheduler} within 60 s "
                                     "(start some with: dask worker ADDRESS)") from None
         return client, None
     n = workers or os.cpu_count() or 1
@@ -760,15 +760,15 @@ def run(sweep, out, engine="library", workers=None, scheduler=None, chunk=None, 
     """
     stream = stream or sys.stderr
     if engine not in ENGINES:
-        raise CaseError([f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}"])
+        raise InputError(f"--engine: expected one of {', '.join(ENGINES)}, got {engine!r}")
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
-        raise CaseError([f"--chunk: must be a whole number >= 1, got {chunk!r}"])
+        raise InputError(f"--chunk: must be a whole number >= 1, got {chunk!r}")
     if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
-        raise CaseError([f"--timeout: must be a finite number of seconds > 0, got {timeout!r}"])
+        raise InputError(f"--timeout: must be a finite number of seconds > 0, got {timeout!r}")
     if workers is not None and scheduler:
-        raise CaseError(["--workers, --scheduler: give one or the other (the cluster at --scheduler has its own)"])
+        raise InputError("--workers, --scheduler: give one or the other (the cluster at --scheduler has its own)")
     if workers is not None and workers < 1:
-        raise CaseError([f"--workers: must be >= 1, got {workers}"])
+        raise InputError(f"--workers: must be >= 1, got {workers}")
     start = time.perf_counter()
     store = ResultStore(out, sweep, engine)
     ids, values = sweep.points()
@@ -850,7 +850,7 @@ def _compute(sweep, store, ids, values, engine, workers, scheduler, chunk, timeo
 
 # ----------------------------------------------------------------------------- plots
 def check_plot(sweep, x, y, metric):
-    """Raise CaseError unless X and Y (or "-") are swept parameters and METRIC a column."""
+    """Raise InputError unless X and Y (or "-") are swept parameters and METRIC a column."""
     problems = []
     for label, name in (("X", x), ("Y", y)):
         if not (name in sweep.names or (label == "Y" and name == "-")):
@@ -862,7 +862,7 @@ def check_plot(sweep, x, y, metric):
     if metric not in metrics:
         problems.append(f"--plot METRIC: {metric!r} is not a result column (columns: {', '.join(metrics)})")
     if problems:
-        raise CaseError(problems)
+        raise InputError("; ".join(problems))
 
 
 def plot(results, x, y, metric, path):
@@ -873,7 +873,7 @@ def plot(results, x, y, metric, path):
     problems = [f"--plot: {n!r} is not a column of {results}" for n in (x, metric) + ((y,) if y != "-" else ())
                 if n not in names]
     if problems:
-        raise CaseError(problems)
+        raise InputError("; ".join(problems))
     failed = np.array([e is not None for e in cols["error"]], bool)
     if "spin_rate" in cols:
         Omega = cols["spin_rate"]
