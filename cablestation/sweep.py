@@ -571,7 +571,6 @@ class ResultStore:
                          "grid": list(sweep.grid), "random": list(sweep.random),
                          "points": sweep.size, "units": {n: units.get(n, COLUMN_UNITS.get(n)) for n in self.names},
                          "versions": versions(engine)}
-        self._count = 0
 
     def _schema(self):
         import pyarrow as pa
@@ -584,7 +583,7 @@ class ResultStore:
         return pa.Table.from_pylist([{n: r.get(n) for n in self.names} for r in rows], schema=self._schema())
 
     def _check(self, path):
-        """Raise CaseError unless the Parquet file at ``path`` holds results of this very sweep."""
+        """Raise InputError unless the Parquet file at ``path`` holds results of this very sweep."""
         import pyarrow.parquet as pq
         try:
             meta = pq.read_schema(path).metadata or {}
@@ -616,7 +615,6 @@ class ResultStore:
     def write_part(self, rows):
         import pyarrow.parquet as pq
         self.parts.mkdir(parents=True, exist_ok=True)
-        self._count += 1
         name = f"chunk-{min(r['point'] for r in rows):09d}-{os.getpid()}-{time.time_ns()}"
         tmp = self.parts / f"{name}.tmp"
         pq.write_table(self._table(rows), tmp)
@@ -741,7 +739,7 @@ def _start_client(workers, scheduler):
         except TimeoutError:
             client.close()
             raise InputError(f"--scheduler: no worker joined {scheduler} within 60 s "
-                                    "(start some with: dask worker ADDRESS)") from None
+                             "(start some with: dask worker ADDRESS)") from None
         return client, None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")

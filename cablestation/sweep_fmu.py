@@ -35,8 +35,10 @@ def build_fmu(sweep, say):
 
 
 _INSTANCES = {}
-"""This process's FMU instance per FMU (keyed by the FMU's SHA-256): extracted once, reset
-between points."""
+"""This process's FMU instances, one per FMU (its SHA-256) and worker thread: each extracted
+once, reset between points. A worker with one thread (as the local cluster's, and as the
+README starts them) has one instance."""
+_DIGESTS = {}
 
 
 class FmuInstance:
@@ -145,8 +147,11 @@ class FmuInstance:
 
 
 def fmu_instance(blob):
-    """This process's instance of the FMU ``blob`` (bytes), made on first use."""
-    key = hashlib.sha256(blob).hexdigest()
+    """This thread's instance of the FMU ``blob`` (bytes), made on first use."""
+    import threading
+    if id(blob) not in _DIGESTS:                 # the same bytes object serves every task of a worker
+        _DIGESTS[id(blob)] = (blob, hashlib.sha256(blob).hexdigest())
+    key = (_DIGESTS[id(blob)][1], threading.get_ident())
     if key not in _INSTANCES:
         _INSTANCES[key] = FmuInstance(blob)
     return _INSTANCES[key]
