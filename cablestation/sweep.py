@@ -252,6 +252,11 @@ def sweep_from_dict(data, source="sweep", text="", base=Path(".")):
     for key in ("t_end", "dt", "rtol"):
         if key in data and "scenario" not in data:
             problems.append(f"{key}: only used with a scenario (add scenario = \"NAME\")")
+    if scenario is not None and case is not None:
+        try:
+            responses.time_grid(t_end or case.scenarios[scenario].t_end, dt)
+        except CablestationError as exc:
+            problems.append(str(exc))
 
     grid, random, params = {}, {}, []
     grid_table, random_table = data.get("grid", {}), data.get("random", {})

@@ -72,6 +72,8 @@ def cluster():
     ('case = "fig3"\n[grid]\n"cable[*].l0" = { values = [30.0] }\n"cable[2].l0" = { values = [31.0] }',
      r"sets the same entry as 'cable\[\*\]\.l0'"),
     ('case = "fig3"\n', r"nothing to sweep"),
+    ('case = "fig3"\nscenario = "case1"\nt_end = 1.0\ndt = 2.0\n[grid]\nspin_rate = { values = [0.1] }',
+     r"dt: must not exceed t_end"),
 ])
 def test_bad_sweep_file_is_refused_naming_the_key(tmp_path, text, errmsg):
     with pytest.raises(CaseError, match=errmsg):
