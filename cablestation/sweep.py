@@ -397,14 +397,6 @@ def _distribution(where, spec, problems):
 
 
 # ----------------------------------------------------------------------------- metrics of a point
-def spin_limit(case):
-    """The centrifugal limit [rad/s]: no steady spin exists for |Ω| >= sqrt(k_x / m), where
-    k_x = ∂F_x/∂x at the unstretched start (eq 54, the cables' axial stiffness) and m the
-    reduced mass (eq 8)."""
-    k_axial = eqm.grad_c(case, eqm.start_point(case))[3, 3]
-    return float(np.sqrt(k_axial / case.m)) if k_axial > 0 else 0.0
-
-
 def equilibrium_metrics(equilibrium, modes):
     """Columns of a point from its equilibrium and the linear model's modes (SI)."""
     t = np.asarray(equilibrium.tensions)
@@ -440,7 +432,7 @@ def library_point(sweep, values, row):
     """Evaluate one point with the core, adding its columns to ``row`` as they are computed (so
     that a point that fails keeps those it reached)."""
     case, scenario = sweep.design(values)
-    row["spin_limit"] = spin_limit(case)
+    row["spin_limit"] = eqm.centrifugal_limit(case)
     e = eqm.solve(case)
     lm = linear.linearize(case, e)
     row.update(equilibrium_metrics(e, lm.modes()))

@@ -6,14 +6,14 @@ and initialises for every point with the point's parameters (the FMU's variable 
 """
 
 import hashlib
-import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import equilibrium as eqm
 from . import linear, responses
-from .sweep import equilibrium_metrics, response_metrics, spin_limit
+from .sweep import equilibrium_metrics, response_metrics
 
 
 def build_fmu(sweep, say):
@@ -175,6 +175,26 @@ def fmu_start_values(case, q0, qdot0, rtol, linear_model=False):
     return v
 
 
+@dataclass(frozen=True)
+class FmuEquilibrium:
+    """The equilibrium as the FMU reports it (calculated parameters ``eq.*``): p = (φ, R, θ)
+    (eq 28), the attitude matrices A(φ), B(θ) and the tensions [N]; what the metrics and
+    :func:`cablestation.responses.initial_q` read of an equilibrium."""
+
+    p: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    tensions: np.ndarray
+
+    @property
+    def R(self):
+        return self.p[3:6]
+
+    @property
+    def separation(self):
+        return float(np.linalg.norm(self.p[3:6]))
+
+
 def fmu_point(sweep, values, row, blob):
     """Evaluate one point through the FMU (same columns as :func:`library_point`).
 
@@ -186,7 +206,7 @@ def fmu_point(sweep, values, row, blob):
     from .rotations import euler123
 
     case, scenario = sweep.design(values)
-    row["spin_limit"] = spin_limit(case)
+    row["spin_limit"] = eqm.centrifugal_limit(case)
     inst = fmu_instance(blob)
     zeros = np.zeros(9)
     q0, qdot0 = (zeros, zeros) if scenario is None else (np.array(scenario.dq), np.array(scenario.rates))
@@ -196,9 +216,7 @@ def fmu_point(sweep, values, row, blob):
     tensions = inst.get([f"eq.tension[{k}]" for k in range(1, N + 1)])
     M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
                for m in ("M", "C", "K"))
-    e = eqm.Equilibrium(p=p, A=euler123(p[0:3]), B=euler123(p[6:9]), tensions=tensions, lengths=None,
-                        slack=tuple(int(i) for i in np.flatnonzero(tensions <= 0)), iterations=0,
-                        residual_norm=math.nan, history=())
+    e = FmuEquilibrium(p=p, A=euler123(p[0:3]), B=euler123(p[6:9]), tensions=tensions)
     # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
     lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((9, 6)),
                             G=None, unit=None)

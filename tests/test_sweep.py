@@ -148,15 +148,6 @@ def test_invalid_design_is_a_case_error_as_in_a_case_file(tmp_path):
     assert rows[0]["error"] == "fig3: cable[2].AE: must be > 0, got -5.0" and "separation" not in rows[0]
 
 
-def test_spin_limit_is_where_the_equilibrium_ceases(fig3):
-    import dataclasses
-    for case in (fig3, general_case()):
-        W = sweep.spin_limit(case)
-        eqm.solve(dataclasses.replace(case, Omega=0.999 * W))
-        with pytest.raises(eqm.ConvergenceError, match="centrifugal limit"):
-            eqm.solve(dataclasses.replace(case, Omega=1.001 * W))
-
-
 def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path):
     s = sweep.load_sweep(write(tmp_path / "s.toml", """
 case = "fig3"
@@ -316,7 +307,7 @@ spin_rate = { values = [4.0, 6.0, 60.0, 8.0] }
     assert code == 0 and "4 points (1 with an error)" in err
     assert "points/s" in err and "ETA" in err and "1 failed" in err           # the progress bar
     rows = rows_of(out)
-    limit = sweep.spin_limit(load_case("fig3"))
+    limit = eqm.centrifugal_limit(load_case("fig3"))
     bad = [r for r in rows if r["spin_rate"] > limit]
     assert len(bad) == 1 and "no equilibrium" in bad[0]["error"] and "centrifugal limit" in bad[0]["error"]
     assert bad[0]["separation"] is None and bad[0]["spin_limit"] == pytest.approx(limit, rel=1e-15)
