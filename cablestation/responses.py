@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, coords
-from .case import Q_R
+from .case import Q_PHI, Q_R, Q_THETA
 from .errors import InputError
 from .nonlinear import SLICES, Model
 from .propagator import Propagator, tolerance_scale
@@ -137,10 +137,10 @@ def linear_outputs(lm, t, q, qdot):
     """Response quantities of the linear model (eqs 72-74 for ω, first-order tensions)."""
     e, Om = lm.equilibrium, lm.case.Omega
     W1, W2 = Om * e.A[:, 2], Om * e.B[:, 2]
-    omega1 = W1 + qdot[:, 0:3] + np.cross(W1, q[:, 0:3])       # eq 74
-    omega2 = W2 + qdot[:, 6:9] + np.cross(W2, q[:, 6:9])
+    omega1 = W1 + qdot[:, Q_PHI] + np.cross(W1, q[:, Q_PHI])       # eq 74
+    omega2 = W2 + qdot[:, Q_THETA] + np.cross(W2, q[:, Q_THETA])
     return Response(model="linear", t=t, q=q, qdot=qdot,
-                    separation=np.linalg.norm(np.asarray(e.R) + q[:, 3:6], axis=1),
+                    separation=np.linalg.norm(np.asarray(e.R) + q[:, Q_R], axis=1),
                     omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
 
 
@@ -162,15 +162,15 @@ def paper_quantities(response, equilibrium):
     perp = np.cross([0.0, 0.0, 1.0], e_hat)
     q = response.q
     if response.model == "linear":
-        distance = np.linalg.norm(Re) + q[:, 3:6] @ e_hat
-        azimuth = q[:, 3:6] @ perp / np.hypot(Re[0], Re[1])
+        distance = np.linalg.norm(Re) + q[:, Q_R] @ e_hat
+        azimuth = q[:, Q_R] @ perp / np.hypot(Re[0], Re[1])
     else:
         distance = response.separation
-        R = Re + q[:, 3:6]
+        R = Re + q[:, Q_R]
         azimuth = np.arctan2(R @ perp, R @ np.r_[e_hat[:2], 0.0] / np.hypot(*e_hat[:2]))
     spin1, spin2 = equilibrium.A[:, 2], equilibrium.B[:, 2]
-    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "psi1": q[:, 0:3] @ spin1 - azimuth,
-            "theta1": q[:, 6], "theta2": q[:, 7], "psi2": q[:, 6:9] @ spin2 - azimuth}
+    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "psi1": q[:, Q_PHI] @ spin1 - azimuth,
+            "theta1": q[:, 6], "theta2": q[:, 7], "psi2": q[:, Q_THETA] @ spin2 - azimuth}
 
 
 def compare(nonlinear, linear_response, equilibrium):

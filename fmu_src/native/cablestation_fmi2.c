@@ -705,15 +705,26 @@ fmi2Status fmi2Reset(fmi2Component component) {
     return status;
 }
 
-fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    CHECK(c, "fmi2GetReal");
+/* fmi2GetReal/Integer/Boolean: one call of the slave's getter for all the references; `store`
+ * converts item i of its list into the host's array (GIL held). */
+typedef void (*store_fn)(void *value, size_t i, PyObject *item);
+static void store_real(void *v, size_t i, PyObject *o) { ((fmi2Real *)v)[i] = py.PyFloat_AsDouble(o); }
+static void store_integer(void *v, size_t i, PyObject *o) { ((fmi2Integer *)v)[i] = (fmi2Integer)py.PyLong_AsLong(o); }
+static void store_boolean(void *v, size_t i, PyObject *o) {
+    ((fmi2Boolean *)v)[i] = py.PyObject_IsTrue(o) > 0 ? fmi2True : fmi2False;
+}
+
+static fmi2Status get_into(fmi2Component component, const char *fn, const char *method, const fmi2ValueReference vr[],
+                           size_t nvr, void *value, store_fn store) {
+    CHECK(c, fn);
     if (nvr == 0) return fmi2OK;
     fmi2Status status = fmi2OK;
     GIL_BEGIN;
-    PyObject *values = get_values(c, "fmi2GetReal", "get_real", vr, nvr);
-    for (size_t i = 0; values && i < nvr; i++) value[i] = py.PyFloat_AsDouble(py.PyList_GetItem(values, (Py_ssize_t)i));
+    PyObject *values = get_values(c, fn, method, vr, nvr);
+    for (size_t i = 0; values && i < nvr && !py.PyErr_Occurred(); i++)
+        store(value, i, py.PyList_GetItem(values, (Py_ssize_t)i));
     if (!values || py.PyErr_Occurred()) {
-        if (values) log_exception(c, "fmi2GetReal", fmi2Error);
+        if (values) log_exception(c, fn, fmi2Error);
         status = fmi2Error;
     }
     py.Py_DecRef(values);
@@ -721,40 +732,16 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
     return status;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    CHECK(c, "fmi2GetInteger");
-    if (nvr == 0) return fmi2OK;
-    fmi2Status status = fmi2OK;
-    GIL_BEGIN;
-    PyObject *values = get_values(c, "fmi2GetInteger", "get_integer", vr, nvr);
-    for (size_t i = 0; values && i < nvr; i++)
-        value[i] = (fmi2Integer)py.PyLong_AsLong(py.PyList_GetItem(values, (Py_ssize_t)i));
-    if (!values || py.PyErr_Occurred()) {
-        if (values) log_exception(c, "fmi2GetInteger", fmi2Error);
-        status = fmi2Error;
-    }
-    py.Py_DecRef(values);
-    GIL_END;
-    return status;
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    return get_into(c, "fmi2GetReal", "get_real", vr, nvr, value, store_real);
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    CHECK(c, "fmi2GetBoolean");
-    if (nvr == 0) return fmi2OK;
-    fmi2Status status = fmi2OK;
-    GIL_BEGIN;
-    PyObject *values = get_values(c, "fmi2GetBoolean", "get_boolean", vr, nvr);
-    for (size_t i = 0; values && i < nvr; i++) {
-        int t = py.PyObject_IsTrue(py.PyList_GetItem(values, (Py_ssize_t)i));
-        value[i] = t > 0 ? fmi2True : fmi2False;
-    }
-    if (!values || py.PyErr_Occurred()) {
-        if (values) log_exception(c, "fmi2GetBoolean", fmi2Error);
-        status = fmi2Error;
-    }
-    py.Py_DecRef(values);
-    GIL_END;
-    return status;
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    return get_into(c, "fmi2GetInteger", "get_integer", vr, nvr, value, store_integer);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    return get_into(c, "fmi2GetBoolean", "get_boolean", vr, nvr, value, store_boolean);
 }
 
 fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
@@ -782,52 +769,52 @@ fmi2Status fmi2GetString(fmi2Component component, const fmi2ValueReference vr[],
     return status;
 }
 
-fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    CHECK(c, "fmi2SetReal");
+/* fmi2SetReal/Integer/Boolean/String: the values as one Python list, handed to the slave's
+ * setter; `item` converts value i (GIL held; NULL on failure, with the exception set). */
+typedef PyObject *(*item_fn)(const void *value, size_t i);
+static PyObject *real_item(const void *v, size_t i) { return py.PyFloat_FromDouble(((const fmi2Real *)v)[i]); }
+static PyObject *integer_item(const void *v, size_t i) { return py.PyLong_FromLong(((const fmi2Integer *)v)[i]); }
+static PyObject *boolean_item(const void *v, size_t i) { return py.PyBool_FromLong(((const fmi2Boolean *)v)[i]); }
+static PyObject *string_item(const void *v, size_t i) {
+    fmi2String text = ((const fmi2String *)v)[i];
+    return py.PyUnicode_FromString(text ? text : "");
+}
+
+static fmi2Status set_from(fmi2Component component, const char *fn, const char *method, const fmi2ValueReference vr[],
+                           size_t nvr, const void *value, item_fn item) {
+    CHECK(c, fn);
     if (nvr == 0) return fmi2OK;
     GIL_BEGIN;
     PyObject *values = py.PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; values && i < nvr; i++) py.PyList_SetItem(values, (Py_ssize_t)i, py.PyFloat_FromDouble(value[i]));
-    fmi2Status status = set_values(c, "fmi2SetReal", "set_real", vr, nvr, values);
+    for (size_t i = 0; values && i < nvr; i++) {
+        PyObject *o = item(value, i);
+        if (!o) {               /* out of memory: never hand the slave a list with holes */
+            py.Py_DecRef(values);
+            values = NULL;
+            log_exception(c, fn, fmi2Error);
+            break;
+        }
+        py.PyList_SetItem(values, (Py_ssize_t)i, o);
+    }
+    fmi2Status status = set_values(c, fn, method, vr, nvr, values);
     GIL_END;
     return status;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    CHECK(c, "fmi2SetInteger");
-    if (nvr == 0) return fmi2OK;
-    GIL_BEGIN;
-    PyObject *values = py.PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; values && i < nvr; i++) py.PyList_SetItem(values, (Py_ssize_t)i, py.PyLong_FromLong(value[i]));
-    fmi2Status status = set_values(c, "fmi2SetInteger", "set_integer", vr, nvr, values);
-    GIL_END;
-    return status;
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    return set_from(c, "fmi2SetReal", "set_real", vr, nvr, value, real_item);
 }
 
-fmi2Status fmi2SetBoolean(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Boolean value[]) {
-    CHECK(c, "fmi2SetBoolean");
-    if (nvr == 0) return fmi2OK;
-    GIL_BEGIN;
-    PyObject *values = py.PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; values && i < nvr; i++) py.PyList_SetItem(values, (Py_ssize_t)i, py.PyBool_FromLong(value[i]));
-    fmi2Status status = set_values(c, "fmi2SetBoolean", "set_boolean", vr, nvr, values);
-    GIL_END;
-    return status;
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    return set_from(c, "fmi2SetInteger", "set_integer", vr, nvr, value, integer_item);
 }
 
-fmi2Status fmi2SetString(fmi2Component component, const fmi2ValueReference vr[], size_t nvr,
-                         const fmi2String value[]) {
-    CHECK(c, "fmi2SetString");
-    if (nvr == 0) return fmi2OK;
-    GIL_BEGIN;
-    PyObject *values = py.PyList_New((Py_ssize_t)nvr);
-    for (size_t i = 0; values && i < nvr; i++)
-        py.PyList_SetItem(values, (Py_ssize_t)i, py.PyUnicode_FromString(value[i] ? value[i] : ""));
-    fmi2Status status = set_values(c, "fmi2SetString", "set_string", vr, nvr, values);
-    GIL_END;
-    return status;
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    return set_from(c, "fmi2SetBoolean", "set_boolean", vr, nvr, value, boolean_item);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    return set_from(c, "fmi2SetString", "set_string", vr, nvr, value, string_item);
 }
 
 /* FMU states are the slave's state objects (JSON-serialisable dicts), held by reference. */
@@ -985,11 +972,9 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value) {
+    if (s != fmi2LastSuccessfulTime || !value)
+        return no_status(component, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is available");
     CHECK(c, "fmi2GetRealStatus");
-    if (s != fmi2LastSuccessfulTime || !value) {
-        logf_(c, fmi2Discard, NULL, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
-        return fmi2Discard;
-    }
     fmi2Status status = fmi2OK;
     GIL_BEGIN;
     PyObject *t = py.PyObject_GetAttrString(c->slave, "t");
@@ -1011,11 +996,9 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value) {
+    if (s != fmi2Terminated || !value)
+        return no_status(component, "fmi2GetBooleanStatus", "only fmi2Terminated is available");
     CHECK(c, "fmi2GetBooleanStatus");
-    if (s != fmi2Terminated || !value) {
-        logf_(c, fmi2Discard, NULL, "fmi2GetBooleanStatus: only fmi2Terminated is available");
-        return fmi2Discard;
-    }
     *value = fmi2False; /* the slave never asks to end the simulation */
     return fmi2OK;
 }
