@@ -8,7 +8,7 @@ import numpy as np
 
 from . import equilibrium as eqm
 from . import linear, responses
-from .case import Q_NAMES
+from .case import Q_NAMES, Q_R
 from .errors import CaseError, ConvergenceError, NoEquilibriumError
 
 MOTION = {"phi1": "station roll", "phi2": "station pitch", "phi3": "station yaw",
@@ -249,7 +249,7 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
     rad_d, rad_a = [], []
     for f in fractions:
         q0 = np.zeros(9)
-        q0[3:6] = f * stretch * e_hat
+        q0[Q_R] = f * stretch * e_hat
         d, a, _ = run(q0, np.asarray(sc.rates))
         rad_d.append(d)
         rad_a.append(a)
@@ -257,7 +257,7 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
     for name in marks:
         if name in case.scenarios:
             q0, qdot0 = responses.initial_q(e, case.scenario(name))
-            f = float(q0[3:6] @ e_hat / stretch)
+            f = float(q0[Q_R] @ e_hat / stretch)
             d, a, _ = run(q0, qdot0)
             marked[name] = (f, d, a)
     return ValidityMap(np.array(scales, float), np.array(ang_amp), np.array(ang_err), np.array(fractions, float),

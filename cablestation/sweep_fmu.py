@@ -13,6 +13,7 @@ import numpy as np
 
 from . import equilibrium as eqm
 from . import linear, responses
+from .case import Q_PHI, Q_R, Q_THETA
 from .sweep import equilibrium_metrics, response_metrics
 
 
@@ -188,11 +189,11 @@ class FmuEquilibrium:
 
     @property
     def R(self):
-        return self.p[3:6]
+        return self.p[Q_R]
 
     @property
     def separation(self):
-        return float(np.linalg.norm(self.p[3:6]))
+        return float(np.linalg.norm(self.p[Q_R]))
 
 
 def fmu_point(sweep, values, row, blob):
@@ -216,7 +217,7 @@ def fmu_point(sweep, values, row, blob):
     tensions = inst.get([f"eq.tension[{k}]" for k in range(1, N + 1)])
     M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
                for m in ("M", "C", "K"))
-    e = FmuEquilibrium(p=p, A=euler123(p[0:3]), B=euler123(p[6:9]), tensions=tensions)
+    e = FmuEquilibrium(p=p, A=euler123(p[Q_PHI]), B=euler123(p[Q_THETA]), tensions=tensions)
     # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
     lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((9, 6)),
                             G=None, unit=None)
