@@ -29,17 +29,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import kernel
+from . import checks, kernel
 from .errors import CaseError, SimulationError
 from .nonlinear import SLICES, Model
-
-
-def check_tolerance(rtol):
-    """rtol must be a finite number in [1e-14, 1e-2]; raises CaseError naming the field."""
-    if not (isinstance(rtol, (int, float)) and np.isfinite(rtol) and 1e-14 <= rtol <= 1e-2):
-        raise CaseError([f"rtol: must be a number between 1e-14 and 1e-2, got {rtol!r}"])
-    return float(rtol)
-
 
 AMPLITUDE_FLOOR = 1e-3
 """Smallest excursion :func:`tolerance_scale` assumes, relative to 1 rad and to |R_e|."""
@@ -155,7 +147,7 @@ class Propagator:
 
     def __init__(self, model, t0, y0, rtol, scale, compiled=None):
         self.model = model
-        self.rtol = check_tolerance(rtol)
+        self.rtol = checks.rtol(rtol)
         # DOP853's error norm is the RMS over the 20 components: a step passes while one
         # component's error is up to sqrt(20) times its share. Dividing both tolerances by
         # sqrt(20) makes rtol what it reads: each component's local error is at most

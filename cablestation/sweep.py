@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import defaults, linear, propagator, responses
+from . import checks, defaults, linear, responses
 from . import equilibrium as eqm
 from .case import Body, Case
 from .caseio import _unit_factors, case_from_dict
@@ -245,9 +245,9 @@ def sweep_from_dict(data, source="sweep", text="", base=Path(".")):
     dt = positive("dt", "time", defaults.DT / factor["time"])
     rtol = data.get("rtol", defaults.RTOL)
     try:
-        rtol = propagator.check_tolerance(rtol)
-    except CaseError as exc:
-        problems += exc.problems
+        rtol = checks.rtol(rtol)
+    except InputError as exc:
+        problems.append(str(exc))
         rtol = defaults.RTOL
     for key in ("t_end", "dt", "rtol"):
         if key in data and "scenario" not in data:

@@ -33,6 +33,7 @@ _linear = importlib.import_module(CORE_PACKAGE + ".linear")
 _responses = importlib.import_module(CORE_PACKAGE + ".responses")
 _propagator = importlib.import_module(CORE_PACKAGE + ".propagator")
 _coords = importlib.import_module(CORE_PACKAGE + ".coords")
+_checks = importlib.import_module(CORE_PACKAGE + ".checks")
 _nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
 np = importlib.import_module("numpy")
 
@@ -276,8 +277,8 @@ class CableStation(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         if tolerance is not None:
             try:
-                _propagator.check_tolerance(tolerance)
-            except _core.CaseError as exc:
+                _checks.rtol(tolerance, "tolerance")
+            except ValueError as exc:
                 raise CableStationError(f"fmi2SetupExperiment: tolerance = {tolerance} cannot be the "
                                         f"integrator's rtol ({exc})") from None
         self.t = float(start_time)
@@ -310,7 +311,7 @@ class CableStation(Fmi2Slave):
                           body2=_case.Body(float(p["body2.mass"]), p["body2.inertia"].copy()),
                           a=p["a"].copy(), b=p["b"].copy(), AE=p["AE"].copy(), l0=p["l0"].copy(),
                           damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only)
-        rtol = _propagator.check_tolerance(float(p["rtol"]))
+        rtol = _checks.rtol(float(p["rtol"]))
         if self.tolerance is not None:
             if self._rtol_set and self.tolerance != rtol:
                 self.log(f"rtol = {rtol} is overridden by the tolerance {self.tolerance} the host gave "

@@ -122,8 +122,8 @@ def test_damping_dissipates_energy(fig3):
 
 def test_bad_tolerance_and_broken_state_raise_clear_errors(fig3):
     e = eqm.solve(fig3)
-    from cablestation import CaseError
-    with pytest.raises(CaseError, match="rtol: must be a number between"):
+    from cablestation import InputError
+    with pytest.raises(InputError, match="rtol: must be a number between"):
         responses.simulate_nonlinear(fig3, e, np.zeros(9), np.zeros(9), [0.0, 1.0], rtol=float("nan"))
     y = coords.state_from_q(e, fig3.Omega, np.zeros(9), np.zeros(9))
     y[SLICES.R] = np.nan
