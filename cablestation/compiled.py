@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 _KERNEL = None
+TABLEAU = "dop853.json"          # the kernel's coefficients, read from beside its source
 
 
 def cache_dir():
@@ -38,8 +39,9 @@ def kernel_path():
     """Where the kernel's source is copied: cache_dir()/kernel-<hash>/cablestation_kernel_<hash>.py."""
     import numba
 
-    source = (Path(__file__).resolve().parent / "kernel.py").read_bytes()
-    tag = hashlib.sha256(source + numba.__version__.encode()).hexdigest()[:16]
+    here = Path(__file__).resolve().parent
+    source, tableau = (here / "kernel.py").read_bytes(), (here / TABLEAU).read_bytes()
+    tag = hashlib.sha256(source + tableau + numba.__version__.encode()).hexdigest()[:16]
     return cache_dir() / f"kernel-{tag}" / f"cablestation_kernel_{tag}.py", source
 
 
@@ -47,11 +49,13 @@ def _load():
     import numba
 
     path, source = kernel_path()
-    if not path.is_file() or path.read_bytes() != source:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(source)
-        os.replace(tmp, path)          # atomic: a concurrent process sees the old file or the new
+    tableau = (Path(__file__).resolve().parent / TABLEAU).read_bytes()
+    for target, data in ((path.with_name(TABLEAU), tableau), (path, source)):
+        if not target.is_file() or target.read_bytes() != data:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            tmp = target.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(data)
+            os.replace(tmp, target)    # atomic: a concurrent process sees the old file or the new
     name = path.stem
     if name in sys.modules:
         return sys.modules[name]

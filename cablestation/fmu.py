@@ -34,6 +34,7 @@ from .errors import CablestationError, CaseError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
                 "coords", "checks", "kernel", "compiled", "propagator", "responses")
+CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + ("dop853.json",)      # the kernel reads its tableau
 SLAVE_CLASS = "CableStation"
 NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
 # Capability flags (modelDescription.xml), true to fact: any step size; FMU states saved,
@@ -146,7 +147,7 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
         scenario = next(iter(case.scenarios), None)
     data = case_data(case, scenario, rtol)
     core_dir = Path(__file__).resolve().parent
-    sources = [(core_dir / f"{m}.py").read_text() for m in CORE_MODULES]
+    sources = [(core_dir / f).read_text() for f in CORE_FILES]
     tag = hashlib.sha1(json.dumps(data, sort_keys=True).encode() + SLAVE_SOURCE.read_bytes()
                        + NATIVE_SOURCE.read_bytes() + "".join(sources).encode()).hexdigest()[:12]
     module, core = f"cablestation_fmu_{tag}", f"cablestation_core_{tag}"
@@ -157,8 +158,8 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     with tempfile.TemporaryDirectory(prefix="cablestation_fmu_") as tmp:
         stage = Path(tmp)
         (stage / core).mkdir()
-        for name, text in zip(CORE_MODULES, sources, strict=True):
-            (stage / core / f"{name}.py").write_text(text)
+        for name, text in zip(CORE_FILES, sources, strict=True):
+            (stage / core / name).write_text(text)
         script = stage / f"{module}.py"
         shutil.copyfile(SLAVE_SOURCE, script)
         (stage / "case.json").write_text(json.dumps(data, indent=1))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cablestation import SimulationError, coords, propagator, responses
+from cablestation import SimulationError, coords, kernel, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.nonlinear import SLICES, Model
@@ -114,6 +114,15 @@ def test_tolerance_scale_follows_the_perturbation(fig3):
     assert scale[S.omega1][0] == pytest.approx(np.linalg.norm(np.deg2rad([0.1, 0.1, 0.1])), rel=1e-9)
     # Rdot: amplitude times the axial frequency, not Omega |R| = 6.1 m/s
     assert scale[S.Rdot][0] < 0.1 < fig3.Omega * e.separation
+
+
+def test_the_tableau_is_scipys():
+    # kernel.py reads its coefficients from dop853.json; they must be scipy's, bit for bit
+    from scipy.integrate._ivp import dop853_coefficients as scipy_tableau
+
+    for name in ("C", "A", "B", "E3", "E5"):
+        np.testing.assert_array_equal(getattr(kernel, name), getattr(scipy_tableau, name), err_msg=name)
+    np.testing.assert_array_equal(kernel.D_COEF, scipy_tableau.D)
 
 
 def test_the_dop853_port_takes_scipys_steps(fig3):
