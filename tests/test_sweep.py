@@ -210,12 +210,7 @@ def _check_rows_against_cli(capsys, tmp_path, rows, case_file_for):
 
 
 def test_grid_rows_equal_equilibrium_and_linearize(capsys, tmp_path, cluster):
-    path = write(tmp_path / "grid.toml", """
-case = "fig3"
-[units]
-angle = "deg"
-force = "lbf"
-[grid]
+    path = fig3_grid(tmp_path / "grid.toml", """
 spin_rate = { values = [3.0, 6.0, 9.0] }
 "cable[*].AE" = { values = [30000.0, 50000.0, 80000.0] }
 """)
@@ -328,12 +323,7 @@ spin_rate = { values = [4.0, 6.0, 60.0, 8.0] }
 
 
 def test_heat_map_and_a_different_sweep_refused_on_resume(capsys, tmp_path, cluster):
-    path = write(tmp_path / "map.toml", """
-case = "fig3"
-[units]
-angle = "deg"
-force = "lbf"
-[grid]
+    path = fig3_grid(tmp_path / "map.toml", """
 spin_rate = { start = 10.0, stop = 70.0, num = 7 }
 "cable[*].AE" = { values = [25000.0, 50000.0, 100000.0] }
 """)
@@ -349,21 +339,31 @@ spin_rate = { start = 10.0, stop = 70.0, num = 7 }
     assert code == 2 and "holds the results of a different sweep" in err
 
 
-def _parts(out):
-    parts = Path(str(out) + ".parts")
-    return sorted(parts.glob("*.parquet")) if parts.is_dir() else []
+def fig3_grid(path, grid):
+    """A sweep file of fig3 over the [grid] lines given, in degrees and pounds-force."""
+    return write(path, '\ncase = "fig3"\n[units]\nangle = "deg"\nforce = "lbf"\n[grid]' + grid)
 
 
-def test_killed_sweep_resumes_without_missing_or_doubled_points(tmp_path):
-    path = write(tmp_path / "kill.toml", """
+def spin_sweep(path, num):
+    """A sweep file of num spin rates from 3 to 9 deg/s, 100 s of Case I each."""
+    return write(path, f"""
 case = "fig3"
 scenario = "case1"
 t_end = 100.0
 [units]
 angle = "deg"
 [grid]
-spin_rate = { start = 3.0, stop = 9.0, num = 40 }
+spin_rate = {{ start = 3.0, stop = 9.0, num = {num} }}
 """)
+
+
+def _parts(out):
+    parts = Path(str(out) + ".parts")
+    return sorted(parts.glob("*.parquet")) if parts.is_dir() else []
+
+
+def test_killed_sweep_resumes_without_missing_or_doubled_points(tmp_path):
+    path = spin_sweep(tmp_path / "kill.toml", 40)
     out = tmp_path / "kill.parquet"
     proc = subprocess.Popen([sys.executable, "-m", "cablestation.cli", "sweep", str(path), "--out", str(out),
                              "--workers", "2", "--chunk", "2", "--quiet"], start_new_session=True,
@@ -393,15 +393,7 @@ spin_rate = { start = 3.0, stop = 9.0, num = 40 }
 
 def test_a_killed_worker_is_replaced_and_its_points_recomputed(tmp_path):
     from dask.distributed import Client, LocalCluster
-    path = write(tmp_path / "w.toml", """
-case = "fig3"
-scenario = "case1"
-t_end = 100.0
-[units]
-angle = "deg"
-[grid]
-spin_rate = { start = 3.0, stop = 9.0, num = 30 }
-""")
+    path = spin_sweep(tmp_path / "w.toml", 30)
     out = tmp_path / "w.parquet"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c, \
             Client(c) as client:
