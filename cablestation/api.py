@@ -154,7 +154,7 @@ class Comparison(Tabular):
     metrics : dict
         Paper quantity -> (max, RMS) of linear − nonlinear over the run: ``distance`` [m]
         between the centres, the body angles about x and y ``phi1``, ``phi2``, ``theta1``,
-        ``theta2`` [rad] and the z angles from the line through the centres ``psi1``, ``psi2``
+        ``theta2`` [rad] and the z angles from the line through the centres ``phi3``, ``theta3``
         [rad] (see :func:`cablestation.responses.paper_quantities`).
     """
 

@@ -79,14 +79,13 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     ax.set_ylabel(f"linear − nonlinear [{unit}]")
     ax.set_title("distance: linear − nonlinear", fontsize=9)
     rows = [("phi1", "theta1", "angle about body x"), ("phi2", "theta2", "angle about body y"),
-            ("psi1", "psi2", "angle about body z from the line through the centres")]
-    names = {"phi1": "phi1", "phi2": "phi2", "psi1": "phi3", "theta1": "theta1", "theta2": "theta2", "psi2": "theta3"}
+            ("phi3", "theta3", "angle about body z from the line through the centres")]
     for r, (k1, k2, what) in enumerate(rows, start=1):
         for c, (key, body) in enumerate(((k1, "station"), (k2, "counterweight"))):
             ax = axes[r, c]
             ax.plot(t, a[key] * deg, **nl_style)
             ax.plot(t, b[key] * deg, **li_style)
-            ax.set_ylabel(f"{names[key]} [deg]")
+            ax.set_ylabel(f"{key} [deg]")
             ax.set_title(f"{body}: {what}", fontsize=9)
     ax = axes[4, 0]
     if nonlinear.tensions is not None:
@@ -98,8 +97,8 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
         ax.set_title("cable tensions: not recorded", fontsize=9)
     ax.set_ylabel("tension [kN]")
     ax = axes[4, 1]
-    for j, key in enumerate(("phi1", "phi2", "psi1", "theta1", "theta2", "psi2")):
-        ax.plot(t, (b[key] - a[key]) * deg, lw=0.8, color=f"C{j}", label=names[key])
+    for j, key in enumerate(responses.PAPER_QUANTITIES[1:]):
+        ax.plot(t, (b[key] - a[key]) * deg, lw=0.8, color=f"C{j}", label=key)
     ax.set_ylabel("linear − nonlinear [deg]")
     ax.set_title("angles: linear − nonlinear", fontsize=9)
     ax.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.28), frameon=False)
@@ -113,7 +112,7 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     fig.legend(handles, labels, loc="upper center", ncol=len(labels), bbox_to_anchor=(0.5, 0.965), frameon=False)
     diff = responses.compare(nonlinear, linear_response, equilibrium)
     parts = [f"distance {diff['distance'][0]:.4f} m = {diff['distance'][0] / FT:.4f} ft"]
-    parts += [f"{names[k]} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
+    parts += [f"{k} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)
     fig.text(0.5, 0.005, "max |linear − nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
     fig.tight_layout(rect=(0, 0.015, 1, 0.955))

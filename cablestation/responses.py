@@ -144,9 +144,9 @@ def linear_outputs(lm, t, q, qdot):
                     omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
 
 
-PAPER_QUANTITIES = ("distance", "phi1", "phi2", "psi1", "theta1", "theta2", "psi2")
+PAPER_QUANTITIES = ("distance", "phi1", "phi2", "phi3", "theta1", "theta2", "theta3")
 """What Figs 4-5 plot: distance between the centres, body angles about x and y, and z-axis
-angles psi measured from the line through the centres of mass."""
+angles phi3, theta3 measured, as there, from the line through the centres of mass."""
 
 
 def paper_quantities(response, equilibrium):
@@ -169,8 +169,8 @@ def paper_quantities(response, equilibrium):
         R = Re + q[:, Q_R]
         azimuth = np.arctan2(R @ perp, R @ np.r_[e_hat[:2], 0.0] / np.hypot(*e_hat[:2]))
     spin1, spin2 = equilibrium.A[:, 2], equilibrium.B[:, 2]
-    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "psi1": q[:, Q_PHI] @ spin1 - azimuth,
-            "theta1": q[:, 6], "theta2": q[:, 7], "psi2": q[:, Q_THETA] @ spin2 - azimuth}
+    return {"distance": distance, "phi1": q[:, 0], "phi2": q[:, 1], "phi3": q[:, Q_PHI] @ spin1 - azimuth,
+            "theta1": q[:, 6], "theta2": q[:, 7], "theta3": q[:, Q_THETA] @ spin2 - azimuth}
 
 
 def compare(nonlinear, linear_response, equilibrium):

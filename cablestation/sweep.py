@@ -419,7 +419,7 @@ def response_metrics(nonlinear, linear_response, equilibrium):
     q = responses.paper_quantities(nonlinear, equilibrium)
     # The z angles are differences of angles each in (-pi, pi]: unwrap the jumps of 2 pi that a
     # large drift of the line of centres about z brings (the output interval is short).
-    angle = max(float(np.abs(np.unwrap(q[k]) if k.startswith("psi") else q[k]).max())
+    angle = max(float(np.abs(np.unwrap(q[k]) if k in ("phi3", "theta3") else q[k]).max())
                 for k in responses.PAPER_QUANTITIES if k != "distance")
     T = np.asarray(nonlinear.tensions)
     E = np.asarray(nonlinear.energy)
