@@ -27,8 +27,8 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from . import equilibrium as eqm
 from . import responses
+from .api import Station
 from .caseio import load_case
 from .errors import CablestationError, CaseError
 
@@ -76,11 +76,7 @@ PYTHONFMU_LIMITS = (
 
 def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
     """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
-    e = eqm.solve(case)
-    if scenario is not None:
-        q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
-    else:
-        q0, qdot0 = np.zeros(9), np.zeros(9)
+    q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
     return {"name": case.name, "Omega": case.Omega, "tension_only": bool(case.tension_only),
             "body1.mass": case.body1.mass, "body1.inertia": np.asarray(case.body1.inertia).tolist(),
             "body2.mass": case.body2.mass, "body2.inertia": np.asarray(case.body2.inertia).tolist(),
@@ -215,14 +211,12 @@ def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, st
 
     The FMU's start values must be the scenario's (``build(..., scenario=scenario)``).
     """
-    case = load_case(case) if isinstance(case, (str, Path)) else case
+    station = Station(case)
     fmu_path = Path(fmu_path)
     model_name = fmu_path.stem
-    e = eqm.solve(case)
-    q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
     t = responses.time_grid(stop_time, step)
     u = reference_input(t)
-    r = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol, torques=u)
+    r = station.simulate(scenario, t=t, rtol=rtol, torques=u)
     columns = {"separation": r.separation, "omega1[3]": r.omega1[:, 2], "tension[1]": r.tensions[:, 0]}
     columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
     folder = fmu_path.parent
@@ -232,7 +226,7 @@ def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, st
     (folder / f"{model_name}_ref.opt").write_text(
         f"StartTime,0.0\nStopTime,{stop_time!r}\nStepSize,{step!r}\nRelTol,{rtol!r}\n")
     (folder / "ReadMe.txt").write_text(
-        f"{model_name}.fmu: case {case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
+        f"{model_name}.fmu: case {station.case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
         f"{model_name}_ref.csv: reference outputs computed by the cablestation library (not by the FMU)\n"
         f"  with DOP853 at rtol {rtol}, inputs held constant over each communication step.\n"
         f"{model_name}_in.csv: the torque inputs T1[1..3], T2[1..3] [N m] at each communication point.\n"
