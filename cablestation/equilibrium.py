@@ -27,7 +27,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import cables
-from .case import unstretched_x
+from .case import Q_PHI, Q_R, Q_THETA, unstretched_x
 from .defaults import EQ_MAX_ITER, EQ_TOL
 from .errors import ConvergenceError, InputError, NoEquilibriumError
 from .rotations import euler123, euler123_partials
@@ -160,8 +160,8 @@ def _size(I):
 
 
 @dataclass(frozen=True)
-class Equilibrium:
-    """A steady-spin equilibrium (eq 27).
+class EquilibriumPoint:
+    """Where a steady spin is (eq 27), whoever found it: this solver or an FMU's parameters.
 
     Attributes
     ----------
@@ -169,8 +169,42 @@ class Equilibrium:
         (φ, R, θ) (eq 28) [rad, m, rad]; y = 0 fixes the turn about z.
     A, B : ndarray, shape (3, 3)
         Attitude matrices of the bodies (eqs 9-10).
-    tensions, lengths : ndarray, shape (N,)
-        Cable tensions [N] and lengths [m].
+    tensions : ndarray, shape (N,)
+        Cable tensions [N].
+    """
+
+    p: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    tensions: np.ndarray
+
+    @property
+    def phi(self):
+        return self.p[Q_PHI]
+
+    @property
+    def R(self):
+        return self.p[Q_R]
+
+    @property
+    def theta(self):
+        return self.p[Q_THETA]
+
+    @property
+    def separation(self):
+        return float(np.linalg.norm(self.p[Q_R]))
+
+
+@dataclass(frozen=True)
+class Equilibrium(EquilibriumPoint):
+    """A steady-spin equilibrium (eq 27) as :func:`solve` found it.
+
+    Attributes
+    ----------
+    p, A, B, tensions
+        As in :class:`EquilibriumPoint`.
+    lengths : ndarray, shape (N,)
+        Cable lengths [m].
     active : ndarray of bool, shape (N,)
         The cables that carry load (a tension-only cable shorter than l0 is slack, not active).
     iterations : int
@@ -190,10 +224,6 @@ class Equilibrium:
         cables, bodies turned past 90°.
     """
 
-    p: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    tensions: np.ndarray
     lengths: np.ndarray
     active: np.ndarray
     iterations: int
@@ -203,22 +233,6 @@ class Equilibrium:
     tol: float
     history: tuple
     notes: tuple = ()
-
-    @property
-    def phi(self):
-        return self.p[0:3]
-
-    @property
-    def R(self):
-        return self.p[3:6]
-
-    @property
-    def theta(self):
-        return self.p[6:9]
-
-    @property
-    def separation(self):
-        return float(np.linalg.norm(self.p[3:6]))
 
     @property
     def slack(self):

@@ -6,14 +6,13 @@ and initialises for every point with the point's parameters (the FMU's variable 
 """
 
 import hashlib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import equilibrium as eqm
 from . import linear, responses
-from .case import Q_PHI, Q_R, Q_THETA
+from .case import Q_PHI, Q_THETA
 from .sweep import equilibrium_metrics, response_metrics
 
 
@@ -176,26 +175,6 @@ def fmu_start_values(case, q0, qdot0, rtol, linear_model=False):
     return v
 
 
-@dataclass(frozen=True)
-class FmuEquilibrium:
-    """The equilibrium as the FMU reports it (calculated parameters ``eq.*``): p = (φ, R, θ)
-    (eq 28), the attitude matrices A(φ), B(θ) and the tensions [N]; what the metrics and
-    :func:`cablestation.responses.initial_q` read of an equilibrium."""
-
-    p: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    tensions: np.ndarray
-
-    @property
-    def R(self):
-        return self.p[Q_R]
-
-    @property
-    def separation(self):
-        return float(np.linalg.norm(self.p[Q_R]))
-
-
 def fmu_point(sweep, values, row, blob):
     """Evaluate one point through the FMU (same columns as :func:`library_point`).
 
@@ -217,7 +196,7 @@ def fmu_point(sweep, values, row, blob):
     tensions = inst.get([f"eq.tension[{k}]" for k in range(1, N + 1)])
     M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
                for m in ("M", "C", "K"))
-    e = FmuEquilibrium(p=p, A=euler123(p[Q_PHI]), B=euler123(p[Q_THETA]), tensions=tensions)
+    e = eqm.EquilibriumPoint(p=p, A=euler123(p[Q_PHI]), B=euler123(p[Q_THETA]), tensions=tensions)
     # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
     lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((9, 6)),
                             G=None, unit=None)
