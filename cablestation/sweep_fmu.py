@@ -39,16 +39,18 @@ _INSTANCES = {}
 once, reset between points. A worker with one thread (as the local cluster's, and as the
 README starts them) has one instance."""
 _DIGESTS = {}
+FMI2_FATAL = 4                   # fmi2Status of an instance that must be freed
 
 
 class FmuInstance:
     """One instance of a CableStation FMU in this process, driven through fmpy's FMU2Slave.
 
     The FMU is written and extracted once when the instance is made; each point resets the
-    instance (fmi2Reset) and initialises it with the point's parameters. After a failed
-    initialisation (pythonfmu reports it as fmi2Fatal) the instance is freed and a new one is
-    made from the same extracted files. ``extractions``, ``instantiations`` and
-    ``initializations`` count what was done.
+    instance (fmi2Reset) and initialises it with the point's parameters. A failed
+    initialisation is fmi2Error from the native layer, and the instance is reset for the next
+    point; only after fmi2Fatal (pythonfmu's binary) is it freed and a new one made from the
+    same extracted files. ``extractions``, ``instantiations`` and ``initializations`` count
+    what was done.
     """
 
     def __init__(self, blob):
@@ -97,7 +99,7 @@ class FmuInstance:
         """Reset (or make) the instance and initialise it with ``values``: name -> float or bool."""
         from .errors import SimulationError
         if not self.fresh:
-            if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
+            if self.fmu is not None:
                 self.fmu.reset()
             else:
                 self._instantiate()
@@ -114,9 +116,13 @@ class FmuInstance:
             fmu.setBoolean([vr[k] for k in bools], list(bools.values()))
             fmu.exitInitializationMode()
         except Exception as exc:
-            # fmi2Fatal: this instance is done for; the next point makes a new one.
-            fmu.freeInstance()
-            fmu.component = None
+            if getattr(exc, "status", None) == FMI2_FATAL:
+                # The instance is done for (pythonfmu's binary says fmi2Fatal). fmpy's
+                # freeInstance also unloads the library, so the next point needs a new
+                # FMU2Slave: the old one's function pointers lead into unmapped memory.
+                fmu.freeInstance()
+                self.fmu = None
+            # fmi2Error (the native layer): the instance stays usable; the next point resets it.
             raise SimulationError(f"FMU initialisation failed ({exc}): " + " | ".join(self.log)) from None
 
     def get(self, names):
@@ -139,10 +145,10 @@ class FmuInstance:
 
     def close(self):
         import shutil
-        if self.fmu is not None and getattr(self.fmu, "component", None) is not None:
+        if self.fmu is not None:
             self.fmu.terminate()
             self.fmu.freeInstance()
-            self.fmu.component = None
+            self.fmu = None
         shutil.rmtree(self.dir, ignore_errors=True)
 
 

@@ -460,9 +460,17 @@ angle = "deg"
 spin_rate = { values = [4.0, 6.0, 60.0] }
 "cable[1].damping" = { values = [0.0, 200.0] }
 """)
+    from dask.distributed import Client, LocalCluster
+
+    from cablestation import sweep_fmu
     s = sweep.load_sweep(path)
     lib = sweep.run(s, tmp_path / "lib.parquet", scheduler=cluster.scheduler_address, quiet=True)
-    fmu = sweep.run(s, tmp_path / "fmu.parquet", engine="fmu", scheduler=cluster.scheduler_address, quiet=True)
+    # The FMU runs on a worker of its own, so that its counters below are this sweep's alone.
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as own:
+        fmu = sweep.run(s, tmp_path / "fmu.parquet", engine="fmu", scheduler=own.scheduler_address, quiet=True)
+        with Client(own.scheduler_address) as client:
+            counts = client.run(lambda: [(v.extractions, v.instantiations, v.initializations)
+                                         for v in sweep_fmu._INSTANCES.values()])
     assert lib.failed == fmu.failed == 2
     a, b = rows_of(tmp_path / "lib.parquet"), rows_of(tmp_path / "fmu.parquet")
     for x, y in zip(a, b, strict=True):
@@ -486,19 +494,9 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
             assert x["energy_drift"] < tol and y["energy_drift"] < tol
         else:                                     # a damped cable takes energy out
             assert x["energy_drift"] > 1e3 * tol
-    # Per worker: one extraction, one instance (plus one after each failed initialisation),
-    # reset and initialised again for every point (twice with a scenario: nonlinear, linear;
-    # once more first for a scenario with a separation, to read the equilibrium).
-    from dask.distributed import Client
-
-    from cablestation import sweep_fmu
-    with Client(cluster.scheduler_address) as client:
-        counts = client.run(lambda: [(v.extractions, v.instantiations, v.initializations)
-                                     for v in sweep_fmu._INSTANCES.values()])
-    used = [c[0] for c in counts.values() if c]
-    assert used and all(len(c) == 1 for c in counts.values() if c)
-    assert all(ext == 1 for ext, _, _ in used)
-    assert sum(inst for _, inst, _ in used) <= len(used) + 2       # a new instance only after the 2 failures
-    # 4 good points x 3 initialisations, 2 failed x 1, over the workers that still report them
-    # (one full-suite run counted 8 of the 14 on the reporting worker: not yet explained).
-    assert 3 <= sum(init for _, _, init in used) <= 4 * 3 + 2
+    # One extraction and one instance (a failed initialisation is fmi2Error: the instance is
+    # reset, not remade), and an initialisation per run: 3 for each of the 4 good points (one
+    # to read the equilibrium, case1 having a separation, then the nonlinear and the linear
+    # run), 1 for each of the 2 failures. A worker that crashed and was restarted by its nanny
+    # (dask reruns its tasks) would have lost these counts.
+    assert list(counts.values()) == [[(1, 1, 4 * 3 + 2 * 1)]]
