@@ -45,10 +45,17 @@ def cli(capsys, *argv):
 
 @pytest.fixture(scope="module")
 def cluster():
-    """Two worker processes, one thread each, shared by the tests that only need a cluster."""
-    from dask.distributed import LocalCluster
+    """Two worker processes, one thread each, shared by the tests that only need a cluster.
+
+    Their nannies would restart a worker that crashed, and dask would rerun its tasks: the
+    same worker processes must be there at the end, so that no crash goes unseen."""
+    from dask.distributed import Client, LocalCluster
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        with Client(c.scheduler_address) as client:
+            pids = set(client.run(os.getpid).values())
         yield c
+        with Client(c.scheduler_address) as client:
+            assert set(client.run(os.getpid).values()) == pids, "a worker of the shared cluster died and was restarted"
 
 
 # ----------------------------------------------------------------------------- the sweep file
