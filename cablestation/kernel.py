@@ -71,6 +71,8 @@ MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
 RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the kink on it ...
 RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it
+EXTRAPOLATE = 0.25               # kinks are predicted on the interpolant continued by 1/4 step ...
+EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -323,9 +325,16 @@ def select_initial_step(st, t0, y0, f0, t_bound, rtol, atol, P):
 
 def init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P):
     """A fresh solver at (t, y) (scipy's DOP853(..., first_step=first or None))."""
-    sv[V_Y] = y
-    sv[V_F] = rhs(t, sv[V_Y], P)
+    f = rhs(t, y, P)
     st[ST_NFEV] += 1
+    start_solver(st, sol, sv, t, y, f, t_bound, first, rtol, atol, P)
+
+
+def start_solver(st, sol, sv, t, y, f, t_bound, first, rtol, atol, P):
+    """:func:`init_solver` with f = rhs(t, y) already known (the last stage of the step that
+    ended at t: DOP853's first-same-as-last)."""
+    sv[V_Y] = y
+    sv[V_F] = f
     sol[S_T], sol[S_TBOUND], sol[S_DONE], sol[S_HPREV] = t, t_bound, 0.0, np.nan
     sol[S_HABS] = first if first > 0.0 else select_initial_step(st, t, sv[V_Y], sv[V_F], t_bound, rtol, atol, P)
 
@@ -523,19 +532,27 @@ def first_root(xs, gs, lo, hi, g_lo):
 
 
 def predict_kink(st, sol, D, G, work, P, t0, t1):
-    """Bound the solver (now at t1) at the kink predicted by the quadratic through the gaps on
-    the interpolant D at a third and two thirds of (t0, t1) and G[0] at t1, if within 1.5
-    steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
+    """Bound the solver (now at t1) at the predicted kink, if within 1.5 steps; else leave it
+    unbounded. Not more than 6 bounded steps in a row.
+
+    Within EXTRAPOLATE (t1 - t0) of t1 the kink is the first root of the gaps on the
+    interpolant D continued past t1 (order 7, so that the last short step to a kink lands on
+    it); farther out it is that of the quadratic through the gaps on D at a third and two
+    thirds of (t0, t1) and G[0] at t1 (the interpolant continued farther predicts no better on
+    this case and costs accuracy: more steps cross the kink and are re-integrated)."""
     horizon = t1 + 1.5 * st[ST_H]
     t_c = np.inf
     # no cable within three times its last rate's reach of its kink: nothing to predict
     reach = 3.0 * np.abs(G[0] - G[1]) * (horizon - t1) / max(t1 - t0, 1e-300)
     if st[ST_NBOUNDS] < 6 and t1 > t0 and np.any(np.abs(G[0]) <= reach):
-        xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
-        gs = np.empty((3, G.shape[1]))
-        dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
-        gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
-        t_c = first_root(xs, gs, t1, horizon, G[0])
+        near = min(horizon, t1 + EXTRAPOLATE * (t1 - t0))
+        t_c = extrapolated_root(D, G[0], work, P, st[ST_SPAN_T0], st[ST_SPAN_H], t1, near)
+        if t_c >= near and near < horizon:
+            xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
+            gs = np.empty((3, G.shape[1]))
+            dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
+            gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
+            t_c = first_root(xs, gs, near, horizon, G[0])
         if t_c >= horizon:
             t_c = np.inf
     if sol[S_DONE] != 0.0 or np.isfinite(sol[S_TBOUND]):
@@ -544,13 +561,36 @@ def predict_kink(st, sol, D, G, work, P, t0, t1):
     st[ST_NBOUNDS] = st[ST_NBOUNDS] + 1 if np.isfinite(t_c) else 0.0
 
 
-def at_kink(st, sol, sv, G, t_k, y_k, g, kink_tol, rtol, atol, P):
-    """Restart at a kink; the cables at l0 count as sign 0 from now on."""
+def extrapolated_root(D, g1, work, P, t_old, h, t1, t2):
+    """The first time in (t1, t2) at which a cable not at its kink at t1 (g1 != 0) has its gap
+    on the interpolant D of the step (t_old, t_old + h) reach 0, located by brentq in the first
+    of EXTRAPOLATION_SAMPLES equal parts of (t1, t2) where one changes sign; t2 if none does."""
+    g_a = g1
+    a = t1
+    for j in range(1, EXTRAPOLATION_SAMPLES + 1):
+        b = t1 + (t2 - t1) * j / EXTRAPOLATION_SAMPLES
+        times = np.full(1, b)
+        dense_fill(work, 0, 1, times, t_old, h, D)
+        g_b = gaps(work[0], P)
+        best = t2
+        for i in range(len(g1)):
+            if g1[i] != 0.0 and g_a[i] * g_b[i] <= 0.0 and g_a[i] != 0.0:
+                best = min(best, brentq_gap(i, a, b, D, t_old, h, P, work))
+        if best < t2:
+            return best
+        a, g_a = b, g_b
+    return t2
+
+
+def at_kink(st, sol, sv, G, t_k, y_k, f_k, g, kink_tol, rtol, atol, P):
+    """Restart at a kink (t_k, y_k), f_k = rhs(t_k, y_k) (the step that ended there has it), with
+    the step size kept; the cables at l0 count as sign 0 from now on."""
     g[np.abs(g) <= kink_tol] = 0.0
     st[ST_EVENTS] += 1
     G[0] = g
     st[ST_GVALID] = 1.0
-    new_solver(st, sol, sv, G, t_k, y_k, np.inf, rtol, atol, P, True)
+    start_solver(st, sol, sv, t_k, y_k, f_k, np.inf, st[ST_H] if st[ST_H] > 0.0 else 0.0, rtol, atol, P)
+    st[ST_ALIVE] = 1.0
     st[ST_GPREV] = st[ST_NBOUNDS] = 0.0
 
 
@@ -563,9 +603,9 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
     t_k = np.inf
     for i in np.nonzero(crossed)[0]:
         t_k = min(t_k, brentq_gap(i, t_old, t_new, D, t_old, st[ST_SPAN_H], P, work))
-    y_k = y_old
+    y_k, f_k = y_old, K[0].copy()      # K[0] = rhs(t_old, y_old), the step's first stage
     if t_k > t_old:
-        init_solver(st, sub, subv, t_old, y_old, t_k, t_k - t_old, rtol, atol, P)
+        start_solver(st, sub, subv, t_old, y_old, f_k, t_k, t_k - t_old, rtol, atol, P)
         while sub[S_DONE] == 0.0:
             if not step(st, sub, subv, K2, rtol, atol, P, G[0], G[1], False):
                 st[ST_FAIL_T] = sub[S_T]
@@ -573,9 +613,9 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
             if not np.all(np.isfinite(subv[V_Y])):
                 st[ST_FAIL_T] = sub[S_T]
                 return FAIL_NONFINITE
-        y_k = subv[V_Y].copy()
+        y_k, f_k = subv[V_Y].copy(), subv[V_F].copy()
     g_old = G[0].copy()
-    at_kink(st, sol, sv, G, t_k, y_k, gaps(y_k, P), kink_tol, rtol, atol, P)
+    at_kink(st, sol, sv, G, t_k, y_k, f_k, gaps(y_k, P), kink_tol, rtol, atol, P)
     st[ST_SPAN_T1] = t_k              # (t_old, t_k] is smooth: sampled on the interpolant
     if t_k > t_old:                   # the other cables' next kinks, from (t_old, t_k]
         G[1] = g_old
@@ -586,7 +626,7 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
 def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
     """One accepted step of the propagator, leaving its interpolant in D; returns a status."""
     if sol[S_DONE] != 0.0 and np.any(np.abs(G[0]) <= kink_tol) and np.any(G[0] != 0.0):
-        at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), G[0].copy(), kink_tol, rtol, atol, P)
+        at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), sv[V_F].copy(), G[0].copy(), kink_tol, rtol, atol, P)
         predict_kink(st, sol, D, G, work, P, st[ST_SPAN_T0], sol[S_T])
     t_old, y_old = sol[S_T], sv[V_Y].copy()
     ok = step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
@@ -599,7 +639,8 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
         dense(st, sol, sv, K, P, D)
         return OK
     g_new = gaps(sv[V_Y], P)
-    crossed = np.sign(g_new) * np.sign(G[0]) < 0.0
+    # a cable past its kink by no more than kink_tol has landed on it (as one short of it)
+    crossed = (np.sign(g_new) * np.sign(G[0]) < 0.0) & (np.abs(g_new) > kink_tol)
     if np.any(crossed):
         return cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P)
     G[1] = G[0]
@@ -630,7 +671,7 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
-             "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
+ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
+             "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root", "at_kink", "cross", "advance_step", "sample",
              "quat_A", "cable_vector", "euler_rate", "quat_rate")
 """The functions the compiled path compiles (besides the primitives it binds)."""
