@@ -63,6 +63,19 @@ def _tableau():
 
 C, A, B, E3, E5, D_COEF = _tableau()
 
+# Dormand-Prince 5(4), scipy's RK45 tableau (scipy/integrate/_ivp/rk.py), for the last short step
+# to a kink (see short_step).
+DP_STAGES = 6
+DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+DP_A = np.zeros((DP_STAGES, DP_STAGES))
+DP_A[1, :1] = [1 / 5]
+DP_A[2, :2] = [3 / 40, 9 / 40]
+DP_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
+DP_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
+DP_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
+DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+
 A_EXTRA = A[N_STAGES + 1:]
 C_EXTRA = C[N_STAGES + 1:]
 SAFETY = 0.9                     # scipy's step-size control (scipy/integrate/_ivp/rk.py)
@@ -73,6 +86,7 @@ RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the 
 RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it
 EXTRAPOLATE = 0.25               # kinks are predicted on the interpolant continued by 1/4 step ...
 EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
+SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -409,6 +423,8 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
                 frac = RELOCATE_PAST * (t_c - t) / h
                 if 0.01 < frac < RELOCATE_BELOW:
                     factor, relocated = frac, True
+                elif RELOCATE_BELOW <= frac < RELOCATE_PAST:          # near the trial's end: stop short
+                    factor, relocated = frac / (RELOCATE_PAST * RELOCATE_PAST), True
         h_abs *= factor
         rejected = True
     sol[S_HPREV], sol[S_TOLD], sol[S_T], sol[S_HABS] = h, t, t_new, h_abs
@@ -435,6 +451,41 @@ def dense(st, sol, sv, K, P, D):
     for r in range(INTERPOLATOR_POWER - 3):
         D[4 + r] = h * combo(K, D_COEF[r], N_STAGES_EXTENDED)
     st[ST_SPAN], st[ST_SPAN_T0], st[ST_SPAN_H], st[ST_SPAN_T1] = 1.0, t_old, h, sol[S_T]
+
+
+def short_step(st, sol, sv, K, D, rtol, atol, P):
+    """The step to the solver's bound, if it is under SHORT times the step size carried, by one
+    Dormand-Prince 5(4) step (6 evaluations with the first stage known, against DOP853's 12 and
+    3 for its interpolant) with DOP853's error tolerance, and a cubic Hermite interpolant
+    (D[4:] = 0; error ~ h^4, a few 1e-13 of a 5 % step here). Such steps are the last short
+    approach to a kink predicted on the previous step's interpolant; their local error is the
+    embedded 4th order estimate (scipy's RK45 norm), and a step that fails it is left to
+    :func:`step` (returns False, the solver unchanged)."""
+    t, h = sol[S_T], sol[S_TBOUND] - sol[S_T]
+    if not (0.0 < h <= SHORT * st[ST_H]):
+        return False
+    y = sv[V_Y]
+    K[0] = sv[V_F]
+    for s in range(1, DP_STAGES):
+        K[s] = rhs(t + DP_C[s] * h, y + combo(K, DP_A[s], s) * h, P)
+    y_new = y + h * combo(K, DP_B, DP_STAGES)
+    K[DP_STAGES] = rhs(t + h, y_new, P)
+    st[ST_NFEV] += DP_STAGES
+    scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+    if rms(h * combo(K, DP_E, DP_STAGES + 1) / scale) >= 1.0:
+        return False
+    delta_y = y_new - y
+    D[0] = y
+    D[1] = delta_y
+    D[2] = h * K[0] - delta_y
+    D[3] = 2 * delta_y - h * (K[DP_STAGES] + K[0])
+    D[4:] = 0.0
+    st[ST_SPAN], st[ST_SPAN_T0], st[ST_SPAN_H], st[ST_SPAN_T1] = 1.0, t, h, sol[S_TBOUND]
+    sol[S_HPREV], sol[S_TOLD], sol[S_T], sol[S_DONE] = h, t, sol[S_TBOUND], 1.0
+    sv[V_YOLD] = y
+    sv[V_Y] = y_new
+    sv[V_F] = K[DP_STAGES]
+    return True
 
 
 def brentq_gap(i, a, b, D, t_old, h, P, work):
@@ -597,8 +648,7 @@ def at_kink(st, sol, sv, G, t_k, y_k, f_k, g, kink_tol, rtol, atol, P):
 def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P):
     """A cable went slack or taut inside the last step: locate the first kink on the
     interpolant, integrate from the step's start to exactly there and restart there.
-    Returns a status code."""
-    dense(st, sol, sv, K, P, D)
+    D holds the step's interpolant. Returns a status code."""
     t_new = sol[S_T]
     t_k = np.inf
     for i in np.nonzero(crossed)[0]:
@@ -629,14 +679,16 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
         at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), sv[V_F].copy(), G[0].copy(), kink_tol, rtol, atol, P)
         predict_kink(st, sol, D, G, work, P, st[ST_SPAN_T0], sol[S_T])
     t_old, y_old = sol[S_T], sv[V_Y].copy()
-    ok = step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
+    short = tension_only and short_step(st, sol, sv, K, D, rtol, atol, P)
+    ok = short or step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
     if not ok or not np.all(np.isfinite(sv[V_Y])):
         st[ST_FAIL_T] = t_old
         return FAIL_STEP if not ok else FAIL_NONFINITE
     if sol[S_DONE] == 0.0:                     # a step clipped at a bound says little of h
         st[ST_H] = sol[S_HABS]
-    if not tension_only:
+    if not short:
         dense(st, sol, sv, K, P, D)
+    if not tension_only:
         return OK
     g_new = gaps(sv[V_Y], P)
     # a cable past its kink by no more than kink_tol has landed on it (as one short of it)
@@ -646,7 +698,6 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
     G[1] = G[0]
     G[0] = g_new
     st[ST_TPREV], st[ST_GPREV] = t_old, 1.0
-    dense(st, sol, sv, K, P, D)
     predict_kink(st, sol, D, G, work, P, t_old, sol[S_T])
     return OK
 
@@ -671,7 +722,7 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
-             "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root", "at_kink", "cross", "advance_step", "sample",
-             "quat_A", "cable_vector", "euler_rate", "quat_rate")
+ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
+             "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
+             "at_kink", "cross", "advance_step", "sample", "quat_A", "cable_vector", "euler_rate", "quat_rate")
 """The functions the compiled path compiles (besides the primitives it binds)."""
