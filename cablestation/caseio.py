@@ -1,11 +1,19 @@
 """Case files (TOML): read, check every field, convert the declared units exactly to SI.
 
 This is the one place where units are converted. Unit names are parsed by pint, which is
-imported only when a file declares a unit other than SI (it costs ~0.4 s of start-up); the
-bundled cases live in ``cablestation/cases/*.toml`` and load by name.
+imported only when a file declares a unit other than SI whose factor is not yet in the unit
+cache (importing pint costs 0.4-0.7 s of start-up, more than the rest of a short command): each
+factor pint gives is kept in ``units-<hash>.json`` in the user's cache folder (that of
+:func:`cablestation.compiled.cache_dir`), keyed by the hash of pint's own definition files, so a
+pint with other definitions starts a new cache. The bundled cases live in
+``cablestation/cases/*.toml`` and load by name.
 """
 
 import difflib
+import hashlib
+import importlib.util
+import json
+import os
 import re
 import tomllib
 from importlib import resources
@@ -47,6 +55,49 @@ def _registry():
         except OSError:
             _ureg = pint.UnitRegistry()
     return _ureg
+
+
+_unit_cache = None      # (path or None, {"key:unit": SI factor})
+
+
+def _cache():
+    """The unit cache of this pint installation: (its file, or None without pint, {key: factor})."""
+    global _unit_cache
+    if _unit_cache is None:
+        spec = importlib.util.find_spec("pint")
+        path, table = None, {}
+        if spec is not None and spec.origin:
+            digest = hashlib.sha256()
+            folder = Path(spec.origin).parent
+            for name in ("__init__.py", "default_en.txt", "constants_en.txt"):
+                try:
+                    digest.update((folder / name).read_bytes())
+                except OSError:
+                    digest.update(name.encode())
+            from .compiled import cache_dir
+            path = cache_dir() / f"units-{digest.hexdigest()[:16]}.json"
+            try:
+                table = json.loads(path.read_text())
+            except (OSError, ValueError):
+                table = {}           # none yet (or unreadable): pint computes, and we write it
+        _unit_cache = (path, table)
+    return _unit_cache
+
+
+def _remember(entry, value):
+    """Add a factor pint gave to the unit cache. A cache that cannot be written (no writable
+    cache folder) only costs the next process pint's import, so failing to write is not an error."""
+    path, table = _cache()
+    table[entry] = value
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(table, indent=0, sort_keys=True))
+        os.replace(tmp, path)          # atomic: a concurrent process reads the old file or the new
+    except OSError:
+        pass
 
 
 def load_case(name_or_path: "str | Path") -> Case:
@@ -251,6 +302,11 @@ def _unit_factors(problems, units):
         if text == default:             # SI as spelled here: exactly 1, no need for pint
             factor[key] = 1.0
             continue
+        entry = f"{key}:{text}"
+        known = _cache()[1].get(entry)
+        if isinstance(known, float):    # a factor pint gave before, for this key (dimension checked)
+            factor[key] = known
+            continue
         ureg = _registry()
         try:
             q = ureg.Quantity(1.0, text)
@@ -264,6 +320,7 @@ def _unit_factors(problems, units):
             factor[key] = 1.0
             continue
         factor[key] = float(q.to_base_units().magnitude) if key != "angle" else float(q.to("rad").magnitude)
+        _remember(entry, factor[key])
     factor["rate"] = factor["angle"] / factor["time"]
     factor["velocity"] = factor["length"] / factor["time"]
     return factor

@@ -8,13 +8,24 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from . import cables
 from . import equilibrium as eqm
 from .case import Q_NAMES, Case
 from .equilibrium import Equilibrium
 from .rotations import S_matrix, skew
+
+
+def block_diag(*blocks):
+    """The square blocks on the diagonal of one matrix (scipy.linalg.block_diag, whose import
+    costs start-up ~0.4 s that nothing else here needs)."""
+    n = sum(len(b) for b in blocks)
+    out = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        out[i:i + len(b), i:i + len(b)] = b
+        i += len(b)
+    return out
 
 
 def _rotational_blocks(I, Omega_e):

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import os
 import re
 
 import numpy as np
@@ -229,8 +230,9 @@ def test_scenarios_are_listed_with_their_duration(capsys):
 
 
 def test_short_commands_import_neither_scipy_nor_pint_unless_needed(tmp_path):
-    # Start-up (issue 9): pint only for a case that declares units, scipy's solvers not for
-    # equilibrium (pint itself imports the top-level scipy package when it is installed).
+    # Start-up (issue 9): pint only for a case that declares units whose factors are not yet in
+    # the unit cache, scipy's solvers not for equilibrium (pint itself imports the top-level
+    # scipy package when it is installed).
     import subprocess
     import sys
     from importlib import resources
@@ -241,10 +243,15 @@ def test_short_commands_import_neither_scipy_nor_pint_unless_needed(tmp_path):
              "atexit.register(lambda: print('scipy.linalg' in sys.modules or 'scipy.integrate' in sys.modules, "
              "'pint' in sys.modules, file=sys.stderr)); "
              "sys.exit(main(sys.argv[1:]))")
+    env = {**os.environ, "CABLESTATION_CACHE_DIR": str(tmp_path / "cache")}      # an empty cache
+    out = []
     for argv, expect in ((["--version"], "False False"), (["equilibrium", str(si)], "False False"),
-                         (["equilibrium", "fig3"], "False True")):
-        run = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True)
+                         (["equilibrium", "fig3"], "False True"),       # pint fills the unit cache ...
+                         (["equilibrium", "fig3"], "False False")):     # ... which the next process reads
+        run = subprocess.run([sys.executable, "-c", probe, *argv], capture_output=True, text=True, env=env)
         assert run.returncode == 0 and run.stderr.strip().splitlines()[-1] == expect, (argv, run.stderr)
+        out.append(run.stdout)
+    assert out[2] == out[3] and "190.68" in out[3]      # the same numbers from pint and from the cache
 
 
 @pytest.mark.fmu
