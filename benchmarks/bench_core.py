@@ -39,9 +39,17 @@ def many_cables(base, n):
                 AE=np.full(n, base.AE[0] * 4 / n), l0=np.full(n, base.l0[0]), Omega=base.Omega)
 
 
-def row(label, numpy_value, compiled_value, target, unit):
+def verdict(value, limit):
+    return "met" if value <= limit else "NOT MET"
+
+
+def row(label, numpy_value, compiled_value, limit, unit, note=""):
+    """A figure of both paths against its target (<= limit, judged on the compiled path when
+    there is one)."""
     c = "   (numba not installed)" if compiled_value is None else f"{compiled_value:10.3f}"
-    print(f"  {label:<58s} {numpy_value:10.3f} {c} {unit:<4s}  target {target}")
+    best = numpy_value if compiled_value is None else compiled_value
+    print(f"  {label:<58s} {numpy_value:10.3f} {c} {unit:<4s}  target <= {limit:g} {unit}{note}: "
+          f"{verdict(best, limit)}")
 
 
 def main():
@@ -55,7 +63,7 @@ def main():
         print(f"cablestation core benchmarks (numba {numba.__version__}; compiled kernel cached in "
               f"{os.path.dirname(compiled.__file__)})")
     print(f"  {'figure':<58s} {'numpy':>10s} {'compiled':>10s}")
-    for case, target in ((fig3, "<= 2 us called from Python"), (many_cables(fig3, 1000), "<= 25 us")):
+    for case, limit, note in ((fig3, 2.0, " called from Python"), (many_cables(fig3, 1000), 25.0, "")):
         e = eqm.solve(case)
         model = Model(case)
         y = coords.state_from_q(e, case.Omega, np.full(9, 0.01), np.full(9, 0.001))
@@ -66,9 +74,9 @@ def main():
             P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
             np.testing.assert_allclose(compiled.rhs(0.0, y, P), model.rhs(0.0, y), rtol=1e-12, atol=1e-9)
             t_c = best(lambda P=P, y=y: compiled.rhs(0.0, y, P), 20000)
-        row(f"rhs, N = {case.N}", t_np * 1e6, None if t_c is None else t_c * 1e6, target, "us")
+        row(f"rhs, N = {case.N}", t_np * 1e6, None if t_c is None else t_c * 1e6, limit, "us", note)
     t = best(lambda: eqm.solve(fig3), 20)
-    print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms)")
+    print(f"  equilibrium solve, fig3: {t * 1e3:.2f} ms   (target <= 5 ms: {verdict(t, 5e-3)})")
     corpus_times()
 
     e = eqm.solve(fig3)
@@ -97,17 +105,17 @@ def main():
     grid = responses.time_grid(300.0, 0.1)
     r = timed(fig3, y0, scale, 1e-10, grid, 5)
     row("Case I, 300 s, rtol 1e-10, outputs every 0.1 s (warm)", r[False][0] * 1e3,
-        r[True][0] * 1e3 if True in r else None, "<= 10 ms", "ms")
+        r[True][0] * 1e3 if True in r else None, 10, "ms")
     print(f"      rhs evaluations: numpy {r[False][2].nfev}" + (f", compiled {r[True][2].nfev}" if True in r else ""))
 
     grid = responses.time_grid(3000.0, 0.5)
     r = timed(fig3, y0, scale, 1e-10, grid, 2)
     ref = integrate(fig3, y0, scale, 1e-13, grid, paths[-1])[1]
-    row("Case I, 3000 s, rtol 1e-10, outputs every 0.5 s", r[False][0], r[True][0] if True in r else None,
-        "<= 0.1 s", "s")
+    row("Case I, 3000 s, rtol 1e-10, outputs every 0.5 s", r[False][0], r[True][0] if True in r else None, 0.1, "s")
     for path in paths:
+        err = np.abs(sep(r[path][1]) - sep(ref)).max()
         print(f"      {'compiled' if path else 'numpy'}: separation error against rtol 1e-13: "
-              f"{np.abs(sep(r[path][1]) - sep(ref)).max():.2e} m (target <= 1e-8 m)")
+              f"{err:.2e} m (target <= 1e-8 m: {verdict(err, 1e-8)})")
 
     y0, scale = start("case2")
     grid = responses.time_grid(300.0, 0.1)
@@ -118,8 +126,9 @@ def main():
     for path in paths:
         p = r[path][2]
         print(f"  Case II, 300 s, rtol 1e-10 ({'compiled' if path else 'numpy'} path): {p.nfev} rhs evaluations, "
-              f"{p.events} kinks, {r[path][0]:.3f} s   (target <= 15000; same run with two-sided cables: "
-              f"{r2.nfev}); separation error against rtol 1e-13: {np.abs(sep(r[path][1]) - sep(ref)).max():.2e} m")
+              f"{p.events} kinks, {r[path][0]:.3f} s   (target <= 15000: {verdict(p.nfev, 15000)}; same run with "
+              f"two-sided cables: {r2.nfev}); separation error against rtol 1e-13: "
+              f"{np.abs(sep(r[path][1]) - sep(ref)).max():.2e} m")
 
     command = [sys.executable, "-m", "cablestation.cli", "simulate", "fig3", "--scenario", "case1",
                "--t-end", "3000", "--dt", "0.5"]
@@ -132,8 +141,8 @@ def main():
             subprocess.run(command, env=env, check=True, stdout=subprocess.DEVNULL)
             w.append(time.perf_counter() - t0)
         walls[path] = min(w)
-    row("cablestation simulate fig3 --scenario case1 --t-end 3000", walls[False], walls.get(True), "<= 0.7 s wall",
-        "s")
+    row("cablestation simulate fig3 --scenario case1 --t-end 3000", walls[False], walls.get(True), 0.7, "s",
+        " wall (best of 3)")
 
     y0, scale = start("case1")
     grid = responses.time_grid(300.0, 0.1)

@@ -106,6 +106,22 @@ def test_rtol_means_what_it_reads_over_3000_s(fig3):
     assert np.abs(sep[1e-10] - sep[1e-13]).max() <= 1e-8
 
 
+def test_slack_kinks_cost_no_accuracy(fig3):
+    # Issue 9: Case II over 300 s (123 slack kinks) in <= 15,000 evaluations of the RHS (a cap
+    # on the cost, as scipy's tests cap nfev), at the accuracy the kink handling had before
+    # (separation within 1.58e-8 m of an rtol 1e-13 run with 18,123 evaluations; bound 2e-8 m),
+    # with every kink crossed, and not far from the same run with two-sided cables (12,674).
+    e, y0, scale = start(fig3, "case2")
+    t = np.arange(0.0, 300.05, 0.1)
+    sep, props = {}, {}
+    for rtol in (1e-10, 1e-13):
+        props[rtol] = propagator.Propagator(Model(fig3), 0.0, y0, rtol, scale)
+        sep[rtol] = np.linalg.norm(props[rtol].run(t)[:, SLICES.R], axis=1)
+    assert props[1e-10].events == props[1e-13].events > 100
+    assert props[1e-10].nfev <= 15000
+    assert np.abs(sep[1e-10] - sep[1e-13]).max() <= 2e-8
+
+
 def test_tolerance_scale_follows_the_perturbation(fig3):
     e, y0, scale = start(fig3)
     S = SLICES
