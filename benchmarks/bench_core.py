@@ -60,8 +60,12 @@ def main():
     else:
         import numba
 
+        from cablestation import compiled as loader
+        aot = loader.aot_path()
+        route = (f"the propagator's loop compiled ahead of time, {aot}" if loader.sampler() is not compiled.sample
+                 else f"no ahead-of-time module ({(aot.parent / 'failed').read_text().strip()}): numba's cache")
         print(f"cablestation core benchmarks (numba {numba.__version__}; compiled kernel cached in "
-              f"{os.path.dirname(compiled.__file__)})")
+              f"{os.path.dirname(compiled.__file__)}; {route}); load average {os.getloadavg()[0]:.2f}")
     print(f"  {'figure':<58s} {'numpy':>10s} {'compiled':>10s}")
     for case, limit, note in ((fig3, 2.0, " called from Python"), (many_cables(fig3, 1000), 25.0, "")):
         e = eqm.solve(case)
@@ -182,3 +186,4 @@ def corpus_times(size=200, seed=7):
 
 if __name__ == "__main__":
     main()
+    print(f"load average at the end: {os.getloadavg()[0]:.2f}")

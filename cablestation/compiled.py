@@ -6,16 +6,32 @@ source is copied to a stable path named by its hash, in the user's cache directo
 (``$CABLESTATION_CACHE_DIR``, else ``$XDG_CACHE_HOME/cablestation``, else
 ``~/.cache/cablestation``), imported from there, and compiled at most once per machine and
 kernel version, whichever copy of the package asks for it.
+
+Loading numba's cache still costs a process about 0.6 s (importing numba, 0.3 s, and setting up
+its compiler's context, which imports scipy.linalg, 0.3 s), more than a whole 3000 s run. So the
+propagator's loop, :func:`kernel`'s ``sample``, is also compiled ahead of time into a Python
+extension module (numba's ``pycc``, from the same code: the results are equal to the bit),
+built once per machine, kernel and numba version beside numba's cache (10-50 s, in the first
+process that needs it, which also compiles the kernel), and imported from there without numba
+(:func:`sampler`, 0.03 s). Building needs a C compiler and setuptools; where it fails, the
+reason is kept in ``aot-<tag>/failed`` and that process and those after it use numba's cache.
 """
 
 import hashlib
+import importlib.machinery
 import importlib.util
 import os
 import sys
+import sysconfig
 from pathlib import Path
 
 _KERNEL = None
 TABLEAU = "dop853.json"          # the kernel's coefficients, read from beside its source
+_SAMPLER = None
+SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], "
+                    "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "
+                    "f8[::1], b1)")
+"""numba's type of kernel.sample as the propagator calls it (C-contiguous arrays)."""
 
 
 def cache_dir():
@@ -69,3 +85,68 @@ def _load():
         setattr(mod, f, jit(getattr(mod, f)))
     sys.modules[name] = mod
     return mod
+
+
+def sampler():
+    """kernel.sample compiled: the ahead-of-time module if it is built (or can be built now),
+    else the numba-compiled function of :func:`kernel`; raises ImportError without numba."""
+    global _SAMPLER
+    if _SAMPLER is None:
+        path = aot_path()
+        if not path.is_file() and not (path.parent / "failed").is_file():
+            _build_aot(path)
+        _SAMPLER = _load_aot(path) if path.is_file() else kernel().sample
+    return _SAMPLER
+
+
+def aot_path():
+    """cache_dir()/aot-<tag>/cablestation_aot_<tag><extension suffix>, the tag hashing the kernel's
+    source and tableau (compiled in as constants), numba's version file (read, not imported:
+    finding the module must not import numba) and Python's version; raises ImportError without
+    numba."""
+    spec = importlib.util.find_spec("numba")
+    if spec is None or not spec.origin:
+        raise ImportError("numba is not installed")
+    version = (Path(spec.origin).parent / "_version.py").read_bytes()
+    here = Path(__file__).resolve().parent
+    source, tableau = (here / "kernel.py").read_bytes(), (here / TABLEAU).read_bytes()
+    tag = hashlib.sha256(source + tableau + version + sys.version.encode()).hexdigest()[:16]
+    return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{sysconfig.get_config_var('EXT_SUFFIX')}"
+
+
+def _load_aot(path):
+    name = path.name.split(".")[0]
+    if name not in sys.modules:
+        loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+        spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+        mod = importlib.util.module_from_spec(spec)
+        loader.exec_module(mod)
+        sys.modules[name] = mod
+    return sys.modules[name].sample
+
+
+def _build_aot(path):
+    """Compile kernel.sample into the extension module at ``path`` (built in a folder of its own,
+    then moved into place, so that a concurrent process sees no half-written file). A build that
+    fails is recorded in ``failed`` with its reason, and numba's cache is used instead."""
+    import shutil
+    import tempfile
+    import warnings
+
+    k = kernel()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    build = Path(tempfile.mkdtemp(prefix="build-", dir=path.parent))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")     # pycc is "pending deprecation"; it is numba's AOT route today
+            from numba.pycc import CC
+            cc = CC(path.name.split(".")[0])
+            cc.output_dir = str(build)
+            cc.verbose = False
+            cc.export("sample", SAMPLE_SIGNATURE)(k.sample.py_func)
+            cc.compile()
+        os.replace(build / path.name, path)
+    except Exception as exc:  # no C compiler, no setuptools, a numba without pycc: numba's cache serves
+        (path.parent / "failed").write_text(f"{type(exc).__name__}: {exc}\n")
+    finally:
+        shutil.rmtree(build, ignore_errors=True)

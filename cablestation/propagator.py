@@ -100,6 +100,17 @@ def compiled_kernel(model, compiled=None):
     ``compiled``: None (automatic: numba importable, ``CABLESTATION_NUMBA`` not "0", and the
     model's RHS is :class:`~cablestation.nonlinear.Model`'s own), True (required) or False.
     """
+    return _compiled(model, compiled, "kernel")
+
+
+def compiled_sampler(model, compiled=None):
+    """The compiled ``kernel.sample`` that the propagator runs (:func:`cablestation.compiled.sampler`:
+    compiled ahead of time where that could be built, so that it starts without importing numba),
+    or None for the numpy path; ``compiled`` as in :func:`compiled_kernel`."""
+    return _compiled(model, compiled, "sampler")
+
+
+def _compiled(model, compiled, what):
     if compiled is False or (compiled is None and os.environ.get("CABLESTATION_NUMBA", "") == "0"):
         return None
     if type(model) is not Model:      # a subclass may change the RHS; only Model's is compiled
@@ -108,7 +119,7 @@ def compiled_kernel(model, compiled=None):
         return None
     try:
         from . import compiled as loader
-        return loader.kernel()
+        return getattr(loader, what)()
     except (ImportError, OSError):
         if compiled:
             raise
@@ -160,9 +171,9 @@ class Propagator:
         if not np.all(np.isfinite(y0)):
             raise SimulationError(f"state at t = {t0:.6g} s: all components must be finite, got {y0.tolist()}")
         self.t, self.y = float(t0), y0
-        k = compiled_kernel(model, compiled)
-        self.compiled = k is not None
-        self._k = k if k is not None else kernel
+        sample = compiled_sampler(model, compiled)
+        self.compiled = sample is not None
+        self._run = sample if sample is not None else kernel.sample
         m = model
         self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
         # what the kernel's primitives get: the flat parameters (compiled), or the model's RHS
@@ -273,7 +284,7 @@ class Propagator:
         if i == len(t_eval):
             return out
         self._st[kernel.ST_T] = self.t
-        _, status = self._k.sample(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
+        _, status = self._run(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
                                    self._sub, self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol,
                                    self._args, bool(self.model.tension_only))
         if status != kernel.OK:

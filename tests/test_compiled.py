@@ -155,10 +155,32 @@ def test_environment_variable_forces_the_numpy_path(fig3, monkeypatch):
     assert propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale).compiled
 
 
+def test_without_the_ahead_of_time_module_numbas_cache_serves(fig3, tmp_path, monkeypatch):
+    # Where the ahead-of-time module cannot be built (recorded in "failed"), the propagator runs
+    # numba's compiled kernel.sample, with the same steps and results.
+    from cablestation import compiled
+    e, y0, scale = start(fig3, "case2")
+    t = responses.time_grid(20.0, 0.1)
+    aot = compiled.sampler()
+    fake = tmp_path / "aot-x" / "cablestation_aot_x.so"
+    fake.parent.mkdir()
+    (fake.parent / "failed").write_text("CompileError: no C compiler\n")
+    monkeypatch.setattr(compiled, "aot_path", lambda: fake)
+    monkeypatch.setattr(compiled, "_SAMPLER", None)
+    jit = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale, compiled=True)
+    assert compiled.sampler() is compiled.kernel().sample is not aot      # numba's dispatcher
+    monkeypatch.setattr(compiled, "_SAMPLER", aot)
+    ahead = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale, compiled=True)
+    np.testing.assert_array_equal(jit.run(t), ahead.run(t))
+    assert jit.nfev == ahead.nfev and jit.events == ahead.events > 2
+
+
 @pytest.mark.slow
 def test_compiled_once_per_machine_across_processes_and_copies(tmp_path):
-    # Two fresh processes, each importing the core from its own fresh copy (as an FMU extracts
-    # it into a new temporary folder): the first compiles, the second loads numba's cache.
+    # Fresh processes, each importing the core from its own fresh copy (as an FMU extracts it
+    # into a new temporary folder): the first compiles the kernel and builds the ahead-of-time
+    # module, the second imports that module without importing numba. With the module marked as
+    # failed to build, a third compiles kernel.sample with numba and a fourth loads numba's cache.
     import cablestation
 
     script = textwrap.dedent("""
@@ -172,21 +194,32 @@ def test_compiled_once_per_machine_across_processes_and_copies(tmp_path):
         e = equilibrium.solve(case)
         y0 = coords.state_from_q(e, case.Omega, *responses.initial_q(e, case.scenario("case1")))
         p = propagator.Propagator(nonlinear.Model(case), 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0))
-        p.advance(10.0)
-        k = compiled.kernel()
-        print(json.dumps({"compiled": p.compiled, "hits": sum(k.sample.stats.cache_hits.values()),
-                          "misses": sum(k.sample.stats.cache_misses.values()), "path": str(compiled.kernel_path()[0])}))
+        y = p.advance(10.0)
+        out = {"compiled": p.compiled, "numba": "numba" in sys.modules, "y": y.tolist(),
+               "aot": str(compiled.aot_path()), "built": compiled.aot_path().is_file()}
+        if out["numba"]:
+            k = compiled.kernel()
+            out.update(hits=sum(k.sample.stats.cache_hits.values()), misses=sum(k.sample.stats.cache_misses.values()))
+        print(json.dumps(out))
     """)
     env = {**os.environ, "CABLESTATION_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("CABLESTATION_NUMBA", None)
     runs = []
-    for i in range(2):
+    for i in range(4):
+        if i == 2:
+            aot = runs[0]["aot"]
+            os.remove(aot)
+            with open(os.path.join(os.path.dirname(aot), "failed"), "w") as f:
+                f.write("marked by the test\n")
         (tmp_path / f"run{i}").mkdir()
         r = subprocess.run([sys.executable, "-c", script, os.path.dirname(cablestation.__file__),
                             str(tmp_path / f"run{i}")], env=env, capture_output=True, text=True, timeout=900)
         assert r.returncode == 0, r.stderr
         runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
-    assert runs[0]["compiled"] and runs[1]["compiled"]
-    assert runs[0]["misses"] == 1 and runs[0]["hits"] == 0          # compiled in the first process
-    assert runs[1]["misses"] == 0 and runs[1]["hits"] == 1          # loaded from the cache in the second
-    assert runs[0]["path"] == runs[1]["path"] and runs[0]["path"].startswith(str(tmp_path / "cache"))
+    assert all(r["compiled"] for r in runs) and len({r["aot"] for r in runs}) == 1
+    assert runs[0]["aot"].startswith(str(tmp_path / "cache"))
+    assert runs[0]["built"] and runs[0]["numba"]                      # built in the first process
+    assert runs[1]["built"] and not runs[1]["numba"]                  # imported in the second, without numba
+    assert runs[2]["misses"] == 1 and runs[2]["hits"] == 0            # numba compiles sample in the third
+    assert runs[3]["misses"] == 0 and runs[3]["hits"] == 1            # and loads its cache in the fourth
+    assert runs[0]["y"] == runs[1]["y"] == runs[2]["y"] == runs[3]["y"]
