@@ -32,6 +32,7 @@ COMMANDS = [
     ("cablestation simulate fig3 --scenario case1 --t-end 3000 --dt 0.5",
      ["-c", RUN_CLI, "simulate", "fig3", "--scenario", "case1", "--t-end", "3000", "--dt", "0.5"], 0.7),
     ("python -c 'import cablestation'", ["-c", "import cablestation"], None),
+    ("python -c 'import numpy' (a yardstick of the load)", ["-c", "import numpy"], None),
     ("python -c pass (the interpreter alone)", ["-c", "pass"], None),
 ]
 
