@@ -6,12 +6,16 @@ path, :mod:`cablestation.compiled`).
   dense output): the same tableau, error norm, step-size control, first-step selection and
   interpolant, so both paths take the steps scipy's solver takes.
 - Slack kinks of tension-only cables (l = l0), where the right-hand side is not smooth: a step
-  is bounded at the kink predicted by the quadratic through the gaps l - l0 on the last step's
-  interpolant, and the integration restarts where a step so bounded ends with a cable at l0
-  (within rtol l0; the prediction converges in about three steps). A trial step rejected while
-  straddling a kink is retried to just past the kink located on the trial, instead of shrinking
-  by the error control (a cascade of rejections); a step that crosses anyway is re-integrated
-  from its start to the kink located on its interpolant, and the integration restarts there.
+  is bounded at the kink predicted on the last step's interpolant (continued past its end when
+  the kink is within a quarter step, else by the quadratic through the gaps l - l0 on it), and
+  the integration restarts, reusing the step's last stage, where a step so bounded ends with a
+  cable at l0 (within rtol l0, either side). The last short approach to a kink (under 5 % of the
+  step size) is one Dormand-Prince 5(4) step (6 evaluations instead of DOP853's 15 with its
+  interpolant), which the continued interpolant's prediction makes land on it. A trial step
+  rejected while straddling a kink is retried to just past the kink located on the trial (just
+  short of it if it is in the trial's last tenth), instead of shrinking by the error control (a
+  cascade of rejections); a step that crosses anyway is re-integrated from its start to the
+  kink located on its interpolant, and the integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
 The module is self-contained (numpy and math only) so that the compiled path can load a copy of

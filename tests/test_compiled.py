@@ -155,6 +155,27 @@ def test_environment_variable_forces_the_numpy_path(fig3, monkeypatch):
     assert propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale).compiled
 
 
+def test_the_loop_runs_compiled_ahead_of_time_where_a_c_compiler_is(fig3):
+    # With numba and a C compiler the propagator runs the ahead-of-time module (a build that
+    # fails, e.g. SAMPLE_SIGNATURE no longer matching kernel.sample, would leave the slower
+    # start of numba's cache, recorded in "failed"), with the numpy path's results.
+    import shutil
+
+    from cablestation import compiled
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: the ahead-of-time module cannot be built here (numba's cache serves)")
+    sample = compiled.sampler()
+    failed = compiled.aot_path().parent / "failed"
+    assert not failed.is_file(), failed.read_text()
+    assert compiled.aot_path().is_file() and sample is not compiled.kernel().sample
+    assert type(sample).__module__ != "numba.core.registry" and "Dispatcher" not in type(sample).__name__
+    e, y0, scale = start(fig3, "case2")
+    t = responses.time_grid(20.0, 0.1)
+    a, b = both(fig3, 0.0, y0, 1e-10, scale)
+    np.testing.assert_array_equal(a.run(t), b.run(t))
+    assert b._run is sample and a.nfev == b.nfev
+
+
 def test_without_the_ahead_of_time_module_numbas_cache_serves(fig3, tmp_path, monkeypatch):
     # Where the ahead-of-time module cannot be built (recorded in "failed"), the propagator runs
     # numba's compiled kernel.sample, with the same steps and results.
