@@ -87,7 +87,7 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
 RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the kink on it ...
-RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it
+RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it (beyond: just short of it)
 EXTRAPOLATE = 0.25               # kinks are predicted on the interpolant continued by 1/4 step ...
 EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
 SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step
@@ -385,8 +385,10 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
     With ``kinks``, ``g`` holds the gaps l - l0 at the step's start (0 at a kink) and ``G1``
     those at the previous step's start: a trial rejected while a cable's gap changes sign over
     it is retried to RELOCATE_PAST times the distance to the crossing (the quadratic through
-    the gaps at the two starts and the trial's end, or their secant) rather than shrunk by the
-    error control (once a step: after that the error control decides).
+    the gaps at the two starts and the trial's end, or their secant), or to that distance over
+    RELOCATE_PAST if the crossing is in the trial's last tenth (just short of the kink, which a
+    short step then reaches), rather than shrunk by the error control (once a step: after that
+    the error control decides).
     Returns False if the step size fell below scipy's minimum.
     """
     t, t_bound = sol[S_T], sol[S_TBOUND]
