@@ -90,7 +90,9 @@ RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the 
 RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it (beyond: just short of it)
 EXTRAPOLATE = 0.25               # kinks are predicted on the interpolant continued by 1/4 step ...
 EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
-SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step
+SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step ...
+SHORT_ERROR = 0.1                # ... kept if its error norm is under 0.1 (with 1, generated ring
+                                 # designs lost 3-10x accuracy at rtol 1e-10; with 0.1 none seen)
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -465,8 +467,8 @@ def short_step(st, sol, sv, K, D, rtol, atol, P):
     3 for its interpolant) with DOP853's error tolerance, and a cubic Hermite interpolant
     (D[4:] = 0; error ~ h^4, a few 1e-13 of a 5 % step here). Such steps are the last short
     approach to a kink predicted on the previous step's interpolant; their local error is the
-    embedded 4th order estimate (scipy's RK45 norm), and a step that fails it is left to
-    :func:`step` (returns False, the solver unchanged)."""
+    embedded 4th order estimate (scipy's RK45 norm), held to SHORT_ERROR of the tolerance, and
+    a step that fails it is left to :func:`step` (returns False, the solver unchanged)."""
     t, h = sol[S_T], sol[S_TBOUND] - sol[S_T]
     if not (0.0 < h <= SHORT * st[ST_H]):
         return False
@@ -478,7 +480,7 @@ def short_step(st, sol, sv, K, D, rtol, atol, P):
     K[DP_STAGES] = rhs(t + h, y_new, P)
     st[ST_NFEV] += DP_STAGES
     scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-    if rms(h * combo(K, DP_E, DP_STAGES + 1) / scale) >= 1.0:
+    if rms(h * combo(K, DP_E, DP_STAGES + 1) / scale) >= SHORT_ERROR:
         return False
     delta_y = y_new - y
     D[0] = y
