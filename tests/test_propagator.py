@@ -122,6 +122,31 @@ def test_slack_kinks_cost_no_accuracy(fig3):
     assert np.abs(sep[1e-10] - sep[1e-13]).max() <= 2e-8
 
 
+@pytest.mark.parametrize("damping, bound", [(0.0, 2e-9), (40.0, 2e-8)])
+def test_many_slack_cables_cost_no_accuracy(fig3, damping, bound):
+    # A generated design beyond fig3: 12 cables of staggered lengths and stiffnesses round a
+    # ring, started 2 m off, over 40 s (~100 kinks, several cables slack at once; with damping
+    # the tension jumps at each kink). Bounds: the separation error against an rtol 1e-13 run
+    # that the kink handling before issue 9's last changes had at rtol 1e-10 (1.33e-9 m and
+    # 1.52e-8 m, measured), rounded up.
+    from dataclasses import replace
+    n = 12
+    ang = np.linspace(0, 2 * np.pi, n, endpoint=False) + 0.1
+    ring = 3.0 * np.column_stack([np.zeros(n), np.cos(ang), np.sin(ang)])
+    case = replace(fig3, name="ring12", a=ring + [fig3.a[0, 0], 0, 0], b=ring + [fig3.b[0, 0], 0, 0],
+                   AE=np.full(n, fig3.AE[0] * 4 / n) * np.linspace(0.8, 1.2, n),
+                   l0=np.full(n, fig3.l0[0]) * (1 + 1e-3 * np.sin(3 * ang)), damping=np.full(n, damping),
+                   scenarios={})
+    e = eqm.solve(case)
+    y0 = coords.state_from_q(e, case.Omega, np.r_[0.01, -0.02, 0.01, -2.0, 1.0, 0.5, 0.0, 0.01, 0.0], np.full(9, 1e-3))
+    scale = propagator.tolerance_scale(case, e, y0)
+    t = np.linspace(0.0, 40.0, 401)
+    runs = {rtol: propagator.Propagator(Model(case), 0.0, y0, rtol, scale) for rtol in (1e-10, 1e-13)}
+    sep = {rtol: np.linalg.norm(p.run(t)[:, SLICES.R], axis=1) for rtol, p in runs.items()}
+    assert runs[1e-10].events == runs[1e-13].events > 90
+    assert np.abs(sep[1e-10] - sep[1e-13]).max() <= bound
+
+
 def test_tolerance_scale_follows_the_perturbation(fig3):
     e, y0, scale = start(fig3)
     S = SLICES
