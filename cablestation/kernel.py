@@ -6,12 +6,16 @@ path, :mod:`cablestation.compiled`).
   dense output): the same tableau, error norm, step-size control, first-step selection and
   interpolant, so both paths take the steps scipy's solver takes.
 - Slack kinks of tension-only cables (l = l0), where the right-hand side is not smooth: a step
-  is bounded at the kink predicted by the quadratic through the gaps l - l0 on the last step's
-  interpolant, and the integration restarts where a step so bounded ends with a cable at l0
-  (within rtol l0; the prediction converges in about three steps). A trial step rejected while
-  straddling a kink is retried to just past the kink located on the trial, instead of shrinking
-  by the error control (a cascade of rejections); a step that crosses anyway is re-integrated
-  from its start to the kink located on its interpolant, and the integration restarts there.
+  is bounded at the kink predicted on the last step's interpolant (continued past its end when
+  the kink is within a quarter step, else by the quadratic through the gaps l - l0 on it), and
+  the integration restarts, reusing the step's last stage, where a step so bounded ends with a
+  cable at l0 (within rtol l0, either side). The last short approach to a kink (under 5 % of the
+  step size) is one Dormand-Prince 5(4) step (6 evaluations instead of DOP853's 15 with its
+  interpolant), which the continued interpolant's prediction makes land on it. A trial step
+  rejected while straddling a kink is retried to just past the kink located on the trial (just
+  short of it if it is in the trial's last tenth), instead of shrinking by the error control (a
+  cascade of rejections); a step that crosses anyway is re-integrated from its start to the
+  kink located on its interpolant, and the integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
 The module is self-contained (numpy and math only) so that the compiled path can load a copy of
@@ -63,6 +67,19 @@ def _tableau():
 
 C, A, B, E3, E5, D_COEF = _tableau()
 
+# Dormand-Prince 5(4), scipy's RK45 tableau (scipy/integrate/_ivp/rk.py), for the last short step
+# to a kink (see short_step).
+DP_STAGES = 6
+DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+DP_A = np.zeros((DP_STAGES, DP_STAGES))
+DP_A[1, :1] = [1 / 5]
+DP_A[2, :2] = [3 / 40, 9 / 40]
+DP_A[3, :3] = [44 / 45, -56 / 15, 32 / 9]
+DP_A[4, :4] = [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729]
+DP_A[5, :5] = [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]
+DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+
 A_EXTRA = A[N_STAGES + 1:]
 C_EXTRA = C[N_STAGES + 1:]
 SAFETY = 0.9                     # scipy's step-size control (scipy/integrate/_ivp/rk.py)
@@ -70,7 +87,12 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 10.0
 ERROR_EXPONENT = -1.0 / 8.0      # -1 / (error estimator order 7 + 1)
 RELOCATE_PAST = 1.0001           # a rejected trial is retried to just past the kink on it ...
-RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it
+RELOCATE_BELOW = 0.9             # ... if the kink is between 1 % and 90 % of it (beyond: just short of it)
+EXTRAPOLATE = 0.25               # kinks are predicted on the interpolant continued by 1/4 step ...
+EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
+SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step ...
+SHORT_ERROR = 0.1                # ... kept if its error norm is under 0.1 (with 1, generated ring
+                                 # designs lost 3-10x accuracy at rtol 1e-10; with 0.1 none seen)
 N = 20                           # state size (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
@@ -323,9 +345,16 @@ def select_initial_step(st, t0, y0, f0, t_bound, rtol, atol, P):
 
 def init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P):
     """A fresh solver at (t, y) (scipy's DOP853(..., first_step=first or None))."""
-    sv[V_Y] = y
-    sv[V_F] = rhs(t, sv[V_Y], P)
+    f = rhs(t, y, P)
     st[ST_NFEV] += 1
+    start_solver(st, sol, sv, t, y, f, t_bound, first, rtol, atol, P)
+
+
+def start_solver(st, sol, sv, t, y, f, t_bound, first, rtol, atol, P):
+    """:func:`init_solver` with f = rhs(t, y) already known (the last stage of the step that
+    ended at t: DOP853's first-same-as-last)."""
+    sv[V_Y] = y
+    sv[V_F] = f
     sol[S_T], sol[S_TBOUND], sol[S_DONE], sol[S_HPREV] = t, t_bound, 0.0, np.nan
     sol[S_HABS] = first if first > 0.0 else select_initial_step(st, t, sv[V_Y], sv[V_F], t_bound, rtol, atol, P)
 
@@ -358,8 +387,10 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
     With ``kinks``, ``g`` holds the gaps l - l0 at the step's start (0 at a kink) and ``G1``
     those at the previous step's start: a trial rejected while a cable's gap changes sign over
     it is retried to RELOCATE_PAST times the distance to the crossing (the quadratic through
-    the gaps at the two starts and the trial's end, or their secant) rather than shrunk by the
-    error control (once a step: after that the error control decides).
+    the gaps at the two starts and the trial's end, or their secant), or to that distance over
+    RELOCATE_PAST if the crossing is in the trial's last tenth (just short of the kink, which a
+    short step then reaches), rather than shrunk by the error control (once a step: after that
+    the error control decides).
     Returns False if the step size fell below scipy's minimum.
     """
     t, t_bound = sol[S_T], sol[S_TBOUND]
@@ -400,6 +431,8 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
                 frac = RELOCATE_PAST * (t_c - t) / h
                 if 0.01 < frac < RELOCATE_BELOW:
                     factor, relocated = frac, True
+                elif RELOCATE_BELOW <= frac < RELOCATE_PAST:          # near the trial's end: stop short
+                    factor, relocated = frac / (RELOCATE_PAST * RELOCATE_PAST), True
         h_abs *= factor
         rejected = True
     sol[S_HPREV], sol[S_TOLD], sol[S_T], sol[S_HABS] = h, t, t_new, h_abs
@@ -426,6 +459,41 @@ def dense(st, sol, sv, K, P, D):
     for r in range(INTERPOLATOR_POWER - 3):
         D[4 + r] = h * combo(K, D_COEF[r], N_STAGES_EXTENDED)
     st[ST_SPAN], st[ST_SPAN_T0], st[ST_SPAN_H], st[ST_SPAN_T1] = 1.0, t_old, h, sol[S_T]
+
+
+def short_step(st, sol, sv, K, D, rtol, atol, P):
+    """The step to the solver's bound, if it is under SHORT times the step size carried, by one
+    Dormand-Prince 5(4) step (6 evaluations with the first stage known, against DOP853's 12 and
+    3 for its interpolant) with DOP853's error tolerance, and a cubic Hermite interpolant
+    (D[4:] = 0; error ~ h^4, a few 1e-13 of a 5 % step here). Such steps are the last short
+    approach to a kink predicted on the previous step's interpolant; their local error is the
+    embedded 4th order estimate (scipy's RK45 norm), held to SHORT_ERROR of the tolerance, and
+    a step that fails it is left to :func:`step` (returns False, the solver unchanged)."""
+    t, h = sol[S_T], sol[S_TBOUND] - sol[S_T]
+    if not (0.0 < h <= SHORT * st[ST_H]):
+        return False
+    y = sv[V_Y]
+    K[0] = sv[V_F]
+    for s in range(1, DP_STAGES):
+        K[s] = rhs(t + DP_C[s] * h, y + combo(K, DP_A[s], s) * h, P)
+    y_new = y + h * combo(K, DP_B, DP_STAGES)
+    K[DP_STAGES] = rhs(t + h, y_new, P)
+    st[ST_NFEV] += DP_STAGES
+    scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+    if rms(h * combo(K, DP_E, DP_STAGES + 1) / scale) >= SHORT_ERROR:
+        return False
+    delta_y = y_new - y
+    D[0] = y
+    D[1] = delta_y
+    D[2] = h * K[0] - delta_y
+    D[3] = 2 * delta_y - h * (K[DP_STAGES] + K[0])
+    D[4:] = 0.0
+    st[ST_SPAN], st[ST_SPAN_T0], st[ST_SPAN_H], st[ST_SPAN_T1] = 1.0, t, h, sol[S_TBOUND]
+    sol[S_HPREV], sol[S_TOLD], sol[S_T], sol[S_DONE] = h, t, sol[S_TBOUND], 1.0
+    sv[V_YOLD] = y
+    sv[V_Y] = y_new
+    sv[V_F] = K[DP_STAGES]
+    return True
 
 
 def brentq_gap(i, a, b, D, t_old, h, P, work):
@@ -523,19 +591,27 @@ def first_root(xs, gs, lo, hi, g_lo):
 
 
 def predict_kink(st, sol, D, G, work, P, t0, t1):
-    """Bound the solver (now at t1) at the kink predicted by the quadratic through the gaps on
-    the interpolant D at a third and two thirds of (t0, t1) and G[0] at t1, if within 1.5
-    steps; else leave it unbounded. Not more than 6 bounded steps in a row."""
+    """Bound the solver (now at t1) at the predicted kink, if within 1.5 steps; else leave it
+    unbounded. Not more than 6 bounded steps in a row.
+
+    Within EXTRAPOLATE (t1 - t0) of t1 the kink is the first root of the gaps on the
+    interpolant D continued past t1 (order 7, so that the last short step to a kink lands on
+    it); farther out it is that of the quadratic through the gaps on D at a third and two
+    thirds of (t0, t1) and G[0] at t1 (the interpolant continued farther predicts no better on
+    this case and costs accuracy: more steps cross the kink and are re-integrated)."""
     horizon = t1 + 1.5 * st[ST_H]
     t_c = np.inf
     # no cable within three times its last rate's reach of its kink: nothing to predict
     reach = 3.0 * np.abs(G[0] - G[1]) * (horizon - t1) / max(t1 - t0, 1e-300)
     if st[ST_NBOUNDS] < 6 and t1 > t0 and np.any(np.abs(G[0]) <= reach):
-        xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
-        gs = np.empty((3, G.shape[1]))
-        dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
-        gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
-        t_c = first_root(xs, gs, t1, horizon, G[0])
+        near = min(horizon, t1 + EXTRAPOLATE * (t1 - t0))
+        t_c = extrapolated_root(D, G[0], work, P, st[ST_SPAN_T0], st[ST_SPAN_H], t1, near)
+        if t_c >= near and near < horizon:
+            xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
+            gs = np.empty((3, G.shape[1]))
+            dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
+            gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
+            t_c = first_root(xs, gs, near, horizon, G[0])
         if t_c >= horizon:
             t_c = np.inf
     if sol[S_DONE] != 0.0 or np.isfinite(sol[S_TBOUND]):
@@ -544,28 +620,50 @@ def predict_kink(st, sol, D, G, work, P, t0, t1):
     st[ST_NBOUNDS] = st[ST_NBOUNDS] + 1 if np.isfinite(t_c) else 0.0
 
 
-def at_kink(st, sol, sv, G, t_k, y_k, g, kink_tol, rtol, atol, P):
-    """Restart at a kink; the cables at l0 count as sign 0 from now on."""
+def extrapolated_root(D, g1, work, P, t_old, h, t1, t2):
+    """The first time in (t1, t2) at which a cable not at its kink at t1 (g1 != 0) has its gap
+    on the interpolant D of the step (t_old, t_old + h) reach 0, located by brentq in the first
+    of EXTRAPOLATION_SAMPLES equal parts of (t1, t2) where one changes sign; t2 if none does."""
+    g_a = g1
+    a = t1
+    for j in range(1, EXTRAPOLATION_SAMPLES + 1):
+        b = t1 + (t2 - t1) * j / EXTRAPOLATION_SAMPLES
+        times = np.full(1, b)
+        dense_fill(work, 0, 1, times, t_old, h, D)
+        g_b = gaps(work[0], P)
+        best = t2
+        for i in range(len(g1)):
+            if g1[i] != 0.0 and g_a[i] * g_b[i] <= 0.0 and g_a[i] != 0.0:
+                best = min(best, brentq_gap(i, a, b, D, t_old, h, P, work))
+        if best < t2:
+            return best
+        a, g_a = b, g_b
+    return t2
+
+
+def at_kink(st, sol, sv, G, t_k, y_k, f_k, g, kink_tol, rtol, atol, P):
+    """Restart at a kink (t_k, y_k), f_k = rhs(t_k, y_k) (the step that ended there has it), with
+    the step size kept; the cables at l0 count as sign 0 from now on."""
     g[np.abs(g) <= kink_tol] = 0.0
     st[ST_EVENTS] += 1
     G[0] = g
     st[ST_GVALID] = 1.0
-    new_solver(st, sol, sv, G, t_k, y_k, np.inf, rtol, atol, P, True)
+    start_solver(st, sol, sv, t_k, y_k, f_k, np.inf, st[ST_H] if st[ST_H] > 0.0 else 0.0, rtol, atol, P)
+    st[ST_ALIVE] = 1.0
     st[ST_GPREV] = st[ST_NBOUNDS] = 0.0
 
 
 def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P):
     """A cable went slack or taut inside the last step: locate the first kink on the
     interpolant, integrate from the step's start to exactly there and restart there.
-    Returns a status code."""
-    dense(st, sol, sv, K, P, D)
+    D holds the step's interpolant. Returns a status code."""
     t_new = sol[S_T]
     t_k = np.inf
     for i in np.nonzero(crossed)[0]:
         t_k = min(t_k, brentq_gap(i, t_old, t_new, D, t_old, st[ST_SPAN_H], P, work))
-    y_k = y_old
+    y_k, f_k = y_old, K[0].copy()      # K[0] = rhs(t_old, y_old), the step's first stage
     if t_k > t_old:
-        init_solver(st, sub, subv, t_old, y_old, t_k, t_k - t_old, rtol, atol, P)
+        start_solver(st, sub, subv, t_old, y_old, f_k, t_k, t_k - t_old, rtol, atol, P)
         while sub[S_DONE] == 0.0:
             if not step(st, sub, subv, K2, rtol, atol, P, G[0], G[1], False):
                 st[ST_FAIL_T] = sub[S_T]
@@ -573,9 +671,9 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
             if not np.all(np.isfinite(subv[V_Y])):
                 st[ST_FAIL_T] = sub[S_T]
                 return FAIL_NONFINITE
-        y_k = subv[V_Y].copy()
+        y_k, f_k = subv[V_Y].copy(), subv[V_F].copy()
     g_old = G[0].copy()
-    at_kink(st, sol, sv, G, t_k, y_k, gaps(y_k, P), kink_tol, rtol, atol, P)
+    at_kink(st, sol, sv, G, t_k, y_k, f_k, gaps(y_k, P), kink_tol, rtol, atol, P)
     st[ST_SPAN_T1] = t_k              # (t_old, t_k] is smooth: sampled on the interpolant
     if t_k > t_old:                   # the other cables' next kinks, from (t_old, t_k]
         G[1] = g_old
@@ -586,26 +684,28 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
 def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol, P, tension_only):
     """One accepted step of the propagator, leaving its interpolant in D; returns a status."""
     if sol[S_DONE] != 0.0 and np.any(np.abs(G[0]) <= kink_tol) and np.any(G[0] != 0.0):
-        at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), G[0].copy(), kink_tol, rtol, atol, P)
+        at_kink(st, sol, sv, G, sol[S_T], sv[V_Y].copy(), sv[V_F].copy(), G[0].copy(), kink_tol, rtol, atol, P)
         predict_kink(st, sol, D, G, work, P, st[ST_SPAN_T0], sol[S_T])
     t_old, y_old = sol[S_T], sv[V_Y].copy()
-    ok = step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
+    short = tension_only and short_step(st, sol, sv, K, D, rtol, atol, P)
+    ok = short or step(st, sol, sv, K, rtol, atol, P, G[0], G[1], tension_only)
     if not ok or not np.all(np.isfinite(sv[V_Y])):
         st[ST_FAIL_T] = t_old
         return FAIL_STEP if not ok else FAIL_NONFINITE
     if sol[S_DONE] == 0.0:                     # a step clipped at a bound says little of h
         st[ST_H] = sol[S_HABS]
-    if not tension_only:
+    if not short:
         dense(st, sol, sv, K, P, D)
+    if not tension_only:
         return OK
     g_new = gaps(sv[V_Y], P)
-    crossed = np.sign(g_new) * np.sign(G[0]) < 0.0
+    # a cable past its kink by no more than kink_tol has landed on it (as one short of it)
+    crossed = (np.sign(g_new) * np.sign(G[0]) < 0.0) & (np.abs(g_new) > kink_tol)
     if np.any(crossed):
         return cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P)
     G[1] = G[0]
     G[0] = g_new
     st[ST_TPREV], st[ST_GPREV] = t_old, 1.0
-    dense(st, sol, sv, K, P, D)
     predict_kink(st, sol, D, G, work, P, t_old, sol[S_T])
     return OK
 
@@ -630,7 +730,7 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
-             "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
-             "quat_A", "cable_vector", "euler_rate", "quat_rate")
+ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
+             "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
+             "at_kink", "cross", "advance_step", "sample", "quat_A", "cable_vector", "euler_rate", "quat_rate")
 """The functions the compiled path compiles (besides the primitives it binds)."""
