@@ -16,7 +16,7 @@ path, :mod:`cablestation.compiled`).
 
 The module is self-contained (numpy and math only) so that the compiled path can load a copy of
 it from a stable path, where numba's cache finds it again. The physics enters through the
-module-level primitives ``rhs(t, y, P)`` and ``gaps(y, P)``: on the numpy path ``P.rhs`` is
+module-level primitives ``rhs(t, y, P)`` and ``gaps(t, y, P)``: on the numpy path ``P.rhs`` is
 :meth:`cablestation.nonlinear.Model.rhs` (nonlinear.py stays the statement of the physics);
 the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
 implementation of eqs 1-15 on the flat parameter array of :func:`params`, which the tests hold
@@ -92,10 +92,10 @@ def rhs(t, y, P):
     return P.rhs(t, y)
 
 
-def gaps(y, P):
-    """l_i - l0_i of every cable at state y (numpy path): :func:`gaps_numba` on the flat
-    parameters P.flat, so that both paths locate kinks on the same numbers."""
-    return gaps_numba(y, P.flat)
+def gaps(t, y, P):
+    """l_i - l0_i(t) of every cable at time t and state y (numpy path): :func:`gaps_numba` on
+    the flat parameters P.flat, so that both paths locate kinks on the same numbers."""
+    return gaps_numba(t, y, P.flat)
 
 
 def combo(K, a, s):
@@ -282,8 +282,8 @@ def rhs_numba(t, y, P):
     return out
 
 
-def gaps_numba(y, P):
-    """l_i - l0_i of every cable, shape (n_cables,), on the flat parameters P."""
+def gaps_numba(t, y, P):
+    """l_i - l0_i of every cable at time t, shape (n_cables,), on the flat parameters P."""
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
     n = int(P[P_NC])
@@ -388,7 +388,7 @@ def step(st, sol, sv, K, rtol, atol, P, g, G1, kinks):
             break
         factor = max(MIN_FACTOR, SAFETY * err ** ERROR_EXPONENT) if np.isfinite(err) else MIN_FACTOR
         if kinks and not relocated:
-            g_new = gaps(y_new, P)
+            g_new = gaps(t_new, y_new, P)
             cross = (g * g_new < 0.0)
             if np.any(cross):
                 if st[ST_GPREV] != 0.0:
@@ -473,7 +473,7 @@ def brentq_gap(i, a, b, D, t_old, h, P, work):
 def gap_on(i, t, D, t_old, h, P, work):
     times = np.full(1, t)
     dense_fill(work, 0, 1, times, t_old, h, D)
-    return gaps(work[0], P)[i]
+    return gaps(t, work[0], P)[i]
 
 
 # ---------------------------------------------------------------- the propagator's loop
@@ -483,7 +483,7 @@ def new_solver(st, sol, sv, G, t, y, t_bound, rtol, atol, P, tension_only):
     init_solver(st, sol, sv, t, y, t_bound, first, rtol, atol, P)
     st[ST_ALIVE] = 1.0
     if tension_only and st[ST_GVALID] == 0.0:
-        G[0] = gaps(sv[V_Y], P)
+        G[0] = gaps(t, sv[V_Y], P)
         st[ST_GVALID], st[ST_GPREV] = 1.0, 0.0
 
 
@@ -534,7 +534,7 @@ def predict_kink(st, sol, D, G, work, P, t0, t1):
         xs = np.array([t0 + (t1 - t0) / 3, t0 + 2 * (t1 - t0) / 3, t1])
         gs = np.empty((3, G.shape[1]))
         dense_fill(work, 0, 2, xs, st[ST_SPAN_T0], st[ST_SPAN_H], D)
-        gs[0], gs[1], gs[2] = gaps(work[0], P), gaps(work[1], P), G[0]
+        gs[0], gs[1], gs[2] = gaps(xs[0], work[0], P), gaps(xs[1], work[1], P), G[0]
         t_c = first_root(xs, gs, t1, horizon, G[0])
         if t_c >= horizon:
             t_c = np.inf
@@ -575,7 +575,7 @@ def cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink
                 return FAIL_NONFINITE
         y_k = subv[V_Y].copy()
     g_old = G[0].copy()
-    at_kink(st, sol, sv, G, t_k, y_k, gaps(y_k, P), kink_tol, rtol, atol, P)
+    at_kink(st, sol, sv, G, t_k, y_k, gaps(t_k, y_k, P), kink_tol, rtol, atol, P)
     st[ST_SPAN_T1] = t_k              # (t_old, t_k] is smooth: sampled on the interpolant
     if t_k > t_old:                   # the other cables' next kinks, from (t_old, t_k]
         G[1] = g_old
@@ -598,7 +598,7 @@ def advance_step(st, sol, sv, K, D, G, sub, subv, K2, work, kink_tol, rtol, atol
     if not tension_only:
         dense(st, sol, sv, K, P, D)
         return OK
-    g_new = gaps(sv[V_Y], P)
+    g_new = gaps(sol[S_T], sv[V_Y], P)
     crossed = np.sign(g_new) * np.sign(G[0]) < 0.0
     if np.any(crossed):
         return cross(st, sol, sv, K, D, G, sub, subv, K2, work, t_old, y_old, crossed, kink_tol, rtol, atol, P)

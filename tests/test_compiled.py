@@ -68,7 +68,7 @@ def test_numba_rhs_equals_the_model(fig3, which):
         y = coords.state_from_q(e, case.Omega, q, qdot)
         ref = model.rhs(0.0, y)
         np.testing.assert_allclose(k.rhs(0.0, y, P), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
-        g = k.gaps(y, P)
+        g = k.gaps(0.0, y, P)
         np.testing.assert_allclose(g, model.cable_forces(y)[2] - model.l0, rtol=0, atol=1e-12 * model.l0.max())
         slack += np.sum(g < 0)
     assert slack > 0 or not case.tension_only
