@@ -63,7 +63,8 @@ def main():
         t_c = None
         if compiled is not None:
             m = model
-            P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
+            P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0, m.c,
+                              m.l0dot, m.alive, m.t_ref)
             np.testing.assert_allclose(compiled.rhs(0.0, y, P), model.rhs(0.0, y), rtol=1e-12, atol=1e-9)
             t_c = best(lambda P=P, y=y: compiled.rhs(0.0, y, P), 20000)
         row(f"rhs, N = {case.N}", t_np * 1e6, None if t_c is None else t_c * 1e6, target, "us")

@@ -27,7 +27,7 @@ import numpy as np
 from . import checks, responses
 from . import equilibrium as eqm
 from . import linear as lin
-from .case import Q_NAMES, Case, Scenario
+from .case import Q_NAMES, Case, Scenario, Schedule
 from .caseio import load_case
 from .defaults import DT as DEFAULT_DT
 from .defaults import RTOL as DEFAULT_RTOL
@@ -326,12 +326,17 @@ class Station:
         rtol = checks.rtol(rtol)
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
         u = None if torques is None else checks.torques(torques, len(times))
+        schedule = None if scenario is None else Schedule(self.scenario(scenario), self.case.l0)
         if model == "linear":
             if u is not None and u.shape != (2, 3):
                 raise InputError(f"torques: the linear model takes constant torques of shape (2, 3), got {u.shape}")
+            if schedule:
+                raise InputError("scenario: its winches and cuts are inputs of the nonlinear model only "
+                                 "(the linear model's B_l maps small changes of l0: see linearize)")
             r = responses.simulate_linear(self.linear, q0, qdot0, times, torques=u)
         else:
-            r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u)
+            r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u,
+                                             schedule=schedule)
         return TimeResponse(**{f.name: getattr(r, f.name) for f in fields(r)})
 
     def compare(self, scenario: "str | Scenario | None" = None, *, t_end: float | None = None,
@@ -350,6 +355,9 @@ class Station:
         """
         rtol = checks.rtol(rtol)
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
+        if scenario is not None and Schedule(self.scenario(scenario), self.case.l0):
+            raise InputError("scenario: its winches and cuts are inputs of the nonlinear model only; "
+                             "compare takes a scenario without them")
         nl = self.simulate(model="nonlinear", t=times, rtol=rtol, q0=q0, qdot0=qdot0)
         li = self.simulate(model="linear", t=times, q0=q0, qdot0=qdot0)
         return Comparison(nonlinear=nl, linear=li, equilibrium=self.equilibrium,

@@ -32,21 +32,23 @@ def geometry(a, b, A, B, R):
     return l, np.sqrt(np.sum(l * l, axis=1))
 
 
-def tensions(k, l0, L, tension_only, damping=None, Ldot=None):
-    """Axial tensions t_i = k_i (L_i - l0_i) + c_i dL_i/dt [N] (eq 13 plus optional damping).
+def tensions(AE, l0, L, tension_only, damping=None, Ldot=None, l0dot=None, alive=None):
+    """Axial tensions t_i = AE_i (L_i - l0_i) / l0_i + c_i (dL_i/dt - dl0_i/dt) [N] (eq 13 with
+    the unstretched length l0 of a winch and optional damping on the strain rate).
 
     With ``tension_only`` a cable carries no compression: t_i = max(t_i, 0), and a cable
-    shorter than l0 is slack whatever its rate.
+    shorter than l0 is slack whatever its rate. A cable not ``alive`` (cut) carries nothing.
+    Arrays broadcast: (N,) or (n, N).
     """
     stretch = L - l0
-    t = k * stretch
+    t = AE / l0 * stretch
     if Ldot is not None:
-        t = t + damping * Ldot
+        t = t + damping * (Ldot if l0dot is None else Ldot - l0dot)
         if tension_only:
-            return np.where(stretch > 0.0, np.maximum(t, 0.0), 0.0)
-    if tension_only:
-        return np.maximum(t, 0.0)
-    return t
+            t = np.where(stretch > 0.0, np.maximum(t, 0.0), 0.0)
+    elif tension_only:
+        t = np.maximum(t, 0.0)
+    return t if alive is None else np.where(alive, t, 0.0)
 
 
 def resultants(ab, AB, F):
@@ -117,32 +119,34 @@ def _skew_rows(v):
     return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], 1)
 
 
-def scalar_table(a, b, k, l0, damping):
-    """Per-cable tuples of plain floats for :func:`resultants_scalar`."""
-    return [(tuple(ai), tuple(bi), float(ki), float(li), float(ci))
-            for ai, bi, ki, li, ci in zip(np.asarray(a).tolist(), np.asarray(b).tolist(), k, l0, damping,
-                                          strict=True)]
+def scalar_table(a, b, AE, l0, l0dot, damping, alive):
+    """Per-cable tuples of plain floats for :func:`resultants_scalar` (cut cables left out)."""
+    return [(tuple(ai), tuple(bi), float(Ei), float(li), float(di), float(ci))
+            for ai, bi, Ei, li, di, ci, ok in zip(np.asarray(a).tolist(), np.asarray(b).tolist(), AE, l0, l0dot,
+                                                  damping, alive, strict=True) if ok]
 
 
-def resultants_scalar(table, A, B, R, tension_only, rates=None):
+def resultants_scalar(table, A, B, R, tension_only, rates=None, tau=0.0):
     """F, T1, T2 as :func:`resultants` (eqs 11-15 with :func:`tensions`), on plain floats.
 
     The same physics cable by cable: for a few cables numpy's per-call overhead costs more
     than the arithmetic, and this form is about 2.5 times faster (benchmarks/bench_core.py).
     ``A``, ``B`` are nested 3x3 lists; ``rates`` = (Ṙ, ω1 - AΩẑ, ω2 - BΩẑ) as 3-lists when
-    cables are damped (for dL/dt), else None.
+    cables are damped (for dL/dt), else None; ``tau`` = t - t_ref, the time since the winch
+    inputs were set (l0_i(t) = l0_i + l0dot_i tau).
     """
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
     (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
     Rx, Ry, Rz = R
     Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
-    for (ax, ay, az), (bx, by, bz), k, l0, c in table:
+    for (ax, ay, az), (bx, by, bz), AE, l0r, l0dot, c in table:
+        l0 = l0r + l0dot * tau
         # eq 15: l = R + Bᵀ b - Aᵀ a
         lx = Rx + b00 * bx + b10 * by + b20 * bz - (a00 * ax + a10 * ay + a20 * az)
         ly = Ry + b01 * bx + b11 * by + b21 * bz - (a01 * ax + a11 * ay + a21 * az)
         lz = Rz + b02 * bx + b12 * by + b22 * bz - (a02 * ax + a12 * ay + a22 * az)
         L = math.sqrt(lx * lx + ly * ly + lz * lz)
-        t = k * (L - l0)
+        t = AE / l0 * (L - l0)
         if rates is not None and c:
             (vx, vy, vz), (p1, p2, p3), (r1, r2, r3) = rates
             # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
@@ -151,7 +155,7 @@ def resultants_scalar(table, A, B, R, tension_only, rates=None):
             dx = vx + b00 * ux + b10 * uy + b20 * uz - (a00 * sx + a10 * sy + a20 * sz)
             dy = vy + b01 * ux + b11 * uy + b21 * uz - (a01 * sx + a11 * sy + a21 * sz)
             dz = vz + b02 * ux + b12 * uy + b22 * uz - (a02 * sx + a12 * sy + a22 * sz)
-            t += c * (lx * dx + ly * dy + lz * dz) / L
+            t += c * ((lx * dx + ly * dy + lz * dz) / L - l0dot)
         if tension_only and (t <= 0.0 or L <= l0):
             continue
         f = t / L                                           # eq 13

@@ -41,6 +41,29 @@ class Body:
 
 
 @dataclass(frozen=True)
+class Winch:
+    """A winch schedule: the unstretched length of ``cable`` (a number from 1, or ``"all"``)
+    is piecewise linear through the points (t [s], l0 [m]), held at l0[0] before t[0] and at
+    l0[-1] after t[-1]. Checked against the case by :func:`input_problems`."""
+
+    cable: "int | str"
+    t: np.ndarray
+    l0: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _read_only(np.atleast_1d(self.t)))
+        object.__setattr__(self, "l0", _read_only(np.atleast_1d(self.l0)))
+
+
+@dataclass(frozen=True)
+class Cut:
+    """Cable ``cable`` (a number from 1) breaks at time t [s] and carries nothing from then on."""
+
+    cable: int
+    t: float
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Initial condition for a time response.
 
@@ -59,6 +82,10 @@ class Scenario:
         Default end time [s]; 300 s (``defaults.T_END``) if not given.
     description : str
         A line saying what the scenario shows.
+    winch : tuple of Winch
+        Winch schedules (docs/winches.md); cables without one keep the case's l0.
+    cut : tuple of Cut
+        Cable cuts.
 
     Raises CaseError naming each invalid field; ``dq`` and ``rates`` are held as read-only copies.
     """
@@ -68,9 +95,17 @@ class Scenario:
     separation: float | None = None
     t_end: float = T_END
     description: str = ""
+    winch: tuple = ()
+    cut: tuple = ()
 
     def __post_init__(self):
         problems = []
+        object.__setattr__(self, "winch", tuple(self.winch))
+        object.__setattr__(self, "cut", tuple(self.cut))
+        if not all(isinstance(w, Winch) for w in self.winch):
+            problems.append("winch: expected Winch schedules")
+        if not all(isinstance(c, Cut) for c in self.cut):
+            problems.append("cut: expected Cut entries")
         for name in ("dq", "rates"):
             arr = _finite_array(problems, name, getattr(self, name), (9,))
             if arr is not None:
@@ -212,6 +247,9 @@ def validate(case):
     if not isinstance(getattr(case, "scenarios", {}), dict) or not all(
             isinstance(s, Scenario) for s in getattr(case, "scenarios", {}).values()):
         problems.append("scenarios: expected a dict of name -> Scenario")
+    else:
+        for name, sc in getattr(case, "scenarios", {}).items():
+            problems += input_problems(f"scenario.{name}.", sc.winch, sc.cut, N)
     if a is not None and b is not None and not problems:
         x0 = unstretched_x(a, b, np.asarray(case.l0, float))
         if not x0 > 0:
@@ -233,3 +271,112 @@ def unstretched_x(a, b, l0):
     d = b - a
     lateral = np.maximum(l0**2 - d[:, 1] ** 2 - d[:, 2] ** 2, 0.0)
     return float(np.mean(np.sqrt(lateral) - d[:, 0]))
+
+
+def _cable_problem(where, cable, N, allow_all):
+    if allow_all and cable == "all":
+        return None
+    if isinstance(cable, bool) or not isinstance(cable, (int, np.integer)) or not 1 <= cable <= N:
+        expected = f'a cable number 1 to {N}' + (' or "all"' if allow_all else '')
+        return f"{where}cable: unknown cable {cable!r} (expected {expected})"
+    return None
+
+
+def input_problems(where, winch, cut, N):
+    """Every reason why the winch schedules and cuts of a scenario are invalid for N cables,
+    as messages naming the field (prefix ``where``, e.g. ``"scenario.deploy."``)."""
+    problems = []
+    owner = {}
+    for j, w in enumerate(winch, start=1):
+        at = f"{where}winch[{j}]."
+        bad = _cable_problem(at, w.cable, N, True)
+        if bad:
+            problems.append(bad)
+        else:
+            for i in range(N) if w.cable == "all" else [w.cable - 1]:
+                if i in owner:
+                    problems.append(f"{at}cable: cable {i + 1} already has the schedule winch[{owner[i]}]")
+                owner.setdefault(i, j)
+        t = _finite_array(problems, at + "t", w.t, np.shape(w.t)) if np.ndim(w.t) == 1 else None
+        l0 = _finite_array(problems, at + "l0", w.l0, np.shape(w.l0)) if np.ndim(w.l0) == 1 else None
+        if np.ndim(w.t) != 1 or np.ndim(w.l0) != 1:
+            problems.append(f"{at}t, l0: expected two lists of numbers")
+            continue
+        if t is None or l0 is None:
+            continue
+        if len(t) != len(l0) or len(t) == 0:
+            problems.append(f"{at}t, l0: expected lists of the same length >= 1, got {len(t)} and {len(l0)}")
+            continue
+        steps = np.flatnonzero(np.diff(t) <= 0)
+        if len(steps):
+            k = int(steps[0])
+            problems.append(f"{at}t: times must be strictly increasing; t[{k + 2}] = {t[k + 1]} follows "
+                            f"t[{k + 1}] = {t[k]}")
+        for k in np.flatnonzero(~(l0 > 0)):
+            problems.append(f"{at}l0: unstretched lengths must be > 0, got l0[{k + 1}] = {l0[k]}")
+    cut_seen = {}
+    for j, c in enumerate(cut, start=1):
+        at = f"{where}cut[{j}]."
+        bad = _cable_problem(at, c.cable, N, False)
+        if bad:
+            problems.append(bad)
+        elif c.cable in cut_seen:
+            problems.append(f"{at}cable: cable {c.cable} is already cut by cut[{cut_seen[c.cable]}]")
+        else:
+            cut_seen[c.cable] = j
+        tc = _finite_array(problems, at + "t", c.t, ())
+        if tc is not None and not tc >= 0:
+            problems.append(f"{at}t: a cut must be at t >= 0, got {float(tc)}")
+    return problems
+
+
+class Schedule:
+    """The winch and cut inputs of a scenario over time, for a case's N cables.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    l0 : ndarray, shape (N,)
+        The case's unstretched lengths [m], kept by cables without a winch.
+
+    Attributes
+    ----------
+    breakpoints : ndarray
+        The times [s] at which a payout rate changes or a cable is cut, ascending: a run lands
+        exactly on each and sets the new inputs there.
+    """
+
+    def __init__(self, scenario, l0):
+        self.N = N = len(l0)
+        self._l0 = np.asarray(l0, float)
+        self._per = [None] * N
+        for w in scenario.winch:
+            for i in range(N) if w.cable == "all" else [w.cable - 1]:
+                self._per[i] = (np.asarray(w.t, float), np.asarray(w.l0, float))
+        self.cut_times = np.full(N, np.inf)
+        for c in scenario.cut:
+            self.cut_times[c.cable - 1] = float(c.t)
+        times = {float(x) for w in scenario.winch for x in w.t} | {float(c.t) for c in scenario.cut}
+        self.breakpoints = np.array(sorted(times))
+
+    def __bool__(self):
+        return bool(len(self.breakpoints))
+
+    def l0(self, t):
+        """The unstretched lengths at time t [m], shape (N,)."""
+        return np.array([self._l0[i] if p is None else np.interp(t, *p) for i, p in enumerate(self._per)])
+
+    def rates(self, t):
+        """The payout rates dl0/dt in force from time t until the next breakpoint [m/s], (N,)."""
+        out = np.zeros(self.N)
+        for i, p in enumerate(self._per):
+            if p is not None:
+                ts, ls = p
+                j = int(np.searchsorted(ts, t, side="right")) - 1
+                if 0 <= j < len(ts) - 1:
+                    out[i] = (ls[j + 1] - ls[j]) / (ts[j + 1] - ts[j])
+        return out
+
+    def cut(self, t):
+        """Which cables are cut at time t (a cut at t counts), shape (N,) bool."""
+        return self.cut_times <= t

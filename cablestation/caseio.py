@@ -14,7 +14,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .case import Body, Case, Scenario, validate
+from .case import Body, Case, Cut, Scenario, Winch, input_problems, validate
 from .cases import bundled_cases
 from .defaults import T_END
 from .errors import CaseError
@@ -31,7 +31,9 @@ UNIT_KEYS = {
 TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario"}
 BODY_KEYS = {"mass", "inertia"}
 CABLE_KEYS = {"a", "b", "AE", "l0", "damping"}
-SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end"}
+SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut"}
+WINCH_KEYS = {"cable", "t", "l0"}
+CUT_KEYS = {"cable", "t"}
 
 _ureg = None
 
@@ -188,6 +190,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         if not (np.isfinite(sc["t_end"]) and sc["t_end"] > 0):
             problems.append(f"{where}t_end: must be a finite time > 0, got {sc['t_end']}")
         sc["description"] = str(table.get("description", ""))
+        sc["winch"], sc["cut"] = _inputs(problems, where, table, number, len(cable_list), typos)
         raw_scenarios[sname] = sc
     # The physical checks (signs, symmetry, definiteness, triangle inequality, zero lengths)
     # do not change under positive unit factors: run them on the values as written.
@@ -210,7 +213,9 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
     scenarios = {
         n: Scenario(dq=sc["dq"] * per_q, rates=sc["rates"] * per_q / factor["time"],
                     separation=None if sc["separation"] is None else si(sc["separation"], "length"),
-                    t_end=si(sc["t_end"], "time"), description=sc["description"])
+                    t_end=si(sc["t_end"], "time"), description=sc["description"],
+                    winch=[Winch(w.cable, si(w.t, "time"), si(w.l0, "length")) for w in sc["winch"]],
+                    cut=[Cut(c.cable, si(c.t, "time")) for c in sc["cut"]])
         for n, sc in raw_scenarios.items()}
     try:
         return Case(name=str(name), body1=Body(si(bodies[0][0], "mass"), si(bodies[0][1], "inertia")),
@@ -221,6 +226,42 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
                     units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS})
     except CaseError as exc:
         raise CaseError(exc.problems, source) from None
+
+
+def _inputs(problems, where, table, number, N, typos):
+    """The winch schedules and cuts of a scenario table, as written (file units), checked."""
+    winch, cut = [], []
+    for key, keys, out in (("winch", WINCH_KEYS, winch), ("cut", CUT_KEYS, cut)):
+        entries = table.get(key, [])
+        if not isinstance(entries, list):
+            problems.append(f"{where}{key}: expected a list of tables, e.g. {key} = [{{ cable = 1, t = ... }}]")
+            continue
+        for j, entry in enumerate(entries, start=1):
+            at = f"{where}{key}[{j}]."
+            if not isinstance(entry, dict):
+                problems.append(f"{where}{key}[{j}]: expected a table {{ {', '.join(sorted(keys))} }}")
+                continue
+            _unknown(problems, at, entry, keys, typos)
+            missing = [k for k in sorted(keys) if k not in entry and at + k not in typos]
+            problems += [f"{at}{k}: missing" for k in missing]
+            if any(k not in entry for k in keys):
+                continue
+            cable = entry["cable"]
+            if key == "cut":
+                out.append(Cut(cable, number(at + "t", entry["t"])))
+                continue
+            lists = []
+            for k in ("t", "l0"):
+                v = entry[k]
+                if not isinstance(v, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                       for x in v):
+                    problems.append(f"{at}{k}: expected a list of numbers, got {v!r}")
+                    v = None
+                lists.append(v)
+            if None not in lists:
+                out.append(Winch(cable, np.array(lists[0], float), np.array(lists[1], float)))
+    problems += input_problems(where, winch, cut, N)
+    return winch, cut
 
 
 def _unknown(problems, where, table, allowed, typos=None):

@@ -68,8 +68,8 @@ def _state(case, p, active):
     """A, B, cable vectors l (N, 3), lengths L (N,) and tensions t (N,) at p (eqs 13, 15)."""
     A, B = euler123(p[0:3]), euler123(p[6:9])
     l, L = cables.geometry(case.a, case.b, A, B, p[3:6])
-    k = case.k if active is None else np.where(active, case.k, 0.0)
-    return A, B, l, L, cables.tensions(k, case.l0, L, tension_only=False)
+    AE = case.AE if active is None else np.where(active, case.AE, 0.0)
+    return A, B, l, L, cables.tensions(AE, case.l0, L, tension_only=False)
 
 
 def residual(case, p, active=None):

@@ -161,24 +161,35 @@ def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
 
 
 # P layout: Omega, m, tension_only, damped, n_cables, I1, I1^-1, I2, I2^-1 (row-major), T1, T2,
-# then a_i (3), b_i (3), k_i, l0_i, c_i for each cable.
-P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_CAB = (
-    0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47)
+# t_ref, then for each cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i
+# and alive_i (1, or 0 once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
+P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_CAB = (
+    0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48)
+CAB = 11                          # numbers per cable
+C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
 
-def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, k, l0, c):
+def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref):
     """The flat parameter array of :func:`rhs_numba`."""
-    n = len(k)
-    P = np.zeros(P_CAB + 9 * n)
+    n = len(AE)
+    P = np.zeros(P_CAB + CAB * n)
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
     P[P_I1:P_I1 + 9] = np.asarray(I1, float).ravel()
     P[P_I1INV:P_I1INV + 9] = np.linalg.inv(I1).ravel()
     P[P_I2:P_I2 + 9] = np.asarray(I2, float).ravel()
     P[P_I2INV:P_I2INV + 9] = np.linalg.inv(I2).ravel()
     P[P_T1:P_T1 + 6] = np.asarray(T_ext, float).ravel()
-    cab = P[P_CAB:].reshape(n, 9)
-    cab[:, 0:3], cab[:, 3:6], cab[:, 6], cab[:, 7], cab[:, 8] = a, b, k, l0, c
+    cab = P[P_CAB:].reshape(n, CAB)
+    cab[:, 0:3], cab[:, 3:6], cab[:, C_AE], cab[:, C_C] = a, b, AE, c
+    set_cables(P, t_ref, l0, l0dot, alive)
     return P
+
+
+def set_cables(P, t_ref, l0, l0dot, alive):
+    """Set the winch inputs in P: l0 (N,) at t_ref, payout rates l0dot (N,), alive (N,) flags."""
+    cab = P[P_CAB:].reshape(int(P[P_NC]), CAB)
+    P[P_TREF] = t_ref
+    cab[:, C_L0], cab[:, C_L0DOT], cab[:, C_ALIVE] = l0, l0dot, np.asarray(alive, float)
 
 
 def quat_A(q0, q1, q2, q3):
@@ -196,7 +207,7 @@ def quat_A(q0, q1, q2, q3):
 
 def cable_vector(P, i, A, B, y):
     """l_i = R + Bᵀ b_i - Aᵀ a_i (eq 15) and |l_i|."""
-    o = P_CAB + 9 * i
+    o = P_CAB + CAB * i
     ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
     lx = y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz - (A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az)
     ly = y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz - (A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az)
@@ -236,20 +247,24 @@ def rhs_numba(t, y, P):
     r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
     vx, vy, vz = y[10], y[11], y[12]
     Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
+    tau = t - P[P_TREF]
     for i in range(int(P[P_NC])):
-        o = P_CAB + 9 * i
+        o = P_CAB + CAB * i
+        if P[o + C_ALIVE] == 0.0:                                # cut: no force from then on
+            continue
         ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-        k, l0, c = P[o + 6], P[o + 7], P[o + 8]
+        AE, l0dot, c = P[o + C_AE], P[o + C_L0DOT], P[o + C_C]
+        l0 = P[o + C_L0] + l0dot * tau                           # the winch
         lx, ly, lz, L = cable_vector(P, i, A, B, y)
-        tn = k * (L - l0)                                        # eq 13
+        tn = AE / l0 * (L - l0)                                  # eq 13, l0 = l0(t)
         if damped and c != 0.0:
-            # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
+            # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a); damping acts on the strain rate dL/dt - l0dot
             ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
             sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
             dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
             dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
             dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
-            tn += c * (lx * dx + ly * dy + lz * dz) / L
+            tn += c * ((lx * dx + ly * dy + lz * dz) / L - l0dot)
         if tension_only and (tn <= 0.0 or L <= l0):
             continue
         f = tn / L
@@ -283,13 +298,19 @@ def rhs_numba(t, y, P):
 
 
 def gaps_numba(t, y, P):
-    """l_i - l0_i of every cable at time t, shape (n_cables,), on the flat parameters P."""
+    """l_i - l0_i(t) of every cable at time t, shape (n_cables,), on the flat parameters P; a
+    cut cable has no kink and its gap is held at 1 m."""
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
     n = int(P[P_NC])
     g = np.empty(n)
+    tau = t - P[P_TREF]
     for i in range(n):
-        g[i] = cable_vector(P, i, A, B, y)[3] - P[P_CAB + 9 * i + 7]
+        o = P_CAB + CAB * i
+        if P[o + C_ALIVE] == 0.0:
+            g[i] = 1.0
+        else:
+            g[i] = cable_vector(P, i, A, B, y)[3] - (P[o + C_L0] + P[o + C_L0DOT] * tau)
     return g
 
 

@@ -69,6 +69,15 @@ def _euler(I, Iinv, w, T):
     return [r[0] * g1 + r[1] * g2 + r[2] * g3 for r in Iinv]
 
 
+class Cables(NamedTuple):
+    """The winch and cut inputs of the cables at some times: unstretched lengths ``l0`` [m],
+    payout rates ``l0dot`` [m/s] and ``alive`` (False once cut), each (N,) or (n, N)."""
+
+    l0: np.ndarray
+    l0dot: np.ndarray
+    alive: np.ndarray
+
+
 class Model:
     """Right-hand side of the nonlinear equations for one case, with its constants cached.
 
@@ -76,13 +85,18 @@ class Model:
     eq 8 (relative translation in the spin frame) and eqs 13-15 (cable forces), plus the
     quaternion kinematics. External torques ``T_ext`` (body axes, shape (2, 3)) are held in the
     model; set them with :meth:`set_torques` between integrations.
+
+    The winches and cuts (docs/winches.md) are held likewise, set with :meth:`set_cables`:
+    cable i's unstretched length is l0_i(t) = l0_i + l0dot_i (t - t_ref), its tension
+    AE_i (L_i - l0_i(t)) / l0_i(t) + c_i (dL_i/dt - l0dot_i) (eq 13 with AE fixed), and a cable
+    not ``alive`` (cut) carries nothing.
     """
 
     def __init__(self, case, scalar=None):
         self.case = case
         self.a, self.b = case.a, case.b
         self.ab = cables.stack(case.a, case.b)
-        self.k, self.l0, self.c = case.k, case.l0, case.damping
+        self.AE, self.c = case.AE, case.damping
         self.damped = bool(np.any(case.damping > 0))
         self.tension_only = case.tension_only
         self.I1, self.I2 = case.body1.inertia, case.body2.inertia
@@ -92,21 +106,38 @@ class Model:
         self.m = case.m
         self.set_torques(np.zeros(3), np.zeros(3))
         # Few cables: the cable-by-cable float formulation beats numpy's per-call overhead.
-        self._table = (cables.scalar_table(case.a, case.b, self.k, self.l0, self.c)
-                       if (case.N <= SCALAR_MAX_CABLES if scalar is None else scalar) else None)
+        self._scalar = case.N <= SCALAR_MAX_CABLES if scalar is None else scalar
+        self.set_cables(0.0, case.l0, np.zeros(case.N), np.ones(case.N, bool))
 
     def set_torques(self, T1, T2):
         """External torques on body 1 and body 2, each in its own axes [N m]."""
         self.T_ext = np.array([T1, T2], dtype=float)
         self._T_ext = self.T_ext.tolist()
 
-    def cable_forces(self, y, s=None):
-        """Everything about the cables at one state y (20,): AB = [A; B] (6, 3), cable vectors
-        l (N, 3) [m], lengths L (N,) [m], tensions t (N,) [N] and forces F = t l / L (N, 3) [N]
-        (eqs 13-15); ``s`` = y.tolist() if the caller has it. For many states, see
-        :meth:`cable_tensions`."""
+    def set_cables(self, t_ref, l0, l0dot, alive):
+        """The winch and cut inputs from t_ref [s] on: l0 (N,) [m] the unstretched lengths at
+        t_ref, l0dot (N,) [m/s] the payout rates, alive (N,) False for a cut cable."""
+        self.t_ref = float(t_ref)
+        self.l0 = np.array(l0, dtype=float)
+        self.l0dot = np.array(l0dot, dtype=float)
+        self.alive = np.array(alive, dtype=bool)
+        self._table = (cables.scalar_table(self.a, self.b, self.AE, self.l0, self.l0dot, self.c, self.alive)
+                       if self._scalar else None)
+
+    def cables_at(self, t):
+        """The cable inputs at times t (scalar or (n,)) [s]: :class:`Cables` of shape (N,) or (n, N)."""
+        tau = np.asarray(t, float)[..., None] - self.t_ref
+        l0 = self.l0 + self.l0dot * tau
+        return Cables(l0, np.broadcast_to(self.l0dot, l0.shape), np.broadcast_to(self.alive, l0.shape))
+
+    def cable_forces(self, y, s=None, t=None):
+        """Everything about the cables at one state y (20,) at time t (default t_ref): AB = [A; B]
+        (6, 3), cable vectors l (N, 3) [m], lengths L (N,) [m], tensions t (N,) [N] and forces
+        F = t l / L (N, 3) [N] (eqs 13-15); ``s`` = y.tolist() if the caller has it. For many
+        states, see :meth:`cable_tensions`."""
         if s is None:
             s = y.tolist()
+        l0 = self.l0 if t is None else self.l0 + self.l0dot * (t - self.t_ref)
         AB = np.array(quat_rows(s[SLICES.quat1]) + quat_rows(s[SLICES.quat2]))
         l = cables.vectors(self.ab, AB, y[SLICES.R])                  # eq 15
         # A zero length gives NaN here; the integration driver checks every result it returns.
@@ -117,7 +148,7 @@ class Model:
             W = np.vstack([skew_T(y[SLICES.omega1] - Om * AB[0:3, 2]) @ AB[0:3],
                            skew_T(y[SLICES.omega2] - Om * AB[3:6, 2]) @ AB[3:6]])
             Ldot = np.einsum("ij,ij->i", l, y[SLICES.Rdot] + self.ab @ W) / L
-        t = cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
+        t = cables.tensions(self.AE, l0, L, self.tension_only, self.c, Ldot, self.l0dot, self.alive)
         return AB, l, L, t, l * (t / L)[:, None]
 
     def rhs(self, t, y):
@@ -129,13 +160,14 @@ class Model:
             A, B = quat_rows(s[SLICES.quat1]), quat_rows(s[SLICES.quat2])
             Az, Bz = [A[0][2], A[1][2], A[2][2]], [B[0][2], B[1][2], B[2][2]]
         else:
-            AB, l, L, tension, F = self.cable_forces(y, s)
+            AB, l, L, tension, F = self.cable_forces(y, s, t)
             Az, Bz = AB[0:3, 2].tolist(), AB[3:6, 2].tolist()
         w1r = [w1[0] - Om * Az[0], w1[1] - Om * Az[1], w1[2] - Om * Az[2]]
         w2r = [w2[0] - Om * Bz[0], w2[1] - Om * Bz[1], w2[2] - Om * Bz[2]]
         if self._table is not None:
             (F1, F2, F3), T1, T2 = cables.resultants_scalar(
-                self._table, A, B, s[SLICES.R], self.tension_only, (s[SLICES.Rdot], w1r, w2r) if self.damped else None)
+                self._table, A, B, s[SLICES.R], self.tension_only, (s[SLICES.Rdot], w1r, w2r) if self.damped else None,
+                t - self.t_ref)
         else:
             (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
         Te1, Te2 = self._T_ext
@@ -151,8 +183,9 @@ class Model:
             + _quat_rate(s[SLICES.quat2], w2r)
             + _euler(self._I[1], self._Iinv[1], w2, [T2[0] + Te2[0], T2[1] + Te2[1], T2[2] + Te2[2]]))
 
-    def cable_tensions(self, Y):
-        """Cable lengths L [m] and tensions t [N], each (n, N), of many states Y (n, 20) (eqs 13-15)."""
+    def _cable_quantities(self, Y, cab):
+        """L, dL/dt (None without damping), the tensions t and the elastic tensions
+        t_e = AE (L - l0) / l0 of states Y (n, 20) with cable inputs ``cab`` (n, N)."""
         A, B = quat_to_A(Y[:, SLICES.quat1]), quat_to_A(Y[:, SLICES.quat2])
         l = Y[:, None, SLICES.R] + self.b @ B - self.a @ A             # eq 15, (n, N, 3)
         L = np.sqrt(np.sum(l * l, axis=2))
@@ -163,22 +196,62 @@ class Model:
             ldot = (Y[:, None, SLICES.Rdot] + np.cross(w2[:, None, :], self.b[None]) @ B
                     - np.cross(w1[:, None, :], self.a[None]) @ A)
             Ldot = np.sum(l * ldot, axis=2) / L
-        return L, cables.tensions(self.k, self.l0, L, self.tension_only, self.c, Ldot)
+        t = cables.tensions(self.AE, cab.l0, L, self.tension_only, self.c, Ldot, cab.l0dot, cab.alive)
+        return L, Ldot, t, self.AE / cab.l0 * (L - cab.l0)
 
-    def energy(self, Y):
+    def _cab(self, n, cab):
+        """The cable inputs for n states: ``cab`` as given, else the model's at t_ref."""
+        if cab is None:
+            cab = self.cables_at(self.t_ref)
+        return Cables(*(np.broadcast_to(x, (n, len(self.AE))) for x in cab))
+
+    def cable_tensions(self, Y, cab=None):
+        """Cable lengths L [m] and tensions t [N], each (n, N), of many states Y (n, 20) (eqs 13-15),
+        with the cable inputs ``cab`` (:class:`Cables`, (N,) or (n, N); default the model's at t_ref)."""
+        L, _, t, _ = self._cable_quantities(Y, self._cab(len(Y), cab))
+        return L, t
+
+    def strain_energy(self, Y, cab=None):
+        """Strain energy of the cables, U = Σ AE (L - l0)² / (2 l0) over the cables that are
+        stretched (all of them if not tension-only) and not cut [J], shape (n,) (docs/winches.md)."""
+        cab = self._cab(len(Y), cab)
+        L, _, _, _ = self._cable_quantities(Y, cab)
+        stretch = L - cab.l0
+        if self.tension_only:
+            stretch = np.maximum(stretch, 0.0)
+        return 0.5 * np.sum(np.where(cab.alive, self.AE / cab.l0 * stretch**2, 0.0), axis=1)
+
+    def winch_power(self, Y, cab=None):
+        """The power the winches put into the system [W], shape (n,): Σ -(t + t_e ε / 2) l0dot
+        over the cables, ε = L / l0 - 1 (docs/winches.md); t_e ε / 2 counts only where the
+        cable holds strain energy."""
+        cab = self._cab(len(Y), cab)
+        L, _, t, te = self._cable_quantities(Y, cab)
+        stored = cab.alive & ((L > cab.l0) | (not self.tension_only))
+        eps = L / cab.l0 - 1.0
+        return -np.sum((t + np.where(stored, 0.5 * te * eps, 0.0)) * cab.l0dot, axis=1)
+
+    def dissipation(self, Y, cab=None):
+        """The power the cables' damping dissipates [W], shape (n,): Σ (t - t_e)(dL/dt - l0dot)
+        over the stretched cables (docs/winches.md); zeros without damping."""
+        cab = self._cab(len(Y), cab)
+        L, Ldot, t, te = self._cable_quantities(Y, cab)
+        if Ldot is None:
+            return np.zeros(len(Y))
+        stored = cab.alive & ((L > cab.l0) | (not self.tension_only))
+        return np.sum(np.where(stored, (t - te) * (Ldot - cab.l0dot), 0.0), axis=1)
+
+    def energy(self, Y, cab=None):
         """Total energy [J] of states Y ((20,) or (n, 20)): rotational and translational kinetic
-        energy (inertial velocities) plus the cables' strain energy. Conserved without damping
-        and external torque."""
+        energy (inertial velocities) plus the cables' strain energy, with the cable inputs
+        ``cab`` (default the model's at t_ref). Conserved without damping, external torque,
+        winches and cuts; dE/dt = winch_power - dissipation (docs/winches.md)."""
         Y2 = np.atleast_2d(Y)
-        L, _ = self.cable_tensions(Y2)
         w1, w2 = Y2[:, SLICES.omega1], Y2[:, SLICES.omega2]
         R = Y2[:, SLICES.R]
         v = Y2[:, SLICES.Rdot] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])  # Ṙ + Ω ẑ × R
-        stretch = L - self.l0
-        if self.tension_only:
-            stretch = np.maximum(stretch, 0.0)
-        E = 0.5 * (np.sum((w1 @ self.I1) * w1, axis=1) + np.sum((w2 @ self.I2) * w2, axis=1)
-                   + self.m * np.sum(v * v, axis=1) + stretch**2 @ self.k)
+        E = (0.5 * (np.sum((w1 @ self.I1) * w1, axis=1) + np.sum((w2 @ self.I2) * w2, axis=1)
+                    + self.m * np.sum(v * v, axis=1)) + self.strain_energy(Y2, cab))
         return E if np.ndim(Y) == 2 else float(E[0])
 
     def angular_momentum(self, t, Y):

@@ -7,8 +7,8 @@ interpolation when it is shorter than the solver's step, and the result does not
 
 The integrator is restarted only where the right-hand side is not smooth:
 
-- where an input changes (:meth:`Propagator.set_input`), or the state is saved or replaced,
-  from the state at that time;
+- where an input changes (:meth:`Propagator.set_input`: torques, winch payout rates, cuts),
+  or the state is saved or replaced, from the state at that time;
 - at each slack kink of a tension-only cable (l = l0). A step that would cross a kink is
   bounded at its predicted crossing (repeatedly, until a step ends with the cable at l0), and a
   trial step rejected across a kink is retried to just past the kink located on it (so the
@@ -164,7 +164,8 @@ class Propagator:
         self.compiled = k is not None
         self._k = k if k is not None else kernel
         m = model
-        self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.k, m.l0, m.c)
+        self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0,
+                                m.c, m.l0dot, m.alive, m.t_ref)
         # what the kernel's primitives get: the flat parameters (compiled), or the model's RHS
         # with them (numpy path)
         self._args = self._P if self.compiled else SimpleNamespace(rhs=model.rhs, flat=self._P)
@@ -177,8 +178,7 @@ class Propagator:
         self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, 20))     # the last step's interpolant
         self._G = np.zeros((2, n_cables))                           # gaps l - l0 now and a step ago
         self._work = np.zeros((2, 20))
-        # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for
-        self._kink_tol = max(self.rtol, 1e-13) * np.asarray(m.l0, float)
+        self._set_kink_tol()
 
     # ------------------------------------------------------------------ state and inputs
     @property
@@ -198,14 +198,69 @@ class Propagator:
         self.model.set_torques(T[0], T[1])
         self._P[kernel.P_T1:kernel.P_T1 + 6] = self.model.T_ext.ravel()
 
-    def set_input(self, T1, T2):
-        """External torques on body 1 and body 2 (each in its own axes) [N m] from the current
-        point on; restarts the integrator there if they change."""
+    def _set_cables(self, t_ref, l0, l0dot, alive):
+        self.model.set_cables(t_ref, l0, l0dot, alive)
+        m = self.model
+        kernel.set_cables(self._P, m.t_ref, m.l0, m.l0dot, m.alive)
+        self._set_kink_tol()
+
+    def _set_kink_tol(self):
+        # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for
+        self._kink_tol = max(self.rtol, 1e-13) * np.abs(self.model.cables_at(self.t).l0)
+
+    @property
+    def l0(self):
+        """The cables' unstretched lengths at the current point [m], shape (N,)."""
+        return self.model.cables_at(self.t).l0
+
+    @property
+    def cut(self):
+        """Which cables are cut, shape (N,) bool."""
+        return ~self.model.alive
+
+    def set_input(self, T1, T2, l0dot=None, cut=None):
+        """The inputs from the current point on; restarts the integrator there if they change.
+
+        Parameters
+        ----------
+        T1, T2 : array_like, shape (3,)
+            External torques on body 1 and body 2, each in its own axes [N m].
+        l0dot : array_like, shape (N,), optional
+            The winches' payout rates dl0/dt [m/s], held until the next call (unchanged if
+            not given). l0 stays continuous: it is taken at the current point and grows
+            linearly from there.
+        cut : array_like of bool, shape (N,), optional
+            Cables cut from now on; a cut cable stays cut (False does not mend it).
+        """
         T = np.array([T1, T2], dtype=float)
         if T.shape != (2, 3) or not np.all(np.isfinite(T)):
             raise SimulationError(f"inputs T1, T2: expected two finite 3-vectors, got {np.asarray(T).tolist()}")
-        if not np.array_equal(T, self.model.T_ext):
+        m, n = self.model, len(self.model.AE)
+        rates = m.l0dot
+        if l0dot is not None:
+            rates = np.array(l0dot, dtype=float)
+            if rates.shape != (n,) or not np.all(np.isfinite(rates)):
+                raise SimulationError(f"input l0dot: expected {n} finite payout rates [m/s], got "
+                                      f"{np.asarray(l0dot).tolist()}")
+        alive = m.alive
+        if cut is not None:
+            c = np.asarray(cut)
+            if c.shape != (n,) or c.dtype != bool:
+                raise SimulationError(f"input cut: expected {n} booleans, got {c.tolist()}")
+            alive = m.alive & ~c
+        changed = False
+        if not np.array_equal(T, m.T_ext):
             self._set_torques(T)
+            changed = True
+        if not np.array_equal(rates, m.l0dot):
+            # rebase l0 at the current point only when a rate changes, so that a constant rate
+            # gives the same l0(t) however often the inputs are set
+            self._set_cables(self.t, self.l0, rates, alive)
+            changed = True
+        elif not np.array_equal(alive, m.alive):
+            self._set_cables(m.t_ref, m.l0, m.l0dot, alive)
+            changed = True
+        if changed:
             self.restart()
 
     def restart(self, t=None, y=None):
@@ -228,13 +283,16 @@ class Propagator:
         a restored copy take exactly the same steps (bit for bit).
         """
         self.restart()
-        return {"t": self.t, "y": self.y.tolist(), "h": self.h, "T": self.model.T_ext.tolist(),
-                "events": self.events}
+        m = self.model
+        return {"t": self.t, "y": self.y.tolist(), "h": self.h, "T": m.T_ext.tolist(),
+                "events": self.events, "t_ref": m.t_ref, "l0": m.l0.tolist(), "l0dot": m.l0dot.tolist(),
+                "cut": (~m.alive).tolist()}
 
     def restore(self, state):
         """Return to a state from :meth:`save`."""
         self._set_torques(np.asarray(state["T"], float))
         self.restart(state["t"], state["y"])
+        self._set_cables(state["t_ref"], state["l0"], state["l0dot"], ~np.asarray(state["cut"], bool))
         self._st[kernel.ST_H] = state["h"] or 0.0
         self._st[kernel.ST_EVENTS] = state["events"]
 
@@ -262,6 +320,16 @@ class Propagator:
         self.t, self.y = float(t_eval[-1]), Y[-1].copy()
         return Y
 
+    def _check_lengths(self, t1):
+        """SimulationError if a winch would reel a cable in to zero length before t1."""
+        m = self.model
+        ending = m.alive & (m.l0dot < 0.0) & ~(m.cables_at(t1).l0 > 0.0)
+        if np.any(ending):
+            k = int(np.flatnonzero(ending)[0])
+            t_zero = m.t_ref - m.l0[k] / m.l0dot[k]
+            raise SimulationError(f"cable {k + 1}: its winch reels it in to zero unstretched length at "
+                                  f"t = {t_zero:.6g} s (payout rate {m.l0dot[k]:.6g} m/s); stop or reverse it sooner")
+
     def _sample(self, t_eval):
         """States at the increasing times t_eval >= t, stepping as far as needed."""
         t_eval = np.ascontiguousarray(t_eval, dtype=float)
@@ -272,6 +340,7 @@ class Propagator:
             i += 1
         if i == len(t_eval):
             return out
+        self._check_lengths(t_eval[-1])
         self._st[kernel.ST_T] = self.t
         _, status = self._k.sample(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
                                    self._sub, self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol,

@@ -12,7 +12,7 @@ import numpy as np
 from . import checks, coords
 from .case import Q_PHI, Q_R, Q_THETA
 from .errors import InputError
-from .nonlinear import SLICES, Model
+from .nonlinear import SLICES, Cables, Model
 from .propagator import Propagator, tolerance_scale
 
 
@@ -32,7 +32,10 @@ class Response:
     ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
     axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` |R|; ``omega1``, ``omega2``
     absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
-    carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)).
+    carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
+    cables' unstretched lengths ``l0`` (n, N), ``cut`` (n, N) and the winches' power
+    ``winch_power`` (n,) [W] (docs/winches.md). At a time where an input changes, the outputs
+    are those of the interval that ends there.
     """
 
     model: str
@@ -47,6 +50,9 @@ class Response:
     energy: np.ndarray | None = None
     H: np.ndarray | None = None
     nfev: int = 0
+    l0: np.ndarray | None = None
+    cut: np.ndarray | None = None
+    winch_power: np.ndarray | None = None
 
 
 def time_grid(t_end, dt):
@@ -59,46 +65,72 @@ def time_grid(t_end, dt):
     return t if t[-1] >= t_end * (1 - 1e-12) else np.append(t, t_end)
 
 
-def nonlinear_outputs(model, equilibrium, t, Y, invariants=True):
-    """Response quantities of nonlinear states Y (n, 20) at times t; energy and H only with
-    ``invariants`` (they cost as much again, and a co-simulation step rarely reads them)."""
+def nonlinear_outputs(model, equilibrium, t, Y, invariants=True, cab=None):
+    """Response quantities of nonlinear states Y (n, 20) at times t; energy, H and the winch
+    power only with ``invariants`` (they cost as much again, and a co-simulation step rarely
+    reads them). ``cab``: the cable inputs at t (:class:`~cablestation.nonlinear.Cables`),
+    default the model's current ones."""
     q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
     S = SLICES
+    cab = model.cables_at(t) if cab is None else cab
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
-                    omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(), tensions=model.cable_tensions(Y)[1],
-                    states=Y, energy=model.energy(Y) if invariants else None,
-                    H=model.angular_momentum(t, Y) if invariants else None)
+                    omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(),
+                    tensions=model.cable_tensions(Y, cab)[1], states=Y,
+                    energy=model.energy(Y, cab) if invariants else None,
+                    H=model.angular_momentum(t, Y) if invariants else None,
+                    l0=np.array(cab.l0), cut=~np.asarray(cab.alive),
+                    winch_power=model.winch_power(Y, cab) if invariants else None)
 
 
-def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None):
+def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None, schedule=None):
     """Nonlinear response at times t (from t[0]) from deviation q0 and rates qdot0.
 
     ``torques``: external torques on the bodies (body axes) [N m], either constant, shape (2, 3),
     or a history of shape (len(t), 6) = (T1, T2) held from each t[k] to t[k+1], as a
     co-simulation master applies inputs at communication points. With a history the
     integrator lands on every t[k] and restarts wherever the torques change.
+
+    ``schedule``: the winches and cuts (:class:`~cablestation.case.Schedule`); the integrator
+    lands exactly on each of its breakpoints and sets the new inputs there.
     """
     t = checks.times(t)
     q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
     model = Model(case)
     history = None
+    T = np.zeros((2, 3))
     if torques is not None:
         torques = checks.torques(torques, len(t))
         if torques.shape == (2, 3):
-            model.set_torques(*torques)
+            T = torques
         else:
             history = torques
+            T = history[0].reshape(2, 3)
+    model.set_torques(*T)
+    if schedule:
+        model.set_cables(t[0], schedule.l0(t[0]), schedule.rates(t[0]), ~schedule.cut(t[0]))
     y0 = coords.state_from_q(equilibrium, case.Omega, q0, qdot0)
     prop = Propagator(model, t[0], y0, rtol, tolerance_scale(case, equilibrium, y0))
-    if history is None:
-        Y = prop.run(t)
-    else:
-        Y = np.empty((len(t), len(y0)))
-        Y[0] = y0
-        for k in range(1, len(t)):
-            prop.set_input(history[k - 1, :3], history[k - 1, 3:])
-            Y[k] = prop.advance(t[k])
-    r = nonlinear_outputs(model, equilibrium, t, Y)
+    events = set(schedule.breakpoints.tolist()) if schedule else set()
+    if history is not None:
+        events |= set(t[1:-1].tolist())
+    events = sorted(b for b in events if t[0] < b < t[-1]) + [t[-1]]
+    Y = np.empty((len(t), len(y0)))
+    parts = []
+    i = 0
+    for b in events:
+        j = int(np.searchsorted(t, b, side="right"))
+        if j > i:
+            Y[i:j] = prop.run(t[i:j])
+            parts.append(model.cables_at(t[i:j]))
+        if b < t[-1]:
+            prop.advance(b)
+            if history is not None:
+                T = history[j - 1].reshape(2, 3)      # the row of the last output time <= b
+            prop.set_input(T[0], T[1], schedule.rates(b) if schedule else None,
+                           schedule.cut(b) if schedule else None)
+        i = j
+    cab = Cables(*(np.concatenate([getattr(p, f) for p in parts]) for f in Cables._fields))
+    r = nonlinear_outputs(model, equilibrium, t, Y, cab=cab)
     return Response(**{**r.__dict__, "nfev": prop.nfev})
 
 

@@ -108,7 +108,7 @@ BAD_INPUTS = [
     ({"model": "linear", "t": [0.0, 1.0], "torques": np.zeros((2, 6))},
      r"torques: the linear model takes constant torques of shape \(2, 3\)"),
     ({"scenario": "case1", "q0": np.zeros(9)}, "give a scenario or an initial condition q0, qdot0, not both"),
-    ({"scenario": None}, r"scenario: give a scenario \(one of: case1, case2\) or q0, qdot0"),
+    ({"scenario": None}, r"scenario: give a scenario \(one of: case1, case2, deploy, cut1\) or q0, qdot0"),
     ({"scenario": 3}, "scenario: expected a scenario name or a Scenario, got 3"),
     ({"t": [0.0, 1.0], "t_end": 1.0}, "t: give the output times t, or t_end and dt, not both"),
 ]

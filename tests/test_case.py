@@ -120,7 +120,7 @@ def test_errors_name_the_file(tmp_path):
 
 
 def test_unknown_scenario_names_the_known_ones(fig3):
-    with pytest.raises(CaseError, match=r"unknown scenario 'case3' \(known: case1, case2\)"):
+    with pytest.raises(CaseError, match=r"unknown scenario 'case3' \(known: case1, case2, cut1, deploy\)"):
         fig3.scenario("case3")
 
 

@@ -156,7 +156,7 @@ MISUSE = [
     (["simulate", "fig3", "--scenario", "case1", "--rtol", "nan"], "rtol: must be a number between"),
     (["simulate", "fig3", "--scenario", "case1", "--dt", "0"], "dt: must be a finite time > 0 s"),
     (["compare", "fig3", "--scenario", "case1", "--t-end", "-5"], "t_end: must be a finite time > 0 s"),
-    (["simulate", "fig3", "--scenario", "nope"], r"unknown scenario 'nope' \(known: case1, case2\)"),
+    (["simulate", "fig3", "--scenario", "nope"], r"unknown scenario 'nope' \(known: case1, case2, cut1, deploy\)"),
     (["validity", "fig3", "--scenario", "nope"], "unknown scenario 'nope'"),
     (["equilibrium", "{tmp}/typo.toml"], r"typo.toml: cable\[1\].lo: unknown key \(did you mean 'l0'\?"),
     (["equilibrium", "{tmp}/none.toml"], "cannot read case"),

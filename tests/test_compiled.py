@@ -48,9 +48,11 @@ def close(a, b, rel):
     return float((np.abs(a - b) / size).max()) <= rel
 
 
+@pytest.mark.parametrize("winches", [False, True])
 @pytest.mark.parametrize("which", ["fig3", "general-slack", "ring12-damped-slack", "ring40-damped"])
-def test_numba_rhs_equals_the_model(fig3, which):
-    # A second statement of eqs 1-15: equal to Model.rhs over generated states, taut and slack.
+def test_numba_rhs_equals_the_model(fig3, which, winches):
+    # A second statement of eqs 1-15: equal to Model.rhs over generated states, taut and slack,
+    # with and without winches paying out (or in) and a cut cable.
     case = {"fig3": fig3, "general-slack": general_case(tension_only=True),
             "ring12-damped-slack": ring_case(fig3, 12, 50.0, True),
             "ring40-damped": ring_case(fig3, 40, 80.0, False)}[which]
@@ -58,18 +60,30 @@ def test_numba_rhs_equals_the_model(fig3, which):
     e = eqm.solve(case)
     rng = np.random.default_rng(7)
     model = Model(case)
+    t = 0.0
+    if winches:
+        t = 7.5
+        alive = np.ones(case.N, bool)
+        alive[1] = False
+        model.set_cables(3.0, case.l0 * (1 + 0.01 * rng.normal(size=case.N)), 0.05 * rng.normal(size=case.N), alive)
     P = kernel.params(model.Omega, model.m, model.tension_only, model.damped, model.I1, model.I2,
-                      [[1.0, -2.0, 3.0], [0.5, 0.0, -4.0]], model.a, model.b, model.k, model.l0, model.c)
+                      [[1.0, -2.0, 3.0], [0.5, 0.0, -4.0]], model.a, model.b, model.AE, model.l0, model.c,
+                      model.l0dot, model.alive, model.t_ref)
     model.set_torques([1.0, -2.0, 3.0], [0.5, 0.0, -4.0])
     slack = 0
     for _ in range(50):
         q, qdot = rng.normal(size=9) * 0.05, rng.normal(size=9) * 0.01
         q[3:6] = rng.normal(size=3) * 0.5            # up to ~1 m off: some cables slack
         y = coords.state_from_q(e, case.Omega, q, qdot)
-        ref = model.rhs(0.0, y)
-        np.testing.assert_allclose(k.rhs(0.0, y, P), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
-        g = k.gaps(0.0, y, P)
-        np.testing.assert_allclose(g, model.cable_forces(y)[2] - model.l0, rtol=0, atol=1e-12 * model.l0.max())
+        ref = model.rhs(t, y)
+        got = k.rhs(t, y, P)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        if case.N <= 12:                              # the scalar RHS: the same operations
+            np.testing.assert_array_equal(got, ref)
+        g = k.gaps(t, y, P)
+        l0 = model.cables_at(t).l0
+        gap = np.where(model.alive, model.cable_forces(y, t=t)[2] - l0, 1.0)
+        np.testing.assert_allclose(g, gap, rtol=0, atol=1e-12 * model.l0.max())
         slack += np.sum(g < 0)
     assert slack > 0 or not case.tension_only
 

@@ -1,0 +1,274 @@
+"""Winches and cable cuts (issue 11): the inputs on both paths, save/restore, the energy
+balance with the winches' power (docs/winches.md), momentum, cuts, and the case files."""
+
+import json
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from cablestation import CaseError, SimulationError, Station, coords, propagator, responses
+from cablestation import equilibrium as eqm
+from cablestation.case import Cut, Scenario, Schedule, Winch
+from cablestation.caseio import case_from_dict, load_case
+from cablestation.nonlinear import SLICES, Cables, Model
+
+from conftest import general_case
+
+
+def start(case, scenario="case1"):
+    e = eqm.solve(case)
+    q0, qdot0 = responses.initial_q(e, case.scenario(scenario))
+    y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+    return e, y0, propagator.tolerance_scale(case, e, y0)
+
+
+def drive(prop, n):
+    """Torques, payout rates and a cut changing at communication points; a save at t = 6 s
+    and the run continued from a restored copy."""
+    out = []
+    for k in range(1, 121):
+        t = 0.1 * k
+        rates = 0.02 * np.sin(np.arange(1, n + 1) * t / 3)
+        cut = np.zeros(n, bool)
+        cut[0] = t >= 4.0
+        prop.set_input([5 * np.sin(t), 0.0, 0.0], [0.0, 0.0, -3.0], rates, cut)
+        out.append(prop.advance(t))
+        if k == 60:
+            saved = json.loads(json.dumps(prop.save()))
+    first = np.array(out)
+    prop.restore(saved)
+    again = np.array([prop.advance(0.1 * k) for k in range(61, 121)])     # inputs held from t = 6 s
+    return first, again, prop.nfev, prop.events, prop.l0, prop.cut
+
+
+@pytest.mark.parametrize("which", ["fig3-case2", "general-slack-damped"])
+def test_both_paths_agree_to_the_bit_with_winches_and_a_cut(fig3, which):
+    pytest.importorskip("numba", reason="the compiled path needs numba")
+    if which == "fig3-case2":
+        case, sc = fig3, "case2"
+    else:
+        from dataclasses import replace
+        base = general_case(tension_only=True)
+        case = replace(base, damping=np.full(base.N, 300.0),
+                       scenarios={"s": Scenario(dq=np.r_[0, 0, 0, -0.3, 0, 0, 0, 0, 0], rates=np.zeros(9))})
+        sc = "s"
+    e, y0, scale = start(case, sc)
+    runs = [drive(propagator.Propagator(Model(case), 0.0, y0, 1e-10, scale, compiled=c), case.N) for c in (False, True)]
+    (fa, ra, na, ea, la, ca), (fb, rb, nb, eb, lb, cb) = runs
+    assert_array_equal(fa, fb)
+    assert_array_equal(ra, rb)
+    assert na == nb and ea == eb > 0
+    assert_array_equal(la, lb)
+    assert ca[0] and cb[0] and not ca[1:].any()
+
+
+def test_save_restore_carries_the_winch_state_bit_for_bit(fig3):
+    e, y0, scale = start(fig3, "case2")
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    prop.set_input(np.zeros(3), np.zeros(3), [0.01, -0.02, 0.03, 0.0], [False, True, False, False])
+    prop.advance(3.7)
+    saved = json.loads(json.dumps(prop.save()))
+    a = prop.run(np.linspace(3.7, 20.0, 40))
+    other = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)    # fresh inputs: none
+    other.restore(saved)
+    b = other.run(np.linspace(3.7, 20.0, 40))
+    assert_array_equal(a, b)
+    assert_array_equal(other.l0, prop.l0)
+    # l0 grew linearly from its value at t = 0 (the rate was set there), exactly as written
+    assert_array_equal(prop.l0, fig3.l0 + np.array([0.01, -0.02, 0.03, 0.0]) * (20.0 - 0.0))
+
+
+def test_setting_the_same_rate_again_changes_nothing(fig3):
+    e, y0, scale = start(fig3)
+    rates = np.full(4, 0.01)
+    a = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    a.set_input(np.zeros(3), np.zeros(3), rates)
+    Ya = a.run(np.arange(0.0, 10.01, 0.5))
+    b = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    Yb = [b.advance(0.0)]
+    for t in np.arange(0.5, 10.01, 0.5):
+        b.set_input(np.zeros(3), np.zeros(3), rates, np.zeros(4, bool))   # unchanged: no restart
+        Yb.append(b.advance(t))
+    assert_array_equal(Ya, np.array(Yb))
+    assert a.nfev == b.nfev
+
+
+def test_bad_inputs_and_a_winch_reeling_a_cable_to_zero_are_refused(fig3):
+    e, y0, scale = start(fig3)
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    with pytest.raises(SimulationError, match=r"input l0dot: expected 4 finite payout rates"):
+        prop.set_input(np.zeros(3), np.zeros(3), [0.0, np.nan, 0.0, 0.0])
+    with pytest.raises(SimulationError, match=r"input cut: expected 4 booleans"):
+        prop.set_input(np.zeros(3), np.zeros(3), None, [0, 1, 0, 0])
+    prop.set_input(np.zeros(3), np.zeros(3), [0.0, -1.0, 0.0, 0.0])
+    y = prop.advance(30.0)                                  # l0 of cable 2 is 6 m here
+    t_zero = fig3.l0[1] / 1.0
+    with pytest.raises(SimulationError, match=rf"cable 2: its winch reels it in to zero unstretched length at "
+                                              rf"t = {t_zero:.6g} s"):
+        prop.advance(40.0)
+    assert prop.t == 30.0 and np.array_equal(prop.y, y)
+
+
+def test_a_cut_cable_stays_cut(fig3):
+    e, y0, scale = start(fig3)
+    prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
+    prop.set_input(np.zeros(3), np.zeros(3), None, [True, False, False, False])
+    prop.advance(1.0)
+    prop.set_input(np.zeros(3), np.zeros(3), None, [False, False, False, False])
+    assert prop.cut.tolist() == [True, False, False, False]
+
+
+def gl_work(st, scenario, t_end, rtol, dt=0.1, nodes=8, fine=0.01):
+    """The winches' work W = ∫ P_winch dt over a scenario by Gauss-Legendre quadrature on the
+    dense output, each interval split at the slack kinks (where P_winch has a corner), and the
+    run's E and H at the nodes. The trajectory does not depend on the times asked for
+    (test_propagator), so two runs with different output times are one trajectory."""
+    model = Model(st.case)
+    # the kinks: sign changes of the gaps l - l0 on a fine grid, located linearly between
+    # samples (to ~1e-5 s: a corner so placed costs ~1e-9 J)
+    times = responses.time_grid(t_end, fine)
+    r = st.simulate(scenario, t=times, rtol=rtol)
+    g = model.cable_tensions(r.states, Cables(r.l0, np.zeros_like(r.l0), ~r.cut))[0] - r.l0
+    k, i = np.nonzero(np.sign(g[1:]) * np.sign(g[:-1]) < 0)
+    kinks = times[k] - g[k, i] * (times[k + 1] - times[k]) / (g[k + 1, i] - g[k, i])
+    edges = np.union1d(responses.time_grid(t_end, dt), kinks)
+    edges = edges[np.r_[True, np.diff(edges) > 1e-9]]       # symmetric cables kink together
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    a, b = edges[:-1, None], edges[1:, None]
+    tn = (0.5 * (b - a) * x + 0.5 * (a + b)).ravel()
+    wn = (0.5 * (b - a) * w).ravel()
+    r = st.simulate(scenario, t=np.r_[0.0, tn, t_end], rtol=rtol)
+    W = float(np.sum(wn * r.winch_power[1:-1]))
+    return W, r, len(kinks)
+
+
+def test_deploy_energy_balance_and_momentum(fig3):
+    # Undamped fig3 paying out 60 ft -> 118 ft: E(t) - E(0) = ∫ P_winch dt (docs/winches.md),
+    # the cables going slack and taut again many times on the way.
+    st = Station(fig3)
+    W, r, kinks = gl_work(st, "deploy", 900.0, 1e-12)
+    dE = r.energy[-1] - r.energy[0]
+    assert kinks > 20 and (r.tensions == 0).any()
+    assert abs(W) > 0.3 * r.energy[0]                       # the winches do real work
+    assert abs(dE - W) <= 1e-9 * abs(W)
+    H = r.H
+    assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
+    np.testing.assert_allclose(r.l0[-1], 118 * 0.3048, rtol=1e-14)
+
+
+def test_a_cut_removes_the_strain_energy_it_held_and_keeps_the_momentum(fig3):
+    st = Station(fig3)
+    t = responses.time_grid(30.0, 0.1)
+    r = st.simulate("cut1", t=t, rtol=1e-12)
+    k = int(np.flatnonzero(t == 10.0)[0])
+    assert (r.tensions[k + 1:, 0] == 0).all() and (r.tensions[:k + 1, 0] > 0).all()
+    assert r.cut[k + 1:, 0].all() and not r.cut[:k + 1].any()
+    # the outputs at t = 10 s are those before the cut; the energy just after it is the same
+    # state without cable 1's strain energy
+    model = Model(fig3)
+    U1 = model.strain_energy(r.states[k:k + 1])[0] - model.strain_energy(
+        r.states[k:k + 1], Cables(fig3.l0, np.zeros(4), np.array([False, True, True, True])))[0]
+    after = model.energy(r.states[k:k + 1], Cables(fig3.l0, np.zeros(4), np.array([False, True, True, True])))[0]
+    assert U1 > 0
+    assert after == pytest.approx(r.energy[k] - U1, rel=1e-14)
+    before, rest = r.energy[:k + 1], r.energy[k + 1:]
+    assert np.abs(before - before[0]).max() <= 1e-10 * before[0]
+    assert np.abs(rest - after).max() <= 1e-10 * after
+    H = r.H
+    assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
+
+
+def test_the_run_lands_on_breakpoints_that_are_not_output_times(fig3):
+    # A cut at 10.05 s between outputs 0.1 s apart: the result equals a run whose outputs
+    # include 10.05 s (the run lands there in both), at the common times.
+    sc = Scenario(dq=np.zeros(9), rates=np.zeros(9), cut=[Cut(2, 10.05)], t_end=20.0)
+    st = Station(fig3)
+    t = responses.time_grid(20.0, 0.1)
+    a = st.simulate(sc, t=t)
+    b = st.simulate(sc, t=np.union1d(t, [10.05]))
+    keep = np.isin(b.t, t)
+    assert_array_equal(a.states, b.states[keep])
+    assert (a.tensions[a.t > 10.05, 1] == 0).all() and (a.tensions[a.t < 10.05, 1] > 0).all()
+
+
+DEPLOY = {"description": "x", "separation": 130.0, "t_end": 900.0,
+          "winch": [{"cable": "all", "t": [0.0, 600.0], "l0": [60.0, 118.0]}]}
+
+
+def fig3_with(scenario):
+    import tomllib
+    from importlib import resources
+    data = tomllib.loads(resources.files("cablestation.cases").joinpath("fig3.toml").read_text())
+    data["scenario"] = {"s": scenario}
+    return data
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"winch": [{"cable": "all", "t": [0.0, 600.0, 600.0], "l0": [60.0, 80.0, 118.0]}]},
+     r"scenario\.s\.winch\[1\]\.t: times must be strictly increasing; t\[3\] = 600.0 follows t\[2\] = 600.0"),
+    ({"winch": [{"cable": 2, "t": [0.0, 600.0], "l0": [60.0, -1.0]}]},
+     r"scenario\.s\.winch\[1\]\.l0: unstretched lengths must be > 0, got l0\[2\] = -1.0"),
+    ({"winch": [{"cable": 2, "t": [0.0, 600.0], "l0": [0.0, 1.0]}]},
+     r"scenario\.s\.winch\[1\]\.l0: unstretched lengths must be > 0, got l0\[1\] = 0.0"),
+    ({"winch": [{"cable": 5, "t": [0.0], "l0": [60.0]}]},
+     r"scenario\.s\.winch\[1\]\.cable: unknown cable 5 \(expected a cable number 1 to 4 or \"all\"\)"),
+    ({"winch": [{"cable": "all", "t": [0.0], "l0": [60.0]}, {"cable": 3, "t": [0.0], "l0": [50.0]}]},
+     r"scenario\.s\.winch\[2\]\.cable: cable 3 already has the schedule winch\[1\]"),
+    ({"winch": [{"cable": 1, "t": [0.0, 1.0], "l0": [60.0]}]},
+     r"scenario\.s\.winch\[1\]\.t, l0: expected lists of the same length >= 1, got 2 and 1"),
+    ({"winch": [{"cable": 1, "time": [0.0], "l0": [60.0]}]}, r"scenario\.s\.winch\[1\]\.time: unknown key"),
+    ({"cut": [{"cable": 1, "t": -2.0}]}, r"scenario\.s\.cut\[1\]\.t: a cut must be at t >= 0, got -2.0"),
+    ({"cut": [{"cable": "all", "t": 2.0}]},
+     r"scenario\.s\.cut\[1\]\.cable: unknown cable 'all' \(expected a cable number 1 to 4\)"),
+    ({"cut": [{"cable": 0, "t": 2.0}]}, r"scenario\.s\.cut\[1\]\.cable: unknown cable 0"),
+    ({"cut": {"cable": 1, "t": 2.0}}, r"scenario\.s\.cut: expected a list of tables"),
+])
+def test_bad_winch_and_cut_entries_name_the_field_and_reason(change, message):
+    sc = {k: v for k, v in DEPLOY.items() if k != "winch"} | change
+    with pytest.raises(CaseError, match=message):
+        case_from_dict(fig3_with(sc), "f.toml")
+
+
+def test_every_problem_is_reported_at_once():
+    sc = {**DEPLOY, "winch": [{"cable": 9, "t": [1.0, 0.0], "l0": [-1.0, 2.0]}], "cut": [{"cable": 1, "t": -1.0}]}
+    with pytest.raises(CaseError) as info:
+        case_from_dict(fig3_with(sc), "f.toml")
+    text = str(info.value)
+    for part in ("winch[1].cable: unknown cable 9", "winch[1].t: times must be strictly increasing",
+                 "winch[1].l0: unstretched lengths must be > 0", "cut[1].t: a cut must be at t >= 0"):
+        assert part in text
+
+
+def test_the_bundled_scenarios_convert_the_declared_units_exactly():
+    case = load_case("fig3")
+    FT = 0.3048
+    w = case.scenario("deploy").winch[0]
+    assert w.cable == "all"
+    assert_array_equal(w.t, [0.0, 600.0])
+    # in feet as the case declares, converted as the cables' l0 are (118 ft is the cables' l0)
+    assert w.l0[1] == case.l0[0]
+    np.testing.assert_allclose(w.l0, [60.0 * FT, 118.0 * FT], rtol=1e-15)
+    np.testing.assert_allclose(case.scenario("deploy").separation, 130.0 * FT, rtol=1e-15)
+    c = case.scenario("cut1").cut[0]
+    assert (c.cable, c.t) == (1, 10.0)
+
+
+def test_schedule_is_piecewise_linear_and_lands_on_its_breakpoints():
+    sc = Scenario(dq=np.zeros(9), rates=np.zeros(9),
+                  winch=[Winch(2, [5.0, 10.0, 30.0], [20.0, 30.0, 25.0])], cut=[Cut(1, 12.0)])
+    s = Schedule(sc, np.array([35.0, 35.0, 35.0]))
+    assert_array_equal(s.breakpoints, [5.0, 10.0, 12.0, 30.0])
+    assert_array_equal(s.l0(0.0), [35.0, 20.0, 35.0])            # held at l0[0] before t[0]
+    assert_array_equal(s.rates(0.0), [0, 0, 0])
+    assert_array_equal(s.rates(5.0), [0, 2.0, 0])
+    assert_array_equal(s.rates(12.0), [0, -0.25, 0])
+    assert_array_equal(s.rates(30.0), [0, 0, 0])
+    assert s.cut(12.0).tolist() == [True, False, False] and not s.cut(11.99).any()
+
+
+def test_linear_model_refuses_a_scenario_with_winches(fig3):
+    from cablestation import InputError
+    with pytest.raises(InputError, match="winches and cuts are inputs of the nonlinear model only"):
+        Station(fig3).simulate("deploy", model="linear")
+    assert SLICES.size == 20
