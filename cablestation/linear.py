@@ -1,7 +1,9 @@
-"""The linear model M q'' + C q' + K q = B_u u about an equilibrium (eqs 68-87), and its modes.
+"""The linear model M q'' + C q' + K q = B_u u + B_l δl0 about an equilibrium (eqs 68-87), and
+its modes.
 
 q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3): small rotations about each body's axes
-(A = (E - φ̃') A_e, eqs 70-71) and r = R - R_e; u = (T1, T2), external torques in body axes.
+(A = (E - φ̃') A_e, eqs 70-71) and r = R - R_e; u = (T1, T2), external torques in body axes;
+δl0 (N,) the changes of the cables' unstretched lengths (winches, docs/winches.md).
 """
 
 from dataclasses import dataclass
@@ -45,9 +47,10 @@ class StateSpace(NamedTuple):
 
 @dataclass(frozen=True)
 class LinearModel:
-    """M q'' + C q' + K q = B_u u (eq 87 with torque inputs), K = K_d + K_c.
+    """M q'' + C q' + K q = B_u u + B_l δl0 (eq 87 with torque and winch inputs), K = K_d + K_c.
 
-    Shapes: M, C, K, K_d, K_c (9, 9); B_u (9, 6). ``G`` (N, 3, 9) maps q to cable vector
+    Shapes: M, C, K, K_d, K_c (9, 9); B_u (9, 6); B_l (9, N), the input matrix of the changes
+    δl0 of the unstretched lengths [N/m, N m/m]. ``G`` (N, 3, 9) maps q to cable vector
     changes; ``unit`` (N, 3) are the equilibrium cable directions.
     """
 
@@ -59,6 +62,7 @@ class LinearModel:
     K_d: np.ndarray
     K_c: np.ndarray
     B_u: np.ndarray
+    B_l: np.ndarray
     G: np.ndarray
     unit: np.ndarray
     q_names: tuple = Q_NAMES
@@ -138,6 +142,9 @@ def linearize(case, equilibrium=None):
 
     K_c is ∇c (eq 31) at equilibrium with the φ columns post-multiplied by S⁻¹(φ_e) and the θ
     columns by U⁻¹(θ_e) (eqs 85-86). Cable damping, when given, adds Σ c_i G_iᵀ u_i u_iᵀ G_i to C.
+    B_l[:, i] = AE_i L_i / l0_i² G_iᵀ u_i for a taut cable (the generalised force -t_i G_iᵀ u_i
+    with ∂t_i/∂l0_i = -AE_i L_i / l0_i², eq 13), 0 for a slack one; with damping, a payout rate
+    δl̇0 enters likewise through -c_i G_iᵀ u_i (docs/winches.md).
     """
     e = eqm.solve(case) if equilibrium is None else equilibrium
     Om, m = case.Omega, case.m
@@ -161,5 +168,6 @@ def linearize(case, equilibrium=None):
     B_u = np.zeros((9, 6))
     B_u[0:3, 0:3] = np.eye(3)
     B_u[6:9, 3:6] = np.eye(3)
+    B_l = np.einsum("n,nki,nk->in", np.where(active, case.AE * L / case.l0**2, 0.0), G, unit)
     return LinearModel(case=case, equilibrium=e, M=M, C=C, K=K_d + K_c, K_d=K_d, K_c=K_c,
-                       B_u=B_u, G=G, unit=unit)
+                       B_u=B_u, B_l=B_l, G=G, unit=unit)

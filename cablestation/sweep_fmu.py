@@ -205,7 +205,7 @@ def fmu_point(sweep, values, row, blob):
     e = eqm.EquilibriumPoint(p=p, A=euler123(p[Q_PHI]), B=euler123(p[Q_THETA]), tensions=tensions)
     # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
     lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((9, 6)),
-                            G=None, unit=None)
+                            B_l=None, G=None, unit=None)
     row.update(equilibrium_metrics(e, lm.modes()))
     if scenario is None:
         return

@@ -131,3 +131,56 @@ def test_input_matrix_maps_body_torques(fig3):
     base = coords.qddot(model, y)
     model.set_torques(u[:3], u[3:])
     assert_allclose(coords.qddot(model, y) - base, qdd, rtol=1e-9, atol=1e-15)
+
+
+def numerical_B_l(case, e):
+    """M dq''/dl0 of the nonlinear right-hand side at equilibrium, by central differences in
+    each cable's unstretched length (nonlinear.Model with its winch input, not eqs 30-86)."""
+    model = Model(case)
+    M = linear.linearize(case, e).M
+    y = coords.state_from_q(e, case.Omega, np.zeros(9), np.zeros(9))
+    out = np.zeros((9, case.N))
+    for i in range(case.N):
+        d = np.zeros(case.N)
+        d[i] = 1e-6 * case.l0[i]
+        acc = []
+        for s in (1, -1):
+            model.set_cables(0.0, case.l0 + s * d, np.zeros(case.N), np.ones(case.N, bool))
+            acc.append(coords.qddot(model, y))
+        out[:, i] = M @ (acc[0] - acc[1]) / (2 * d[i])
+    return out
+
+
+@pytest.mark.parametrize("name", ["fig3", "general"])
+def test_winch_input_matrix_matches_the_nonlinear_model(fig3, name):
+    case = fig3 if name == "fig3" else general_case()
+    e = eqm.solve(case)
+    lm = linear.linearize(case, e)
+    assert lm.B_l.shape == (9, case.N)
+    B_num = numerical_B_l(case, e)
+    for rows in (slice(0, 3), slice(3, 6), slice(6, 9)):
+        assert_allclose(lm.B_l[rows], B_num[rows], rtol=0, atol=1e-7 * np.abs(B_num[rows]).max())
+    # paying out all cables of fig3 together moves the bodies apart only (no tilt)
+    if name == "fig3":
+        f = lm.B_l @ np.ones(4)
+        assert abs(f[3]) > 0 and np.abs(np.delete(f, 3)).max() <= 1e-9 * abs(f[3])
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases())
+def test_winch_input_matrix_on_random_cases(case):
+    e = eqm.solve(case)
+    B_num = numerical_B_l(case, e)
+    B_l = linear.linearize(case, e).B_l
+    for rows in (slice(0, 3), slice(3, 6), slice(6, 9)):
+        assert_allclose(B_l[rows], B_num[rows], rtol=0, atol=1e-7 * np.abs(B_num[rows]).max())
+
+
+def test_static_response_to_a_payout_matches_the_new_equilibrium(fig3):
+    # K δq = B_l δl0 to first order: the equilibrium of fig3 with all cables 1 mm longer
+    e = eqm.solve(fig3)
+    lm = linear.linearize(fig3, e)
+    dl = 1e-3
+    e2 = eqm.solve(dataclasses.replace(fig3, l0=fig3.l0 + dl))
+    dq = np.linalg.lstsq(lm.K, lm.B_l @ np.full(4, dl), rcond=None)[0]
+    assert dq[3] == pytest.approx(e2.separation - e.separation, rel=1e-3)
