@@ -262,3 +262,64 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
             marked[name] = (f, d, a)
     return ValidityMap(np.array(scales, float), np.array(ang_amp), np.array(ang_err), np.array(fractions, float),
                        np.array(rad_d), np.array(rad_a), float(stretch), marked, scenario, float(t[-1]))
+
+
+@dataclass(frozen=True)
+class AfterCut:
+    """The steady spin a system settles to after cables are cut, if damping lets it settle.
+
+    ``case``: the case without the cut cables, spinning at ``Omega`` [rad/s], the spin rate at
+    which its steady spin has the angular momentum ``H`` [kg m²/s] (about z) that the cut,
+    being internal, left unchanged; ``equilibrium``: its equilibrium (eqs 26-29).
+    """
+
+    case: object
+    equilibrium: eqm.Equilibrium
+    Omega: float
+    H: float
+
+
+def after_cut(case, cut, H, rtol=1e-13, max_iter=30):
+    """The equilibrium after the cables ``cut`` (numbers from 1) are cut, at the angular
+    momentum H [kg m²/s] about the spin axis (the run's inertial H_z, conserved by the cut).
+
+    The spin rate changes with the cut (the bodies take a new attitude and separation, so the
+    system's moment of inertia about z changes while H does not): it is found by the secant
+    method on H_z(Ω) = H, each H_z(Ω) that of the equilibrium solved at Ω.
+
+    Returns
+    -------
+    AfterCut
+
+    Raises
+    ------
+    ConvergenceError
+        If the spin rate is not found to rtol |H| in max_iter secant steps.
+    """
+    from .coords import state_from_q
+    from .nonlinear import Model
+
+    keep = np.setdiff1d(np.arange(case.N), np.asarray(cut, int) - 1)
+    if len(keep) == 0:
+        raise CaseError(["cut: no cable is left"], case.name)
+    reduced = dataclasses.replace(case, name=f"{case.name} without cable {', '.join(str(c) for c in cut)}",
+                                  a=case.a[keep], b=case.b[keep], AE=case.AE[keep], l0=case.l0[keep],
+                                  damping=case.damping[keep], scenarios={})
+
+    def excess(Omega):
+        c = dataclasses.replace(reduced, Omega=float(Omega))
+        e = eqm.solve(c)
+        y = state_from_q(e, c.Omega, np.zeros(9), np.zeros(9))
+        return Model(c).angular_momentum(0.0, y)[2] - H, c, e
+
+    O0, O1 = case.Omega, case.Omega * (1 + 1e-3)
+    f0, f1 = excess(O0)[0], excess(O1)[0]
+    history = []
+    for it in range(max_iter):
+        O0, O1, f0 = O1, O1 - f1 * (O1 - O0) / (f1 - f0), f1
+        f1, c, e = excess(O1)
+        history.append((f"secant {it + 1}", abs(f1) / abs(H)))
+        if abs(f1) <= rtol * abs(H):
+            return AfterCut(case=c, equilibrium=e, Omega=float(O1), H=float(H))
+    raise ConvergenceError(f"{reduced.name}: no spin rate with H = {H:.10g} kg m²/s found in {max_iter} secant "
+                           f"steps (last Omega {O1:.10g} rad/s, H off by {f1:.3g})", history, O1)

@@ -272,3 +272,52 @@ def test_linear_model_refuses_a_scenario_with_winches(fig3):
     with pytest.raises(InputError, match="winches and cuts are inputs of the nonlinear model only"):
         Station(fig3).simulate("deploy", model="linear")
     assert SLICES.size == 20
+
+
+def cone5(damping):
+    """fig3's bodies tied by a central cable and four inclined ones (a 20 ft square on the
+    station, an 8 ft square on the counterweight), all damped. Cutting the central cable keeps
+    the layout's mirror symmetry in z, so only in-plane motions are excited, and with inclined
+    cables each of them stretches a cable to first order: the dampers damp them all (slowest
+    in-plane rate 3.8e-3 1/s at c = 1e4 N s/m, from the linear model's eigenvalues). In fig3's
+    parallel layout the sway and tilt modes stretch no cable to first order and damp at
+    ~1e-5 1/s or not at all: a run would not settle in hours."""
+    from dataclasses import replace
+    fig3 = load_case("fig3")
+    ft = 0.3048
+    a = np.array([[35, 0, 0], [35, 10, 10], [35, -10, 10], [35, -10, -10], [35, 10, -10]]) * ft
+    b = np.array([[-35, 0, 0], [-35, 4, 4], [-35, -4, 4], [-35, -4, -4], [-35, 4, -4]]) * ft
+    return replace(fig3, name="cone5", a=a, b=b, AE=np.full(5, fig3.AE[0]), l0=np.full(5, fig3.l0[0]),
+                   damping=np.full(5, damping), scenarios={})
+
+
+def pose(y):
+    """What a steady spin fixes, whatever the frame has turned by about z [m]: R in body-1
+    axes, the relative attitude B Aᵀ and body 1's axes against the spin axis (A ẑ), the last
+    two scaled by |R| to lengths."""
+    from cablestation.rotations import quat_to_A
+    A, B = quat_to_A(y[None, SLICES.quat1])[0], quat_to_A(y[None, SLICES.quat2])[0]
+    R = np.linalg.norm(y[SLICES.R])
+    return np.r_[A @ y[SLICES.R], (B @ A.T).ravel() * R, A[:, 2] * R]
+
+
+def test_a_damped_cut_run_settles_on_the_directly_solved_equilibrium():
+    from cablestation import studies
+    case = cone5(1.0e4)
+    st = Station(case)
+    sc = Scenario(dq=np.zeros(9), rates=np.zeros(9), cut=[Cut(1, 5.0)])
+    r = st.simulate(sc, t=np.linspace(0.0, 4000.0, 81), rtol=1e-10)
+    H = r.H[0]
+    assert np.abs(H[:2]).max() <= 1e-12 * H[2]                  # H along the spin axis
+    after = studies.after_cut(case, [1], H[2])
+    e = after.equilibrium
+    # the solved equilibrium is a steady state of the nonlinear model at the new spin rate
+    y_e = coords.state_from_q(e, after.Omega, np.zeros(9), np.zeros(9))
+    rhs = Model(after.case).rhs(0.0, y_e)
+    assert np.abs(rhs).max() <= 1e-9 * np.abs(y_e).max() * after.Omega
+    assert after.Omega < case.Omega                            # further apart: spins slower
+    dev = np.abs(pose(r.states[-1]) - pose(y_e))
+    assert dev.max() <= 1e-6
+    assert abs(r.separation[-1] - e.separation) <= 1e-6
+    assert np.abs(pose(r.states[5]) - pose(y_e)).max() > 1e-3   # it did move: 0.14 m at the cut
+    assert (r.tensions[r.t > 5.0, 0] == 0).all()
