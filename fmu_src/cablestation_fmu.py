@@ -46,7 +46,7 @@ UNITS = {  # unit name -> exponents (kg, m, s, rad) for UnitDefinitions
     "kg.m2": (1, 2, 0, 0), "rad/s": (0, 0, -1, 1), "m/s": (0, 1, -1, 0), "N.m": (1, 2, -2, 0),
     "N.s/m": (1, 0, -1, 0), "J": (1, 2, -2, 0), "kg.m2/s": (1, 2, -1, 0), "kg/s2": (1, 0, -2, 0),
     "kg.m/s": (1, 1, -1, 0), "kg.m2/s2": (1, 2, -2, 0), "kg.m/s2": (1, 1, -2, 0), "1": (0, 0, 0, 0),
-    "kg.m": (1, 1, 0, 0), "kg/s": (1, 0, -1, 0),
+    "kg.m": (1, 1, 0, 0), "kg/s": (1, 0, -1, 0), "W": (1, 2, -3, 0),
 }
 
 
@@ -80,6 +80,7 @@ class CableStation(Fmi2Slave):
         self.tension_only = bool(data["tension_only"])
         self.linear = False
         self.T1, self.T2 = np.zeros(3), np.zeros(3)
+        self.rates, self.cut = np.zeros(self.N), np.zeros(self.N, bool)     # winch and cut inputs
         self.t = 0.0
         self.mode = "instantiated"       # -> "initialization" -> "stepping" -> "terminated"
         self.tolerance = None            # the host's, from fmi2SetupExperiment, if it defines one
@@ -120,7 +121,7 @@ class CableStation(Fmi2Slave):
     def _out(self, causality, name, key, index, unit, description):
         out = self.out
 
-        group = "invariants" if key in ("energy", "H") else "motion"
+        group = "invariants" if key in ("energy", "H", "winch_power") else "motion"
 
         def get():
             if group in self._stale and hasattr(self, "prop") and not self.failed:
@@ -185,6 +186,22 @@ class CableStation(Fmi2Slave):
                     arr[i] = v
                 self._reg(Real, f"T{body}[{i + 1}]", IN, "N.m", f"External torque on body {body}, body-{body} axes",
                           get, set_, start=0.0)
+        for k in range(self.N):
+            def get(k=k):
+                return float(self.rates[k])
+
+            def set_(v, k=k):
+                self.rates[k] = v
+            self._reg(Real, f"winch[{k + 1}].rate", IN, "m/s", f"Payout rate dl0/dt of cable {k + 1}'s winch, held "
+                      "over a communication step (l0 integrates continuously)", get, set_, start=0.0)
+        for k in range(self.N):
+            def get_cut(k=k):
+                return bool(self.cut[k])
+
+            def set_cut(v, k=k):
+                self.cut[k] = self.cut[k] or bool(v)
+            self._reg(Boolean, f"cable[{k + 1}].cut", IN, None, f"Cable {k + 1} is cut (from the next step on; a cut "
+                      "cable stays cut)", get_cut, set_cut, variability=Fmi2Variability.discrete, start=False)
         for i in range(9):
             self._out(OUT, f"q[{i + 1}]", "q", i, Q_UNITS[i], f"q{i + 1} = {_case.Q_NAMES[i]}")
         for i in range(9):
@@ -196,6 +213,10 @@ class CableStation(Fmi2Slave):
                           f"Absolute angular velocity of body {body}, body-{body} axes")
         for k in range(self.N):
             self._out(OUT, f"tension[{k + 1}]", "tension", k, "N", f"Tension of cable {k + 1}")
+        for k in range(self.N):
+            self._out(OUT, f"cable[{k + 1}].l0_now", "l0_now", k, "m", f"Unstretched length of cable {k + 1} now")
+        self._out(OUT, "winch_power", "winch_power", 0, "W", "Power the winches put into the system "
+                  "(docs/winches.md); energy changes by its integral")
         self._out(OUT, "energy", "energy", 0, "J", "Total energy (kinetic, inertial velocities, plus strain)")
         for i in range(3):
             self._out(OUT, f"H[{i + 1}]", "H", i, "kg.m2/s", "Angular momentum about the system centre, inertial")
@@ -250,6 +271,7 @@ class CableStation(Fmi2Slave):
     def set_boolean(self, vrs, values):
         for var, value in self._changes(vrs, [bool(v) for v in values], Boolean):
             var.setter(value)
+            self._inputs_set |= var.causality == IN
 
     def _changes(self, vrs, values, kind):
         """(variable, value) pairs to set, if FMI 2.0 allows each now (sec 3.2.3): fixed parameters
@@ -323,7 +345,7 @@ class CableStation(Fmi2Slave):
         self.model = _nonlinear.Model(case)
         y0 = _coords.state_from_q(e, case.Omega, p["dq0"], p["dqdot0"])
         self.prop = _propagator.Propagator(self.model, self.t, y0, rtol, _propagator.tolerance_scale(case, e, y0))
-        self.prop.set_input(self.T1, self.T2)
+        self.prop.set_input(self.T1, self.T2, self.rates, self.cut)
         self.x = np.r_[p["dq0"], p["dqdot0"]]
         self._linear_maps = {}
         self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
@@ -352,10 +374,14 @@ class CableStation(Fmi2Slave):
                 if key not in self._linear_maps:
                     self._linear_maps[key] = _responses.linear_propagator(self.lm, step_size)
                 Phi, Gam = self._linear_maps[key]
+                if np.any(self.rates != 0) or np.any(self.cut):
+                    raise CableStationError("winch[k].rate, cable[k].cut: the linear mode takes no winch or cut "
+                                            "inputs (they drive the nonlinear model)")
                 self.x = Phi @ self.x + Gam @ np.r_[self.T1, self.T2]
             else:
                 if self._inputs_set:
-                    self.prop.set_input(self.T1, self.T2)      # restarts the integrator if they changed
+                    # restarts the integrator if they changed
+                    self.prop.set_input(self.T1, self.T2, self.rates, self.cut)
                     self._inputs_set = False
                 self.prop.advance(t1)
         except _core.SimulationError as exc:
@@ -373,19 +399,22 @@ class CableStation(Fmi2Slave):
         if group == "invariants":
             y = (_coords.state_from_q(self.eq, self.case.Omega, self.x[:9], self.x[9:]) if self.linear
                  else self.prop.y)
-            self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
+            cab = self.model.cables_at(self.t)
+            self.out.update(energy=[self.model.energy(y, cab)], H=self.model.angular_momentum(self.t, y),
+                            winch_power=[0.0 if self.linear else self.model.winch_power(y[None, :], cab)[0]])
             return
         if self.linear:
             r = _responses.linear_outputs(self.lm, t, self.x[None, :9], self.x[None, 9:])
         else:
             r = _responses.nonlinear_outputs(self.model, self.eq, t, self.prop.y[None, :], invariants=False)
         self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
-                        omega2=r.omega2[0], tension=r.tensions[0])
+                        omega2=r.omega2[0], tension=r.tensions[0],
+                        l0_now=self.case.l0 if self.linear else self.prop.l0)
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):
         state = {"t": self.t, "mode": self.mode, "failed": self.failed, "T1": self.T1.tolist(),
-                 "T2": self.T2.tolist()}
+                 "T2": self.T2.tolist(), "rates": self.rates.tolist(), "cut": self.cut.tolist()}
         if hasattr(self, "prop"):
             state |= {"prop": self.prop.save(), "x": self.x.tolist()}
         return state
@@ -393,6 +422,7 @@ class CableStation(Fmi2Slave):
     def _set_fmu_state(self, state):
         self.t, self.mode, self.failed = state["t"], state["mode"], state["failed"]
         self.T1[:], self.T2[:] = state["T1"], state["T2"]
+        self.rates[:], self.cut[:] = state["rates"], state["cut"]
         if "prop" in state:
             self.prop.restore(state["prop"])
             self.x = np.array(state["x"])

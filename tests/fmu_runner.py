@@ -236,6 +236,30 @@ def step_failure(path, args):
             "plain": plain, "log": log}
 
 
+def inputs(path, args):
+    """Step the FMU by hand from 0 with step ``h`` to ``stop``, setting the inputs of ``events``
+    ([t, {name: value}], Real or Boolean, in time order) at their communication points, and
+    record ``outputs`` at t = 0 and after each step."""
+    fmu, vr, log, unzipdir, _ = _open(path)
+    _init(fmu, vr, args.get("start_values"))
+    refs = [vr[n] for n in args["outputs"]]
+    h, n = args["h"], int(round(args["stop"] / args["h"]))
+    events = [(int(round(t / h)), values) for t, values in args["events"]]
+    rows = [fmu.getReal(refs)]
+    for k in range(n):
+        for _, values in [ev for ev in events if ev[0] == k]:
+            for name, value in values.items():
+                if isinstance(value, bool):
+                    fmu.setBoolean([vr[name]], [value])
+                else:
+                    fmu.setReal([vr[name]], [float(value)])
+        fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        rows.append(fmu.getReal(refs))
+    cut = fmu.getBoolean([vr[name] for name in args.get("booleans", [])])
+    _close(fmu, unzipdir)
+    return {"rows": rows, "booleans": cut, "log": log}
+
+
 if __name__ == "__main__":
     scenario, fmu_path = sys.argv[1], sys.argv[2]
     arguments = json.loads(sys.argv[3]) if len(sys.argv) > 3 else {}

@@ -339,3 +339,85 @@ def test_the_native_layer_replaces_pythonfmus_binary_and_links_no_python(fmu_pat
     if probe.returncode == 0:
         assert "undefined symbol" not in probe.stdout + probe.stderr and "libpython" not in probe.stdout
 
+
+
+# ---------------------------------------------------------------- winches and cuts (issue 11)
+WINCH_OUT = Q_OUT + ["separation"] + [f"tension[{k}]" for k in range(1, 5)] \
+    + [f"cable[{k}].l0_now" for k in range(1, 5)] + ["winch_power", "energy"]
+
+
+def case1_start(fig3, fig3_model):
+    e, _ = fig3_model
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
+    return {f"dq0[{i + 1}]": q0[i] for i in range(9)} | {f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)}
+
+
+def fmu_columns(out):
+    rows = np.array(out["rows"])
+    return {name: rows[:, j] for j, name in enumerate(WINCH_OUT)}
+
+
+def assert_follows(cols, r, names, rel):
+    """Each FMU output within rel of its size over the run from the library's response."""
+    lib = {"separation": r.separation} | {f"q[{i + 1}]": r.q[:, i] for i in range(9)} \
+        | {f"tension[{k + 1}]": r.tensions[:, k] for k in range(4)} | {f"cable[{k + 1}].l0_now": r.l0[:, k]
+                                                                       for k in range(4)}
+    for name in names:
+        size = max(np.abs(lib[name]).max(), 1e-300)
+        assert np.abs(cols[name] - lib[name]).max() <= rel * size, name
+
+
+def test_constant_payout_through_the_fmu_follows_the_librarys_schedule(fmu_path, fig3, fig3_model):
+    from cablestation import Station
+    from cablestation.case import Scenario, Winch
+    rates = np.array([0.01, 0.01, -0.005, 0.0])           # m/s, from t = 0
+    start = case1_start(fig3, fig3_model) | {f"winch[{k + 1}].rate": rates[k] for k in range(4)}
+    out = run("inputs", fmu_path, dict(start_values=start, h=0.1, stop=60.0, events=[], outputs=WINCH_OUT))
+    cols = fmu_columns(out)
+    sc = fig3.scenario("case1")
+    lib = Scenario(dq=sc.dq, rates=sc.rates, separation=sc.separation,
+                   winch=[Winch(k + 1, [0.0, 60.0], [fig3.l0[k], fig3.l0[k] + 60.0 * rates[k]]) for k in range(4)])
+    r = Station(fig3).simulate(lib, t=np.linspace(0.0, 60.0, 601))
+    assert_follows(cols, r, Q_OUT + ["separation", "tension[1]", "tension[3]", "cable[1].l0_now",
+                                    "cable[3].l0_now", "cable[4].l0_now"], 1e-10)
+    assert cols["cable[1].l0_now"][-1] == pytest.approx(fig3.l0[0] + 0.6, rel=1e-14)
+    assert np.abs(cols["winch_power"]).max() > 10.0
+
+
+def test_a_cut_through_the_fmu_follows_the_librarys_cut_scenario(fmu_path, fig3, fig3_model):
+    from cablestation import Station
+    start = case1_start(fig3, fig3_model)
+    events = [[10.0, {"cable[1].cut": True}], [20.0, {"cable[1].cut": False}]]    # False does not mend it
+    out = run("inputs", fmu_path, dict(start_values=start, h=0.1, stop=40.0, events=events, outputs=WINCH_OUT,
+                                       booleans=["cable[1].cut", "cable[2].cut"]))
+    cols = fmu_columns(out)
+    r = Station(fig3).simulate("cut1", t=np.linspace(0.0, 40.0, 401))
+    assert_follows(cols, r, Q_OUT + ["separation", "tension[1]", "tension[2]", "tension[4]"], 1e-10)
+    assert (cols["tension[1]"][101:] == 0).all() and (cols["tension[1]"][:101] > 0).all()
+    assert out["booleans"] == [True, False]
+
+
+def test_the_fmus_energy_changes_by_the_winch_work(fmu_path, fig3, fig3_model):
+    # Reel cables in (they stay taut: P_winch is smooth within each constant-rate interval),
+    # the rates changing at 4 s and 8 s; W = ∫ winch_power dt by Simpson's rule on the FMU's
+    # outputs every 0.02 s, interval by interval (error ~1e-8 J here, h^4 P''''/180 over 12 s).
+    start = case1_start(fig3, fig3_model) | {"rtol": 1e-12}
+    events = [[0.0, {f"winch[{k}].rate": -0.02 for k in range(1, 5)}],
+              [4.0, {"winch[1].rate": -0.05, "winch[2].rate": 0.0}],
+              [8.0, {"winch[3].rate": -0.01, "winch[4].rate": -0.04}]]
+    h = 0.02
+    out = run("inputs", fmu_path, dict(start_values=start, h=h, stop=12.0, events=events, outputs=WINCH_OUT))
+    cols = fmu_columns(out)
+    assert (np.column_stack([cols[f"tension[{k}]"] for k in range(1, 5)]) > 0).all()
+    P = cols["winch_power"]
+    W = 0.0
+    for a in (0, 200, 400):                           # 4 s = 200 steps per interval
+        # The output after each step carries that step's rates; the power at the interval's
+        # start (the state with the new rates) is the quadratic through the next three outputs
+        # extrapolated back, an O(h^3) value in an O(h^4) rule.
+        seg = P[a + 1:a + 201]
+        f = np.r_[3 * seg[0] - 3 * seg[1] + seg[2], seg]
+        W += h / 3 * (f[0] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum() + f[-1])
+    dE = cols["energy"][-1] - cols["energy"][0]
+    assert W > 1000.0
+    assert abs(dE - W) <= 1e-9 * W                   # measured 7e-11 (rtol 1e-12)
