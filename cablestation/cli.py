@@ -372,10 +372,10 @@ def cmd_demo(args):
     st = Station(load_case("fig3"))
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
-    print("[1/6] building the FMU ...", flush=True)
+    print("[1/8] building the FMU ...", flush=True)
     fmu_path = fmu.build(case, out / "CableStation.fmu")
     print(f"      wrote {fmu_path}", flush=True)
-    print("[2/6] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
+    print("[2/8] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = st.equilibrium
     print(f"      R_e = {report.quantity(e.separation, 'length', case)} (paper: 190.68 ft); "
           f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {_count(e.iterations, 'Newton iteration')} "
@@ -383,14 +383,14 @@ def cmd_demo(args):
     print(f"      tensions: {report.values(e.tensions, 'force', case)}")
     lm = st.linear
     modes, rows = studies.mode_table(lm)
-    print("[3/6] modes of the linear model (eq 87)")
+    print("[3/8] modes of the linear model (eq 87)")
     print("      mode  freq [rad/s]  period [s]  dominant motion")
     for i, (w, period, text) in enumerate(rows, 1):
         print(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
     print(f"      + {modes.rigid_count} zero eigenvalues ({'; '.join(studies.describe_null_vectors(lm, modes))}); "
           + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
     plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
-    print("[4/6] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
+    print("[4/8] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
     outputs = ([f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
                + [f"omega1[{i}]" for i in (1, 2, 3)] + [f"omega2[{i}]" for i in (1, 2, 3)]
                + [f"tension[{k}]" for k in range(1, case.N + 1)])
@@ -418,14 +418,14 @@ def cmd_demo(args):
         for line in _comparison_lines(diff, case):
             print("  " + line, flush=True)
         plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
-    print("[5/6] validity map: the linear model's error as the initial perturbation grows", flush=True)
+    print("[5/8] validity map: the linear model's error as the initial perturbation grows", flush=True)
     _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
     for line in _validity_lines(vm, case):
         print(line)
     plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
-    print("[6/6] Campbell diagram: modal frequencies against spin rate", flush=True)
+    print("[6/8] Campbell diagram: modal frequencies against spin rate", flush=True)
     cb = studies.spin_sweep(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
     print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
@@ -433,9 +433,46 @@ def cmd_demo(args):
              if cb.no_equilibrium else "")
           + (f"; solver failed at {len(cb.solver_failed)} rates" if cb.solver_failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
-    figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png")
+    _demo_winches(st, out, plots, report, studies)
+    figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png", "deploy.png", "cut.png")
     print(f"figures: {', '.join(str(out / f) for f in figures)}")
     print(f"done in {time.perf_counter() - start:.1f} s")
+
+
+def _demo_winches(st, out, plots, report, studies):
+    """Steps 7 and 8 of the demo: the bundled deploy and cut1 scenarios (docs/winches.md)."""
+    import numpy as np
+
+    case, e = st.case, st.equilibrium
+    print("[7/8] deployment: paying out all cables from 60 ft to 118 ft in 600 s (scenario deploy)", flush=True)
+    r = st.simulate("deploy", dt=0.5)
+    work = float(np.sum(0.5 * (r.winch_power[1:] + r.winch_power[:-1]) * np.diff(r.t)))
+    drift = np.degrees(np.unwrap(np.arctan2(r.states[:, 8], r.states[:, 7])))[-1]
+    print(f"      separation {report.quantity(r.separation[0], 'length', case)} -> "
+          f"{report.quantity(r.separation[-1], 'length', case)}; a cable slack in "
+          f"{np.mean(np.any(r.tensions == 0, axis=1)):.0%} of the samples; peak tension "
+          f"{report.quantity(r.tensions.max(), 'force', case)}")
+    print(f"      the winches' work {work / 1e3:.2f} kJ, E(end) - E(0) {(r.energy[-1] - r.energy[0]) / 1e3:.2f} kJ "
+          f"(trapezoid on 0.5 s outputs; tests/test_winches.py checks the balance to 1e-9)")
+    print(f"      R has turned {drift:.0f} deg in the spin frame: paying out slows the spin, H is kept (to "
+          f"{np.abs(r.H - r.H[0]).max() / np.linalg.norm(r.H[0]):.1e} relative)")
+    plots.deployment(out / "deploy.png", r, e, "fig3 deploy: paying out all cables from 60 ft to 118 ft in 600 s")
+    print("[8/8] a cable breaks: cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
+    sc = case.scenario("cut1")
+    r = st.simulate("cut1", dt=0.1)
+    cut = sc.cut[0]
+    after = studies.after_cut(case, [cut.cable], r.H[0][2])
+    rest = [k for k in range(case.N) if k != cut.cable - 1]
+    late = r.t > cut.t
+    peak, before = r.tensions[late][:, rest].max(), r.tensions[~late][:, rest].max()
+    e2 = after.equilibrium
+    print(f"      peak tension in the remaining cables {report.quantity(peak, 'force', case)} = {peak / before:.2f} x "
+          f"the largest before the cut; the post-cut equilibrium's: {report.values(e2.tensions, 'force', case)}")
+    print(f"      new equilibrium (solved directly, same angular momentum): R_e = "
+          f"{report.quantity(e2.separation, 'length', case)}, tilts phi = {report.values(e2.phi, 'angle', case)}, "
+          f"theta = {report.values(e2.theta, 'angle', case)}, spin {report.quantity(after.Omega, 'rate', case)} "
+          f"(was {report.quantity(case.Omega, 'rate', case)})")
+    plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I")
 
 
 def cmd_sweep(args):

@@ -329,3 +329,141 @@ def _norm(plt, values):
     if v.size and v.min() > 0 and v.max() / v.min() > 1e3:
         return LogNorm(v.min(), v.max())
     return None
+
+
+def _attitudes(Y):
+    """Each body's tilt about its x and y axes (from the spin axis seen in body axes, A ẑ) and
+    its angle about z from the line through the centres (from R in body axes), [rad], dict of
+    (n,): unlike q, these do not mix as the whole system turns about the spin axis."""
+    from .rotations import quat_to_A
+
+    R = Y[:, 7:10]
+    out = {}
+    for name, sl in (("1", slice(0, 4)), ("2", slice(13, 17))):
+        A = quat_to_A(Y[:, sl])
+        z = A[:, :, 2]
+        r = np.einsum("nij,nj->ni", A, R)
+        out[f"tilt_x{name}"] = np.arcsin(np.clip(z[:, 1], -1, 1))
+        out[f"tilt_y{name}"] = -np.arcsin(np.clip(z[:, 0], -1, 1))
+        out[f"psi{name}"] = -np.arctan2(r[:, 1], r[:, 0])
+    return out
+
+
+def _azimuth(r):
+    """Azimuth of R in the spin frame [deg], unwrapped."""
+    R = r.states[:, 7:10]
+    return np.degrees(np.unwrap(np.arctan2(R[:, 1], R[:, 0])))
+
+
+def deployment(path, r, equilibrium, title="Deployment: paying out the cables"):
+    """A winch run (docs/winches.md): the separation with the cables' unstretched lengths, the
+    tensions, the bodies' tilts and angles from the line through the centres, the spin-frame
+    drift of R, and the energy against the winches' work."""
+    plt = _plt()
+    t = r.t
+    deg = np.degrees(1.0)
+    a = _attitudes(r.states)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
+    ax = axes[0, 0]
+    ax.plot(t, r.separation / FT, color="C0", lw=1.0, label="separation |R|")
+    ax.plot(t, r.l0[:, 0] / FT, color="C1", lw=1.0, ls="--", label="unstretched length l0 (cable 1)")
+    ax.set_ylabel("[ft]")
+    ax.set_title("distance between the centres and the cables' l0", fontsize=9)
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for k in range(r.tensions.shape[1]):
+        ax.plot(t, r.tensions[:, k] / 1e3, lw=0.7, color=f"C{k}", alpha=0.8, label=f"cable {k + 1}")
+    ax.set_ylabel("tension [kN]")
+    ax.set_title(f"cable tensions (0: slack; {np.mean(np.any(r.tensions == 0, axis=1)):.0%} of the samples "
+                 "have a cable slack)", fontsize=9)
+    ax.legend(fontsize=7, ncol=4)
+    for c, (n, body) in enumerate((("1", "station"), ("2", "counterweight"))):
+        ax = axes[1, c]
+        for j, (key, label) in enumerate(((f"tilt_x{n}", "tilt x"), (f"tilt_y{n}", "tilt y"),
+                                          (f"psi{n}", "about z, from the line of centres"))):
+            ax.plot(t, a[key] * deg, lw=0.8, color=f"C{j}", label=label)
+        ax.set_ylabel("[deg]")
+        ax.set_title(f"{body}: attitude against the spin axis and the line of centres", fontsize=9)
+        ax.legend(fontsize=7, ncol=3)
+    ax = axes[2, 0]
+    ax.plot(t, _azimuth(r), color="C2", lw=1.0)
+    ax.set_ylabel("azimuth of R [deg]")
+    ax.set_title("spin-frame drift: paying out slows the spin (H is kept)", fontsize=9)
+    ax = axes[2, 1]
+    P = r.winch_power
+    work = np.r_[0.0, np.cumsum(0.5 * (P[1:] + P[:-1]) * np.diff(t))]
+    ax.plot(t, (r.energy - r.energy[0]) / 1e3, color="C0", lw=1.2, label="E(t) − E(0)")
+    ax.plot(t, work / 1e3, color="C3", lw=1.0, ls="--", label="∫ winch power dt (trapezoid)")
+    ax.set_ylabel("[kJ]")
+    ax.set_title("energy: the winches' work (docs/winches.md)", fontsize=9)
+    ax.legend(fontsize=8)
+    for ax in axes[2]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"):
+    """A cut run: the tensions (the remaining cables' peak marked, the post-cut equilibrium's
+    tensions dashed), the body tilts with the new equilibrium's (dashed), the separation and
+    the spin-frame drift against the new steady spin's (after: :func:`studies.after_cut`;
+    ``equilibrium`` and ``Omega`` those the run's q are measured from)."""
+    from .coords import state_from_q
+
+    plt = _plt()
+    t = r.t
+    deg = np.degrees(1.0)
+    e2 = after.equilibrium
+    a = _attitudes(r.states)
+    a2 = _attitudes(state_from_q(e2, after.Omega, np.zeros(9), np.zeros(9))[None, :])
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8), sharex=True)
+    ax = axes[0, 0]
+    rest = [k for k in range(r.tensions.shape[1]) if k != cable - 1]
+    after_t = t > t_cut
+    for k in range(r.tensions.shape[1]):
+        ax.plot(t, r.tensions[:, k] / 1e3, lw=0.8, color=f"C{k}", label=f"cable {k + 1}")
+    for i, k in enumerate(rest):
+        ax.axhline(e2.tensions[i] / 1e3, color=f"C{k}", lw=0.8, ls="--")
+    peak = r.tensions[after_t][:, rest].max()
+    kp = rest[int(np.argmax(r.tensions[after_t][:, rest].max(axis=0)))]
+    tp = t[after_t][int(np.argmax(r.tensions[after_t][:, kp]))]
+    before = r.tensions[t <= t_cut][:, rest].max()
+    ax.plot([tp], [peak / 1e3], "kv")
+    ax.text(0.02, 0.97, f"peak {peak / 1e3:.2f} kN (cable {kp + 1}, t = {tp:.1f} s): {peak / before:.2f} × the "
+            "largest before the cut", transform=ax.transAxes, va="top", fontsize=8)
+    ax.set_ylim(top=1.12 * peak / 1e3)
+    ax.set_ylabel("tension [kN]")
+    ax.set_title(f"tensions; cable {cable} cut at {t_cut:g} s; dashed: the post-cut equilibrium's", fontsize=9)
+    ax.legend(fontsize=7, ncol=4, loc="lower right")
+    ax = axes[0, 1]
+    for j, (key, name) in enumerate((("tilt_x1", "station x"), ("tilt_y1", "station y"), ("tilt_x2", "counterweight x"),
+                                     ("tilt_y2", "counterweight y"))):
+        ax.plot(t, a[key] * deg, lw=0.8, color=f"C{j}", label=name)
+        ax.axhline(a2[key][0] * deg, color=f"C{j}", lw=0.8, ls="--")
+    ax.set_ylabel("[deg]")
+    ax.set_title("body tilts about x and y; dashed: the new equilibrium's", fontsize=9)
+    ax.legend(fontsize=7, ncol=4)
+    ax = axes[1, 0]
+    ax.plot(t, r.separation / FT, color="C0", lw=1.0)
+    ax.axhline(e2.separation / FT, color="C0", lw=0.8, ls="--")
+    ax.set_ylabel("separation |R| [ft]")
+    ax.set_title("distance between the centres; dashed: the new equilibrium's", fontsize=9)
+    ax = axes[1, 1]
+    az = _azimuth(r)
+    ax.plot(t, az, color="C2", lw=1.0, label="run")
+    drift = np.degrees((after.Omega - Omega) * (t - t_cut)) + az[np.searchsorted(t, t_cut)]
+    ax.plot(t, np.where(after_t, drift, np.nan), color="k", lw=0.8, ls="--",
+            label=f"steady spin at Ω' = {after.Omega:.6f} rad/s (Ω = {Omega:.6f})")
+    ax.set_ylabel("azimuth of R [deg]")
+    ax.set_title("spin-frame drift: the new steady spin is slower", fontsize=9)
+    ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -224,11 +224,14 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
     if scenario is None:
         scenario = "case1" if "case1" in case.scenarios else next(iter(case.scenarios))
     sc = case.scenario(scenario)
+    if sc.winch or sc.cut:
+        raise CaseError([f"scenario.{scenario}: has winches or cuts, which the linear model does not take"], case.name)
     ang = np.r_[0:3, 6:9]
     if not (np.any(np.asarray(sc.rates) != 0) or np.any(np.asarray(sc.dq)[ang] != 0)):
         raise CaseError([f"scenario.{scenario}: no motion to sweep (rates and angular dq are all zero)"], case.name)
     t_end = sc.t_end if t_end is None else t_end
-    marks = tuple(case.scenarios) if marks is None else marks
+    if marks is None:      # the scenarios both models can run: without winches and cuts
+        marks = tuple(n for n, s in case.scenarios.items() if not (s.winch or s.cut))
     e = eqm.solve(case)
     lm = linear.linearize(case, e)
     t = responses.time_grid(t_end, dt)
