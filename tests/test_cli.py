@@ -133,6 +133,17 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
                             responses.simulate_linear(lm, q0, qdot0, t), e)
     assert float(found["Case I"]) == pytest.approx(lib["distance"][0] / FT, rel=1e-3)   # 4 digits printed
     assert "case2: R - R_e = -100.0 % of the stretch" in out
+    # the winch and cut steps (issue 11): figures, and the printed post-cut equilibrium is the
+    # library's, solved at the spin rate that keeps the run's angular momentum
+    for name in ("deploy.png", "cut.png"):
+        assert (out_dir / name).stat().st_size > 1000, name
+    from cablestation import Station, studies
+    r = Station(fig3).simulate("cut1", dt=0.1)
+    after = studies.after_cut(fig3, [1], r.H[0][2])
+    R_cut = float(re.search(r"new equilibrium .*?R_e = [0-9.]+ m \(([0-9.]+) ft\)", out).group(1))
+    assert R_cut == pytest.approx(after.equilibrium.separation / FT, rel=5e-6)
+    peak = float(re.search(r"peak tension in the remaining cables ([0-9.]+) N", out).group(1))
+    assert peak == pytest.approx(r.tensions[r.t > 10.0][:, 1:].max(), rel=5e-6)
 
 
 def _typo_case(tmp_path):

@@ -120,41 +120,98 @@ def test_a_cut_cable_stays_cut(fig3):
 
 
 def gl_work(st, scenario, t_end, rtol, dt=0.1, nodes=8, fine=0.01):
-    """The winches' work W = ∫ P_winch dt over a scenario by Gauss-Legendre quadrature on the
-    dense output, each interval split at the slack kinks (where P_winch has a corner), and the
-    run's E and H at the nodes. The trajectory does not depend on the times asked for
-    (test_propagator), so two runs with different output times are one trajectory."""
+    """The winches' work W = ∫ P_winch dt and the dissipation D = ∫ D dt over a scenario by
+    Gauss-Legendre quadrature on the dense output, each interval split at the slack kinks
+    (where P_winch has a corner, or with damping a jump), and the run at the nodes. The
+    trajectory does not depend on the times asked for (test_propagator), so two runs with
+    different output times are one trajectory."""
+    from dataclasses import replace
     model = Model(st.case)
-    # the kinks: sign changes of the gaps l - l0 on a fine grid, located linearly between
-    # samples (to ~1e-5 s: a corner so placed costs ~1e-9 J)
-    times = responses.time_grid(t_end, fine)
-    r = st.simulate(scenario, t=times, rtol=rtol)
-    g = model.cable_tensions(r.states, Cables(r.l0, np.zeros_like(r.l0), ~r.cut))[0] - r.l0
-    k, i = np.nonzero(np.sign(g[1:]) * np.sign(g[:-1]) < 0)
-    kinks = times[k] - g[k, i] * (times[k + 1] - times[k]) / (g[k + 1, i] - g[k, i])
+    rate_model = Model(replace(st.case, damping=np.ones(st.case.N)))       # for dL/dt
+    # the kinks: sign changes of the gaps g = L - l0, each the root of the cubic through g and
+    # dg/dt = dL/dt - l0dot at the two samples around it (Newton from the secant); found on a
+    # fine grid, then again on samples 1e-4 s apart around each (with damping the tension
+    # jumps at a kink, and g'' with it: the cubic is then only O(h^2) accurate)
+    def kinks_on(times):
+        r = st.simulate(scenario, t=times, rtol=rtol)
+        cab = Cables(r.l0, rates_at(st, scenario, times), ~r.cut)
+        L, Ldot, _, _ = rate_model._cable_quantities(r.states, cab)
+        g, gd = L - r.l0, Ldot - cab.l0dot
+        side = np.where(g >= 0.0, 1, -1)                     # a sample exactly at l0 counts as taut
+        k, i = np.nonzero(side[1:] != side[:-1])
+        h = times[k + 1] - times[k]
+        g0, g1, d0, d1 = g[k, i], g[k + 1, i], gd[k, i] * h, gd[k + 1, i] * h
+        x = g0 / (g0 - g1)
+        for _ in range(20):                                  # Hermite cubic on x in [0, 1]
+            p = (2 * x**3 - 3 * x**2 + 1) * g0 + (x**3 - 2 * x**2 + x) * d0 + (-2 * x**3 + 3 * x**2) * g1 \
+                + (x**3 - x**2) * d1
+            dp = (6 * x**2 - 6 * x) * g0 + (3 * x**2 - 4 * x + 1) * d0 + (-6 * x**2 + 6 * x) * g1 \
+                + (3 * x**2 - 2 * x) * d1
+            x = np.clip(x - p / dp, 0.0, 1.0)
+        return times[k] + x * h
+
+    grid = responses.time_grid(t_end, fine)
+    first = kinks_on(grid)
+    near = (first[:, None] + np.linspace(-2e-3, 2e-3, 41)).ravel()
+    times = np.union1d(grid, near[(near > 0) & (near < t_end)])
+    kinks = kinks_on(times[np.r_[True, np.diff(times) > 1e-9]])
     edges = np.union1d(responses.time_grid(t_end, dt), kinks)
     edges = edges[np.r_[True, np.diff(edges) > 1e-9]]       # symmetric cables kink together
-    x, w = np.polynomial.legendre.leggauss(nodes)
+    xg, wg = np.polynomial.legendre.leggauss(nodes)
     a, b = edges[:-1, None], edges[1:, None]
-    tn = (0.5 * (b - a) * x + 0.5 * (a + b)).ravel()
-    wn = (0.5 * (b - a) * w).ravel()
+    tn = (0.5 * (b - a) * xg + 0.5 * (a + b)).ravel()
+    wn = (0.5 * (b - a) * wg).ravel()
     r = st.simulate(scenario, t=np.r_[0.0, tn, t_end], rtol=rtol)
     W = float(np.sum(wn * r.winch_power[1:-1]))
-    return W, r, len(kinks)
+    cab = Cables(r.l0, rates_at(st, scenario, r.t), ~r.cut)
+    D = float(np.sum(wn * model.dissipation(r.states, cab)[1:-1]))
+    return W, r, len(kinks), D
+
+
+def rates_at(st, scenario, t):
+    """The payout rates in force at each time t (none is a breakpoint here)."""
+    s = Schedule(st.scenario(scenario), st.case.l0)
+    return np.array([s.rates(x) for x in t])
 
 
 def test_deploy_energy_balance_and_momentum(fig3):
     # Undamped fig3 paying out 60 ft -> 118 ft: E(t) - E(0) = ∫ P_winch dt (docs/winches.md),
     # the cables going slack and taut again many times on the way.
     st = Station(fig3)
-    W, r, kinks = gl_work(st, "deploy", 900.0, 1e-12)
+    W, r, kinks, D = gl_work(st, "deploy", 900.0, 1e-12)
+    assert D == 0.0
     dE = r.energy[-1] - r.energy[0]
     assert kinks > 20 and (r.tensions == 0).any()
     assert abs(W) > 0.3 * r.energy[0]                       # the winches do real work
-    assert abs(dE - W) <= 1e-9 * abs(W)
+    assert abs(dE - W) <= 1e-9 * abs(W)                     # measured 3.6e-12 (2e-12 of E(0))
     H = r.H
     assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
     np.testing.assert_allclose(r.l0[-1], 118 * 0.3048, rtol=1e-14)
+
+
+def test_damped_energy_balance_with_winches_paying_out_and_in():
+    # dE/dt = P_winch - D with damping on the strain rate (docs/winches.md): a damped,
+    # lopsided case, cable 1 paid out then reeled in, cable 3 reeled in from t = 10 s, cables
+    # going slack and taut (with damping the tension jumps at a kink).
+    from dataclasses import replace
+    base = general_case(tension_only=True)
+    l0 = base.l0
+    sc = Scenario(dq=np.r_[0.01, 0, 0, -1.0, 0.1, 0, 0, -0.01, 0], rates=np.zeros(9), t_end=120.0,
+                  winch=[Winch(1, [0.0, 40.0, 80.0], [l0[0], l0[0] + 2.0, l0[0] + 1.0]),
+                         Winch(3, [10.0, 70.0], [l0[2], l0[2] - 1.5])])
+    case = replace(base, damping=np.array([2000.0, 500.0, 3000.0, 0.0]), scenarios={"w": sc})
+    st = Station(case)
+    W, r, kinks, D = gl_work(st, "w", 120.0, 1e-12)
+    dE = r.energy[-1] - r.energy[0]
+    assert kinks > 0 and D > 0.5 * abs(W)                    # slack phases; damping really dissipates
+    # The premise: no stretched cable has its tension clipped to 0 by the damping (shortening
+    # faster than AE/(c l0) times its stretch): that corner is not located by the integrator,
+    # and across it the balance holds only to ~4e-7 (docs/winches.md).
+    L, T = Model(case).cable_tensions(r.states, Cables(r.l0, rates_at(st, "w", r.t), ~r.cut))
+    assert not ((L > r.l0) & (T == 0)).any()
+    assert abs(dE - (W - D)) <= 1e-9 * (abs(W) + D)          # measured 1.3e-12
+    H = r.H
+    assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
 
 
 def test_a_cut_removes_the_strain_energy_it_held_and_keeps_the_momentum(fig3):
