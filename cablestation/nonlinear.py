@@ -167,7 +167,7 @@ class Model:
         if self._table is not None:
             (F1, F2, F3), T1, T2 = cables.resultants_scalar(
                 self._table, A, B, s[SLICES.R], self.tension_only, (s[SLICES.Rdot], w1r, w2r) if self.damped else None,
-                t - self.t_ref)
+                float(t) - self.t_ref)
         else:
             (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
         Te1, Te2 = self._T_ext
