@@ -127,18 +127,33 @@ class TimeResponse(responses.Response, Tabular):
     states, energy, H : ndarray or None
         Nonlinear responses only: the states (n, 20), the total energy [J] and the inertial
         angular momentum (n, 3) [kg m²/s].
+    l0, cut, winch_power : ndarray or None
+        Nonlinear responses only: the cables' unstretched lengths (n, N) [m], which are cut
+        (n, N), and the power the winches put in (n,) [W] (docs/winches.md); in the CSV when
+        a winch or a cut acted.
     nfev : int
         Right-hand-side evaluations (nonlinear).
     """
 
     def _table(self):
-        """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV)."""
+        """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV),
+        then l0_1 .. l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted."""
         q_units = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
         return ([("time", "s", self.t), ("separation", "m", self.separation)]
                 + [(name, q_units[j], self.q[:, j]) for j, name in enumerate(Q_NAMES)]
                 + [(f"omega{b}_{i + 1}", "rad/s", w[:, i]) for b, w in ((1, self.omega1), (2, self.omega2))
                    for i in range(3)]
-                + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])])
+                + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])]
+                + self._winch_table())
+
+    def _winch_table(self):
+        """l0_k [m], cut_k (1 once cut) and winch_power [W], for a run whose winches or cuts acted."""
+        if self.l0 is None or not (np.ptp(self.l0, axis=0).any() or self.cut.any()):
+            return []
+        n = self.l0.shape[1]
+        return ([(f"l0_{k + 1}", "m", self.l0[:, k]) for k in range(n)]
+                + [(f"cut_{k + 1}", "1", self.cut[:, k].astype(float)) for k in range(n)]
+                + [("winch_power", "W", self.winch_power)])
 
 
 @dataclass(frozen=True)

@@ -149,7 +149,10 @@ def cmd_scenarios(args):
     print(f"Scenarios of {case.name} (for --scenario; t_end is the default of --t-end):")
     for name, sc in case.scenarios.items():
         start = f"R starts at {sc.separation:.6g} m" if sc.separation is not None else "R starts at R_e"
-        print(f"  {name}: runs {sc.t_end:g} s; {start}" + (f"; {sc.description}" if sc.description else ""))
+        inputs = [f"winch on cable {w.cable}" if w.cable != "all" else "winches on all cables" for w in sc.winch]
+        inputs += [f"cable {c.cable} cut at {c.t:g} s" for c in sc.cut]
+        print(f"  {name}: runs {sc.t_end:g} s; {start}" + "".join(f"; {x}" for x in inputs)
+              + (f"; {sc.description}" if sc.description else ""))
 
 
 def cmd_simulate(args):

@@ -378,3 +378,11 @@ def test_a_damped_cut_run_settles_on_the_directly_solved_equilibrium():
     assert abs(r.separation[-1] - e.separation) <= 1e-6
     assert np.abs(pose(r.states[5]) - pose(y_e)).max() > 1e-3   # it did move: 0.14 m at the cut
     assert (r.tensions[r.t > 5.0, 0] == 0).all()
+
+
+def test_the_csv_carries_the_winch_columns_only_when_winches_or_cuts_acted(fig3):
+    st = Station(fig3)
+    cols = st.simulate("cut1", t_end=20.0, dt=1.0).columns()
+    assert cols["cut_1"].tolist() == [0.0] * 11 + [1.0] * 10       # the output at 10 s is before the cut
+    assert_array_equal(cols["l0_2"], np.full(21, fig3.l0[1]))
+    assert "winch_power" in cols and "l0_1" not in st.simulate("case1", t_end=2.0, dt=1.0).columns()
