@@ -27,12 +27,12 @@ import numpy as np
 from . import checks, responses
 from . import equilibrium as eqm
 from . import linear as lin
-from .case import Q_NAMES, Case, Scenario, Schedule
+from .case import Q_NAMES, Case, Scenario, Schedule, input_problems
 from .caseio import load_case
 from .defaults import DT as DEFAULT_DT
 from .defaults import RTOL as DEFAULT_RTOL
 from .defaults import T_END as DEFAULT_T_END
-from .errors import InputError
+from .errors import CaseError, InputError
 
 MODELS = ("nonlinear", "linear")
 
@@ -252,9 +252,13 @@ class Station:
         Raises
         ------
         CaseError
-            An unknown name (the message lists the case's scenarios).
+            An unknown name (the message lists the case's scenarios), or a Scenario whose
+            winches or cuts name a cable the case does not have.
         """
         if isinstance(scenario, Scenario):
+            problems = input_problems("scenario.", scenario.winch, scenario.cut, self.case.N)
+            if problems:
+                raise CaseError(problems, self.case.name)
             return scenario
         if not isinstance(scenario, str):
             raise InputError(f"scenario: expected a scenario name or a Scenario, got {scenario!r}")

@@ -386,3 +386,12 @@ def test_the_csv_carries_the_winch_columns_only_when_winches_or_cuts_acted(fig3)
     assert cols["cut_1"].tolist() == [0.0] * 11 + [1.0] * 10       # the output at 10 s is before the cut
     assert_array_equal(cols["l0_2"], np.full(21, fig3.l0[1]))
     assert "winch_power" in cols and "l0_1" not in st.simulate("case1", t_end=2.0, dt=1.0).columns()
+
+
+def test_a_scenario_given_to_the_station_is_checked_against_the_case(fig3):
+    sc = Scenario(dq=np.zeros(9), rates=np.zeros(9), cut=[Cut(9, 1.0)],
+                  winch=[Winch(2, [0.0, 1.0], [30.0, -1.0])])
+    with pytest.raises(CaseError) as info:
+        Station(fig3).simulate(sc, t_end=2.0)
+    assert "scenario.cut[1].cable: unknown cable 9 (expected a cable number 1 to 4)" in str(info.value)
+    assert "scenario.winch[1].l0: unstretched lengths must be > 0, got l0[2] = -1.0" in str(info.value)
