@@ -253,7 +253,13 @@ def inputs(path, args):
                     fmu.setBoolean([vr[name]], [value])
                 else:
                     fmu.setReal([vr[name]], [float(value)])
-        fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        try:
+            fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        except Exception as exc:
+            if not args.get("expect_error"):
+                raise
+            _close(fmu, unzipdir)
+            return {"rows": rows, "error": str(exc), "time": k * h, "log": log}
         rows.append(fmu.getReal(refs))
     cut = fmu.getBoolean([vr[name] for name in args.get("booleans", [])])
     _close(fmu, unzipdir)

@@ -421,3 +421,17 @@ def test_the_fmus_energy_changes_by_the_winch_work(fmu_path, fig3, fig3_model):
     dE = cols["energy"][-1] - cols["energy"][0]
     assert W > 1000.0
     assert abs(dE - W) <= 1e-9 * W                   # measured 7e-11 (rtol 1e-12)
+
+
+def test_winch_inputs_the_fmu_cannot_follow_are_refused_with_a_reason(fmu_path, fig3):
+    # the linear mode takes no winch or cut inputs: an error naming them
+    out = run("inputs", fmu_path, dict(start_values={"linear": True}, h=0.1, stop=1.0, expect_error=True,
+                                       events=[[0.5, {"winch[2].rate": 0.01}]], outputs=["q[1]"]))
+    assert "error" in out and out["time"] == pytest.approx(0.5)
+    assert any("the linear mode takes no winch or cut inputs" in m for m in out["log"]), out["log"]
+    # a winch reeling cable 1 in to zero length: that step is discarded, the FMU stays before it
+    rate = -2.0                                            # m/s: cable 1 (l0 = 35.97 m) is gone at 17.98 s
+    out = run("inputs", fmu_path, dict(start_values={"winch[1].rate": rate}, h=1.0, stop=30.0, expect_error=True,
+                                       events=[], outputs=["cable[1].l0_now"]))
+    assert out["time"] == 17.0 and out["rows"][-1][0] == pytest.approx(fig3.l0[0] + 17 * rate, rel=1e-12)
+    assert any("cable 1: its winch reels it in to zero unstretched length" in m for m in out["log"]), out["log"]
