@@ -5,6 +5,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
 from cablestation import CaseError, SimulationError, Station, coords, propagator, responses
@@ -13,7 +15,7 @@ from cablestation.case import Cut, Scenario, Schedule, Winch
 from cablestation.caseio import case_from_dict, load_case
 from cablestation.nonlinear import SLICES, Cables, Model
 
-from conftest import general_case
+from conftest import cases, general_case
 
 
 def start(case, scenario="case1"):
@@ -395,3 +397,33 @@ def test_a_scenario_given_to_the_station_is_checked_against_the_case(fig3):
         Station(fig3).simulate(sc, t_end=2.0)
     assert "scenario.cut[1].cable: unknown cable 9 (expected a cable number 1 to 4)" in str(info.value)
     assert "scenario.winch[1].l0: unstretched lengths must be > 0, got l0[2] = -1.0" in str(info.value)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(case=cases(), seed=st.integers(0, 2**32 - 1))
+def test_energy_balance_and_momentum_on_generated_designs(case, seed):
+    # Generated designs (two-sided cables, about half of them damped), each cable on a winch
+    # of its own paying out or reeling in at a rate that changes at 10 s, one cable cut at
+    # 20 s: E(end) - E(0) = ∫ (P_winch - D) dt - U_cut(20 s), and H is kept.
+    from dataclasses import replace
+    rng = np.random.default_rng(seed)
+    n, l0 = case.N, case.l0
+    ends = l0[:, None] * (1 + rng.uniform(-0.01, 0.01, size=(n, 2)))
+    k_cut = int(rng.integers(n))
+    sc = Scenario(dq=rng.normal(size=9) * np.r_[[0.005] * 3, [0.05] * 3, [0.005] * 3], rates=np.zeros(9),
+                  winch=[Winch(k + 1, [0.0, 10.0, 30.0], [l0[k], ends[k, 0], ends[k, 1]]) for k in range(n)],
+                  cut=[Cut(k_cut + 1, 20.0)], t_end=30.0)
+    case = replace(case, damping=np.where(rng.random(n) < 0.5, 2000.0, 0.0), scenarios={"w": sc})
+    station = Station(case)
+    W, r, _, D = gl_work(station, "w", 30.0, 1e-12)       # two-sided: no kinks, splits harmless
+    # the strain energy cable k_cut held at the cut, from the state there (the output at 20 s
+    # is the one before the cut; the trajectory does not depend on the times asked for)
+    at = station.simulate("w", t=[0.0, 20.0], rtol=1e-12)
+    cab = Cables(at.l0[-1], np.zeros(n), np.ones(n, bool))
+    model = Model(case)
+    U_cut = (model.strain_energy(at.states[-1:], cab) - model.strain_energy(
+        at.states[-1:], cab._replace(alive=np.arange(n) != k_cut)))[0]
+    dE = r.energy[-1] - r.energy[0]
+    assert abs(dE - (W - D - U_cut)) <= 1e-9 * (abs(W) + D + U_cut)
+    H = r.H
+    assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
