@@ -124,7 +124,8 @@ def test_a_cut_cable_stays_cut(fig3):
 def gl_work(st, scenario, t_end, rtol, dt=0.1, nodes=8, fine=0.01):
     """The winches' work W = ∫ P_winch dt and the dissipation D = ∫ D dt over a scenario by
     Gauss-Legendre quadrature on the dense output, each interval split at the slack kinks
-    (where P_winch has a corner, or with damping a jump), and the run at the nodes. The
+    (where P_winch has a corner, or with damping a jump) and where damping clips a stretched
+    cable's tension to 0 (a corner), and the run at the nodes. The
     trajectory does not depend on the times asked for (test_propagator), so two runs with
     different output times are one trajectory."""
     from dataclasses import replace
@@ -150,7 +151,13 @@ def gl_work(st, scenario, t_end, rtol, dt=0.1, nodes=8, fine=0.01):
             dp = (6 * x**2 - 6 * x) * g0 + (3 * x**2 - 4 * x + 1) * d0 + (-6 * x**2 + 6 * x) * g1 \
                 + (3 * x**2 - 2 * x) * d1
             x = np.clip(x - p / dp, 0.0, 1.0)
-        return times[k] + x * h
+        # with damping, also where a stretched cable's tension is clipped to 0 (its raw tension
+        # AE (L - l0)/l0 + c (dL/dt - l0dot) changing sign while L > l0), linearly between samples
+        raw = st.case.AE / r.l0 * g + st.case.damping * gd
+        side = np.where((raw > 0.0) | (g <= 0.0), 1, -1)
+        kc, ic = np.nonzero((side[1:] != side[:-1]) & (g[1:] > 0) & (g[:-1] > 0))
+        xc = raw[kc, ic] / (raw[kc, ic] - raw[kc + 1, ic])
+        return np.r_[times[k] + x * h, times[kc] + xc * (times[kc + 1] - times[kc])]
 
     grid = responses.time_grid(t_end, fine)
     first = kinks_on(grid)
@@ -191,27 +198,26 @@ def test_deploy_energy_balance_and_momentum(fig3):
     np.testing.assert_allclose(r.l0[-1], 118 * 0.3048, rtol=1e-14)
 
 
-def test_damped_energy_balance_with_winches_paying_out_and_in():
+@pytest.mark.parametrize("damping, clipped", [([2000.0, 500.0, 3000.0, 0.0], False), ([2000.0, 0.0, 0.0, 0.0], True)])
+def test_damped_energy_balance_with_winches_paying_out_and_in(damping, clipped):
     # dE/dt = P_winch - D with damping on the strain rate (docs/winches.md): a damped,
     # lopsided case, cable 1 paid out then reeled in, cable 3 reeled in from t = 10 s, cables
-    # going slack and taut (with damping the tension jumps at a kink).
+    # going slack and taut (with damping the tension jumps at a kink), and in the second case
+    # cable 1's tension clipped to 0 while it is still stretched (shortening fast).
     from dataclasses import replace
     base = general_case(tension_only=True)
     l0 = base.l0
     sc = Scenario(dq=np.r_[0.01, 0, 0, -1.0, 0.1, 0, 0, -0.01, 0], rates=np.zeros(9), t_end=120.0,
                   winch=[Winch(1, [0.0, 40.0, 80.0], [l0[0], l0[0] + 2.0, l0[0] + 1.0]),
                          Winch(3, [10.0, 70.0], [l0[2], l0[2] - 1.5])])
-    case = replace(base, damping=np.array([2000.0, 500.0, 3000.0, 0.0]), scenarios={"w": sc})
+    case = replace(base, damping=np.array(damping), scenarios={"w": sc})
     st = Station(case)
     W, r, kinks, D = gl_work(st, "w", 120.0, 1e-12)
     dE = r.energy[-1] - r.energy[0]
     assert kinks > 0 and D > 0.5 * abs(W)                    # slack phases; damping really dissipates
-    # The premise: no stretched cable has its tension clipped to 0 by the damping (shortening
-    # faster than AE/(c l0) times its stretch): that corner is not located by the integrator,
-    # and across it the balance holds only to ~4e-7 (docs/winches.md).
     L, T = Model(case).cable_tensions(r.states, Cables(r.l0, rates_at(st, "w", r.t), ~r.cut))
-    assert not ((L > r.l0) & (T == 0)).any()
-    assert abs(dE - (W - D)) <= 1e-9 * (abs(W) + D)          # measured 1.3e-12
+    assert ((L > r.l0) & (T == 0)).any() == clipped
+    assert abs(dE - (W - D)) <= 1e-9 * (abs(W) + D)          # measured 1.3e-12, 1.5e-13
     H = r.H
     assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
 
