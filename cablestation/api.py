@@ -27,12 +27,12 @@ import numpy as np
 from . import checks, responses
 from . import equilibrium as eqm
 from . import linear as lin
-from .case import Q_NAMES, Case, Scenario
+from .case import Q_NAMES, Case, Scenario, Schedule, input_problems
 from .caseio import load_case
 from .defaults import DT as DEFAULT_DT
 from .defaults import RTOL as DEFAULT_RTOL
 from .defaults import T_END as DEFAULT_T_END
-from .errors import InputError
+from .errors import CaseError, InputError
 
 MODELS = ("nonlinear", "linear")
 
@@ -131,18 +131,33 @@ class TimeResponse(responses.Response, Tabular):
     states, energy, H : ndarray or None
         Nonlinear responses only: the states (n, 20), the total energy [J] and the inertial
         angular momentum (n, 3) [kg m²/s].
+    l0, cut, winch_power : ndarray or None
+        Nonlinear responses only: the cables' unstretched lengths (n, N) [m], which are cut
+        (n, N), and the power the winches put in (n,) [W] (docs/winches.md); in the CSV when
+        a winch or a cut acted.
     nfev : int
         Right-hand-side evaluations (nonlinear).
     """
 
     def _table(self):
-        """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV)."""
+        """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV),
+        then l0_1 .. l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted."""
         q_units = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
         return ([("time", "s", self.t), ("separation", "m", self.separation)]
                 + [(name, q_units[j], self.q[:, j]) for j, name in enumerate(Q_NAMES)]
                 + [(f"omega{b}_{i + 1}", "rad/s", w[:, i]) for b, w in ((1, self.omega1), (2, self.omega2))
                    for i in range(3)]
-                + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])])
+                + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])]
+                + self._winch_table())
+
+    def _winch_table(self):
+        """l0_k [m], cut_k (1 once cut) and winch_power [W], for a run whose winches or cuts acted."""
+        if self.l0 is None or not (np.ptp(self.l0, axis=0).any() or self.cut.any()):
+            return []
+        n = self.l0.shape[1]
+        return ([(f"l0_{k + 1}", "m", self.l0[:, k]) for k in range(n)]
+                + [(f"cut_{k + 1}", "1", self.cut[:, k].astype(float)) for k in range(n)]
+                + [("winch_power", "W", self.winch_power)])
 
 
 @dataclass(frozen=True)
@@ -241,9 +256,13 @@ class Station:
         Raises
         ------
         CaseError
-            An unknown name (the message lists the case's scenarios).
+            An unknown name (the message lists the case's scenarios), or a Scenario whose
+            winches or cuts name a cable the case does not have.
         """
         if isinstance(scenario, Scenario):
+            problems = input_problems("scenario.", scenario.winch, scenario.cut, self.case.N)
+            if problems:
+                raise CaseError(problems, self.case.name)
             return scenario
         if not isinstance(scenario, str):
             raise InputError(f"scenario: expected a scenario name or a Scenario, got {scenario!r}")
@@ -330,12 +349,17 @@ class Station:
         rtol = checks.rtol(rtol)
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
         u = None if torques is None else checks.torques(torques, len(times))
+        schedule = None if scenario is None else Schedule(self.scenario(scenario), self.case.l0)
         if model == "linear":
             if u is not None and u.shape != (2, 3):
                 raise InputError(f"torques: the linear model takes constant torques of shape (2, 3), got {u.shape}")
+            if schedule:
+                raise InputError("scenario: its winches and cuts are inputs of the nonlinear model only "
+                                 "(the linear model's B_l maps small changes of l0: see linearize)")
             r = responses.simulate_linear(self.linear, q0, qdot0, times, torques=u)
         else:
-            r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u)
+            r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u,
+                                             schedule=schedule)
         return TimeResponse(**{f.name: getattr(r, f.name) for f in fields(r)})
 
     def compare(self, scenario: "str | Scenario | None" = None, *, t_end: float | None = None,
@@ -354,6 +378,9 @@ class Station:
         """
         rtol = checks.rtol(rtol)
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
+        if scenario is not None and Schedule(self.scenario(scenario), self.case.l0):
+            raise InputError("scenario: its winches and cuts are inputs of the nonlinear model only; "
+                             "compare takes a scenario without them")
         nl = self.simulate(model="nonlinear", t=times, rtol=rtol, q0=q0, qdot0=qdot0)
         li = self.simulate(model="linear", t=times, q0=q0, qdot0=qdot0)
         return Comparison(nonlinear=nl, linear=li, equilibrium=self.equilibrium,
