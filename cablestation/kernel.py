@@ -204,6 +204,26 @@ def cable_vector(P, i, A, B, y):
     return lx, ly, lz, math.sqrt(lx * lx + ly * ly + lz * lz)
 
 
+def cable_tension(P, i, A, B, y, p1, p2, p3, r1, r2, r3):
+    """l_i, |l_i| and the tension k_i (|l_i| - l0_i) + c_i d|l_i|/dt of cable i (eqs 13, 15),
+    before the tension-only clip; (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ."""
+    o = P_CAB + 9 * i
+    k, l0, c = P[o + 6], P[o + 7], P[o + 8]
+    lx, ly, lz, L = cable_vector(P, i, A, B, y)
+    tn = k * (L - l0)                                        # eq 13
+    if P[P_DAMPED] != 0.0 and c != 0.0:
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        vx, vy, vz = y[10], y[11], y[12]
+        # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
+        ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
+        sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
+        dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
+        dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
+        dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
+        tn += c * (lx * dx + ly * dy + lz * dz) / L
+    return lx, ly, lz, L, tn
+
+
 def euler_rate(P, oI, oIinv, w0, w1, w2, T0, T1, T2, out, o):
     """out[o:o+3] = I⁻¹ (T - ω × I ω) (eqs 1, 2)."""
     h0 = P[oI] * w0 + P[oI + 1] * w1 + P[oI + 2] * w2
@@ -229,7 +249,7 @@ def rhs_numba(t, y, P):
     """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
     compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
     Om, m = P[P_OM], P[P_M]
-    tension_only, damped = P[P_TO] != 0.0, P[P_DAMPED] != 0.0
+    tension_only = P[P_TO] != 0.0
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
     p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
@@ -239,18 +259,8 @@ def rhs_numba(t, y, P):
     for i in range(int(P[P_NC])):
         o = P_CAB + 9 * i
         ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-        k, l0, c = P[o + 6], P[o + 7], P[o + 8]
-        lx, ly, lz, L = cable_vector(P, i, A, B, y)
-        tn = k * (L - l0)                                        # eq 13
-        if damped and c != 0.0:
-            # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a)
-            ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
-            sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
-            dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
-            dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
-            dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
-            tn += c * (lx * dx + ly * dy + lz * dz) / L
-        if tension_only and (tn <= 0.0 or L <= l0):
+        lx, ly, lz, L, tn = cable_tension(P, i, A, B, y, p1, p2, p3, r1, r2, r3)
+        if tension_only and (tn <= 0.0 or L <= P[o + 7]):
             continue
         f = tn / L
         fx, fy, fz = f * lx, f * ly, f * lz
@@ -291,6 +301,62 @@ def gaps_numba(y, P):
     for i in range(n):
         g[i] = cable_vector(P, i, A, B, y)[3] - P[P_CAB + 9 * i + 7]
     return g
+
+
+# Response quantities of one state (state_outputs): q = (φ', r, θ') (9), q' (9), |R|, ω1 (3), ω2 (3),
+# the cables' tensions (n); and the equilibrium they refer to, E: A_e, B_e (row-major), R_e.
+OUT_Q, OUT_QDOT, OUT_SEP, OUT_OMEGA1, OUT_OMEGA2, OUT_TENSION = 0, 9, 18, 19, 22, 25
+E_A, E_B, E_R, E_SIZE = 0, 9, 18, 21
+
+
+def equilibrium_params(A_e, B_e, R_e):
+    """The flat equilibrium array E of :func:`state_outputs`."""
+    return np.concatenate([np.asarray(A_e, float).ravel(), np.asarray(B_e, float).ravel(), np.asarray(R_e, float)])
+
+
+def relative_rotation(M, E, o, out, k):
+    """out[k:k+3] = -v with exp(ṽ) = M M_eᵀ, M_e = E[o:o+9] row-major: the rotation vector of
+    :func:`cablestation.coords.q_from_states` (as rotations._log_one)."""
+    m00 = M[0, 0] * E[o] + M[0, 1] * E[o + 1] + M[0, 2] * E[o + 2]
+    m11 = M[1, 0] * E[o + 3] + M[1, 1] * E[o + 4] + M[1, 2] * E[o + 5]
+    m22 = M[2, 0] * E[o + 6] + M[2, 1] * E[o + 7] + M[2, 2] * E[o + 8]
+    m01 = M[0, 0] * E[o + 3] + M[0, 1] * E[o + 4] + M[0, 2] * E[o + 5]
+    m10 = M[1, 0] * E[o] + M[1, 1] * E[o + 1] + M[1, 2] * E[o + 2]
+    m02 = M[0, 0] * E[o + 6] + M[0, 1] * E[o + 7] + M[0, 2] * E[o + 8]
+    m20 = M[2, 0] * E[o] + M[2, 1] * E[o + 1] + M[2, 2] * E[o + 2]
+    m12 = M[1, 0] * E[o + 6] + M[1, 1] * E[o + 7] + M[1, 2] * E[o + 8]
+    m21 = M[2, 0] * E[o + 3] + M[2, 1] * E[o + 4] + M[2, 2] * E[o + 5]
+    x, y, z = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    s = math.sqrt(x * x + y * y + z * z)
+    angle = math.atan2(s, 0.5 * (m00 + m11 + m22 - 1.0))
+    f = angle / s if s > 1e-12 else 1.0 + angle * angle / 6.0
+    out[k], out[k + 1], out[k + 2] = -f * x, -f * y, -f * z
+
+
+def state_outputs(y, P, E, out):
+    """out = the response quantities of state y (layout OUT_*), as
+    :func:`cablestation.responses.nonlinear_outputs` gives them for one state (which the tests
+    hold equal): the FMU's outputs, one state at a time, on both paths."""
+    Om = P[P_OM]
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    relative_rotation(A, E, E_A, out, OUT_Q)
+    relative_rotation(B, E, E_B, out, OUT_Q + 6)
+    for r in range(3):
+        out[OUT_Q + 3 + r] = y[7 + r] - E[E_R + r]
+        out[OUT_QDOT + r] = y[4 + r] - Om * A[r, 2]
+        out[OUT_QDOT + 3 + r] = y[10 + r]
+        out[OUT_QDOT + 6 + r] = y[17 + r] - Om * B[r, 2]
+        out[OUT_OMEGA1 + r] = y[4 + r]
+        out[OUT_OMEGA2 + r] = y[17 + r]
+    out[OUT_SEP] = math.sqrt(y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
+    tension_only = P[P_TO] != 0.0
+    for i in range(int(P[P_NC])):
+        _, _, _, L, tn = cable_tension(P, i, A, B, y, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2],
+                                       out[OUT_QDOT + 6], out[OUT_QDOT + 7], out[OUT_QDOT + 8])
+        if tension_only and (tn <= 0.0 or L <= P[P_CAB + 9 * i + 7]):
+            tn = 0.0
+        out[OUT_TENSION + i] = tn
 
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
@@ -632,5 +698,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
              "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
-             "quat_A", "cable_vector", "euler_rate", "quat_rate")
+             "quat_A", "cable_vector", "cable_tension", "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
 """The functions the compiled path compiles (besides the primitives it binds)."""

@@ -159,7 +159,10 @@ class Propagator:
             raise CaseError([f"y0, scale: expected shape (20,), got {y0.shape} and {self.atol.shape}"])
         if not np.all(np.isfinite(y0)):
             raise SimulationError(f"state at t = {t0:.6g} s: all components must be finite, got {y0.tolist()}")
-        self.t, self.y = float(t0), y0
+        # the integrator's state (layout in cablestation.kernel); st[ST_T] is the current time
+        self._st = np.zeros(kernel.ST_SIZE)
+        self._y = y0                          # the current state, changed in place only (native_advance)
+        self.t = t0
         k = compiled_kernel(model, compiled)
         self.compiled = k is not None
         self._k = k if k is not None else kernel
@@ -169,8 +172,6 @@ class Propagator:
         # with them (numpy path)
         self._args = self._P if self.compiled else SimpleNamespace(rhs=model.rhs, flat=self._P)
         n_cables = len(m.l0)
-        # the integrator's state (layout in cablestation.kernel)
-        self._st = np.zeros(kernel.ST_SIZE)
         self._sol, self._sub = np.zeros(kernel.SOL_SIZE), np.zeros(kernel.SOL_SIZE)
         self._sv, self._subv = np.zeros((3, 20)), np.zeros((3, 20))
         self._K, self._K2 = np.zeros((kernel.N_STAGES_EXTENDED, 20)), np.zeros((kernel.N_STAGES_EXTENDED, 20))
@@ -181,6 +182,22 @@ class Propagator:
         self._kink_tol = max(self.rtol, 1e-13) * np.asarray(m.l0, float)
 
     # ------------------------------------------------------------------ state and inputs
+    @property
+    def t(self):
+        return float(self._st[kernel.ST_T])
+
+    @t.setter
+    def t(self, value):
+        self._st[kernel.ST_T] = value
+
+    @property
+    def y(self):
+        return self._y
+
+    @y.setter
+    def y(self, value):
+        self._y[:] = value
+
     @property
     def h(self):
         """The step size carried across restarts [s] (None before the first step)."""
@@ -248,8 +265,7 @@ class Propagator:
         if not t1 >= self.t:
             raise SimulationError(f"cannot go back in time: asked for t = {t1!r} s, the state is at t = {self.t} s")
         if t1 > self.t:
-            self.y = self._sample(np.array([t1]))[0]
-            self.t = t1
+            self.y, self.t = self._sample(np.array([t1]))[0], t1
         return self.y.copy()
 
     def run(self, t_eval):
@@ -272,13 +288,48 @@ class Propagator:
             i += 1
         if i == len(t_eval):
             return out
-        self._st[kernel.ST_T] = self.t
-        _, status = self._k.sample(t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G,
-                                   self._sub, self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol,
-                                   self._args, bool(self.model.tension_only))
+        _, status = self._k.sample(*self._kernel_args(t_eval, i, out))
         if status != kernel.OK:
-            self.restart()            # back to the last good point, which is untouched
-            reason = ("the step size fell below the spacing of floating-point numbers" if status == kernel.FAIL_STEP
-                      else "the state became non-finite (a cable of zero length?)")
-            raise SimulationError(f"integration failed at t = {self._st[kernel.ST_FAIL_T]:.6g} s: {reason}")
+            raise self.failure(status)
         return out
+
+    def _kernel_args(self, t_eval, i, out):
+        """The arguments of kernel.sample filling out[i:] at t_eval[i:] from the current point."""
+        return (t_eval, i, out, self.y, self._st, self._sol, self._sv, self._K, self._D, self._G, self._sub,
+                self._subv, self._K2, self._work, self._kink_tol, self._rtol, self.atol, self._args,
+                bool(self.model.tension_only))
+
+    def failure(self, status):
+        """After kernel.sample returned ``status`` (not OK): back to the last good point, which
+        is untouched, and the SimulationError that says why."""
+        self.restart()
+        reason = ("the step size fell below the spacing of floating-point numbers" if status == kernel.FAIL_STEP
+                  else "the state became non-finite (a cable of zero length?)")
+        return SimulationError(f"integration failed at t = {self._st[kernel.ST_FAIL_T]:.6g} s: {reason}")
+
+    # ------------------------------------------------------------------ outputs, and the C-callable step
+    def state_outputs(self, E, out):
+        """out = kernel.state_outputs of the current state (E: kernel.equilibrium_params), on
+        this propagator's path."""
+        self._k.state_outputs(self.y, self._P, E, out)
+        return out
+
+    def native_advance(self, E, out):
+        """The compiled path's :meth:`advance` followed by :meth:`state_outputs` (E, out), as a C
+        function ``int64 f(void **arrays, double *scalars, double t1)`` for a caller without
+        Python (the FMU's native layer); None on the numpy path. See
+        :func:`cablestation.compiled.advance_function` for its return codes.
+
+        Returns a namespace with ``address`` (of the function), ``arrays`` and ``scalars``
+        (numpy arrays whose data pointers are its first two arguments); the arrays it works on
+        belong to this propagator (kept alive by it), so the function is valid while the
+        propagator is, and :meth:`restore`, :meth:`restart` and :meth:`set_input` keep it so.
+        """
+        if not self.compiled:
+            return None
+        from . import compiled as loader
+        t_eval, row = np.zeros(1), np.zeros((1, len(self.y)))
+        args = self._kernel_args(t_eval, 0, row)
+        f, arrays, scalars = loader.advance_function(args, [self._st[kernel.ST_T:kernel.ST_T + 1], self._y, self._P,
+                                                            E, out])
+        return SimpleNamespace(address=f.address, arrays=arrays, scalars=scalars, keep=(t_eval, row, E, out))

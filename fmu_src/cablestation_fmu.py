@@ -9,6 +9,14 @@ The FMU's native layer (fmu_src/native/cablestation_fmi2.c) calls the methods of
 Fmi2Slave API below. An exception raised here becomes fmi2Error with its message logged;
 CableStationError carries a message meant for the user. ``do_step`` returns False (fmi2Discard)
 when the integrator fails, staying at the last good communication point.
+
+The native layer also reads and runs parts of the slave without Python, through the arrays
+whose addresses ``native_layout`` gives (layouts NAT_* and CTL_* below, the same in the C
+source): it serves fmi2GetReal of the motion outputs from the buffer the slave fills (slots
+kernel.OUT_*), and, on the compiled path, while the slave allows it (ctl[CTL_FAST]: stepping,
+no input changed since the last step, not in linear mode), runs fmi2DoStep as the
+propagator's C-callable advance (Propagator.native_advance) without the GIL, calling
+``_native_failed`` when that fails.
 """
 
 import importlib
@@ -35,6 +43,7 @@ _propagator = importlib.import_module(CORE_PACKAGE + ".propagator")
 _coords = importlib.import_module(CORE_PACKAGE + ".coords")
 _checks = importlib.import_module(CORE_PACKAGE + ".checks")
 _nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
+_kernel = importlib.import_module(CORE_PACKAGE + ".kernel")
 np = importlib.import_module("numpy")
 
 P, CP, IN, OUT = (Fmi2Causality.parameter, Fmi2Causality.calculatedParameter,
@@ -48,6 +57,14 @@ UNITS = {  # unit name -> exponents (kg, m, s, rad) for UnitDefinitions
     "kg.m/s": (1, 1, -1, 0), "kg.m2/s2": (1, 2, -2, 0), "kg.m/s2": (1, 1, -2, 0), "1": (0, 0, 0, 0),
     "kg.m": (1, 1, 0, 0), "kg/s": (1, 0, -1, 0),
 }
+
+
+# ctl (float64): the slave's time t; the native layer may step without Python; the motion
+# outputs in the buffer are those at t; so are energy and H (computed by Python when read).
+CTL_T, CTL_FAST, CTL_FRESH, CTL_INVARIANTS, CTL_SIZE = range(5)
+# native (int64), at native_layout: the addresses of ctl, of the output buffer and of its value
+# references (int64), their number; the C-callable advance and its two array arguments (0: none).
+NAT_CTL, NAT_OUT, NAT_VRS, NAT_NOUT, NAT_ADVANCE, NAT_ARRAYS, NAT_SCALARS, NAT_SIZE = range(8)
 
 
 class CableStationError(Exception):
@@ -80,16 +97,32 @@ class CableStation(Fmi2Slave):
         self.tension_only = bool(data["tension_only"])
         self.linear = False
         self.T1, self.T2 = np.zeros(3), np.zeros(3)
+        self._ctl = np.zeros(CTL_SIZE)
+        self._buffer = np.full(_kernel.OUT_TENSION + self.N, math.nan)    # the motion outputs (kernel.OUT_*)
+        self._buffer_vrs = np.full(len(self._buffer), -1, dtype=np.int64)
+        self._native = np.zeros(NAT_SIZE, dtype=np.int64)
+        self._advance = None
         self.t = 0.0
         self.mode = "instantiated"       # -> "initialization" -> "stepping" -> "terminated"
         self.tolerance = None            # the host's, from fmi2SetupExperiment, if it defines one
         self.failed = None
         self.out = {}
-        self._stale = {"motion", "invariants"}
         self._register_all()
+        self._native[[NAT_CTL, NAT_OUT, NAT_VRS, NAT_NOUT]] = (self._ctl.ctypes.data, self._buffer.ctypes.data,
+                                                               self._buffer_vrs.ctypes.data, len(self._buffer))
+        self.native_layout = self._native.ctypes.data
         self._real_getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
         self._rtol_set = False
         self._inputs_set = False         # T1 or T2 set since the propagator last took them
+
+    @property
+    def t(self):
+        """The current communication point [s] (the last successful time)."""
+        return float(self._ctl[CTL_T])
+
+    @t.setter
+    def t(self, value):
+        self._ctl[CTL_T] = value
 
     # ----------------------------------------------------------------- variables
     def _reg(self, cls, name, causality, unit, description, getter, setter=None, variability=None,
@@ -118,15 +151,24 @@ class CableStation(Fmi2Slave):
         self._reg(Real, name, P, unit, description, get, set_)
 
     def _out(self, causality, name, key, index, unit, description):
-        out = self.out
-
-        group = "invariants" if key in ("energy", "H") else "motion"
+        out, ctl = self.out, self._ctl
 
         def get():
-            if group in self._stale and hasattr(self, "prop") and not self.failed:
-                self._compute(group)
+            if key in ("energy", "H") and not ctl[CTL_INVARIANTS] and hasattr(self, "prop") and not self.failed:
+                self._invariants()
             return float(out[key][index]) if key in out else math.nan
         self._reg(Real, name, causality, unit, description, get)
+
+    def _motion_out(self, name, slot, unit, description):
+        """An output of the motion, read from the buffer's slot ``slot`` (kernel.OUT_*)."""
+        buffer, ctl = self._buffer, self._ctl
+
+        def get():
+            if not ctl[CTL_FRESH] and hasattr(self, "prop") and not self.failed:
+                self._motion()
+            return float(buffer[slot])
+        self._reg(Real, name, OUT, unit, description, get)
+        self._buffer_vrs[slot] = len(self.vars) - 1          # pythonfmu's value reference of the variable
 
     def _register_all(self):
         def set_attr(attr):
@@ -185,17 +227,18 @@ class CableStation(Fmi2Slave):
                     arr[i] = v
                 self._reg(Real, f"T{body}[{i + 1}]", IN, "N.m", f"External torque on body {body}, body-{body} axes",
                           get, set_, start=0.0)
+        K = _kernel
         for i in range(9):
-            self._out(OUT, f"q[{i + 1}]", "q", i, Q_UNITS[i], f"q{i + 1} = {_case.Q_NAMES[i]}")
+            self._motion_out(f"q[{i + 1}]", K.OUT_Q + i, Q_UNITS[i], f"q{i + 1} = {_case.Q_NAMES[i]}")
         for i in range(9):
-            self._out(OUT, f"qdot[{i + 1}]", "qdot", i, QDOT_UNITS[i], f"Rate of {_case.Q_NAMES[i]}")
-        self._out(OUT, "separation", "separation", 0, "m", "Distance between the centres of mass |R|")
-        for body in ("1", "2"):
+            self._motion_out(f"qdot[{i + 1}]", K.OUT_QDOT + i, QDOT_UNITS[i], f"Rate of {_case.Q_NAMES[i]}")
+        self._motion_out("separation", K.OUT_SEP, "m", "Distance between the centres of mass |R|")
+        for body, slot in (("1", K.OUT_OMEGA1), ("2", K.OUT_OMEGA2)):
             for i in range(3):
-                self._out(OUT, f"omega{body}[{i + 1}]", f"omega{body}", i, "rad/s",
-                          f"Absolute angular velocity of body {body}, body-{body} axes")
+                self._motion_out(f"omega{body}[{i + 1}]", slot + i, "rad/s",
+                                 f"Absolute angular velocity of body {body}, body-{body} axes")
         for k in range(self.N):
-            self._out(OUT, f"tension[{k + 1}]", "tension", k, "N", f"Tension of cable {k + 1}")
+            self._motion_out(f"tension[{k + 1}]", K.OUT_TENSION + k, "N", f"Tension of cable {k + 1}")
         self._out(OUT, "energy", "energy", 0, "J", "Total energy (kinetic, inertial velocities, plus strain)")
         for i in range(3):
             self._out(OUT, f"H[{i + 1}]", "H", i, "kg.m2/s", "Angular momentum about the system centre, inertial")
@@ -243,9 +286,10 @@ class CableStation(Fmi2Slave):
             if var.causality == IN and not math.isfinite(value):
                 raise CableStationError(f"{var.name}: must be finite, got {value}")
         for var, value in changes:
+            self._inputs_set |= var.causality == IN and value != var.getter()
             var.setter(value)
             self._rtol_set |= var.name == "rtol"
-            self._inputs_set |= var.causality == IN
+        self._allow_native()
 
     def set_boolean(self, vrs, values):
         for var, value in self._changes(vrs, [bool(v) for v in values], Boolean):
@@ -296,9 +340,17 @@ class CableStation(Fmi2Slave):
             if isinstance(exc, _core.CablestationError):
                 raise CableStationError(self.failed) from None
             raise
+        finally:
+            self._allow_native()
 
     def terminate(self):
         self.mode = "terminated"
+        self._allow_native()
+
+    def _allow_native(self):
+        """Whether the native layer may step without Python from now on (ctl[CTL_FAST])."""
+        self._ctl[CTL_FAST] = float(self._advance is not None and self.mode == "stepping" and not self.failed
+                                    and not self.linear and not self._inputs_set)
 
     def _initialize(self):
         p = self.p
@@ -326,11 +378,23 @@ class CableStation(Fmi2Slave):
         self.prop.set_input(self.T1, self.T2)
         self.x = np.r_[p["dq0"], p["dqdot0"]]
         self._linear_maps = {}
+        self._E = _kernel.equilibrium_params(e.A, e.B, e.R)
+        self._advance = None
+        if not self.linear:
+            try:
+                self._advance = self.prop.native_advance(self._E, self._buffer)
+            except Exception as exc:     # a cache that cannot be written, say: slower, not wrong
+                self.log(f"every step goes through Python: the compiled step is unavailable ({exc})",
+                         Fmi2Status.warning)
+        if self._advance is not None:
+            a = self._advance
+            self._native[[NAT_ADVANCE, NAT_ARRAYS, NAT_SCALARS]] = (a.address, a.arrays.ctypes.data,
+                                                                    a.scalars.ctypes.data)
         self.out.update(eq_phi=e.phi, eq_R=e.R, eq_theta=e.theta, eq_sep=[e.separation], eq_tension=e.tensions,
                         M=lm.M, C=lm.C, K=lm.K)
         if e.slack:
             self.log(f"cables {[i + 1 for i in e.slack]} are slack at equilibrium", Fmi2Status.warning)
-        self._stale = {"motion", "invariants"}
+        self._ctl[[CTL_FRESH, CTL_INVARIANTS]] = 0.0
 
     def do_step(self, current_time, step_size):
         """Advance to current_time + step_size; False (fmi2Discard) if the integrator fails there,
@@ -359,28 +423,44 @@ class CableStation(Fmi2Slave):
                     self._inputs_set = False
                 self.prop.advance(t1)
         except _core.SimulationError as exc:
-            self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.discard)
-            return False
+            return self._step_failed(current_time, exc)
+        finally:
+            self._allow_native()
         self.t = t1
-        self._stale = {"motion", "invariants"}
+        self._ctl[[CTL_FRESH, CTL_INVARIANTS]] = 0.0
         return True
 
-    def _compute(self, group):
-        """The outputs of one group ("motion" or "invariants") at the current point, from the
-        library's functions; the invariants are computed only when one of them is read."""
-        self._stale.discard(group)
-        t = np.array([self.t])
-        if group == "invariants":
-            y = (_coords.state_from_q(self.eq, self.case.Omega, self.x[:9], self.x[9:]) if self.linear
-                 else self.prop.y)
-            self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
-            return
+    def _step_failed(self, current_time, exc):
+        self.log(f"step from t = {current_time} s failed: {exc}", Fmi2Status.discard)
+        return False
+
+    def _native_failed(self, current_time, step_size, code):
+        """The native layer's step from current_time returned ``code`` (compiled.FAILED + the
+        kernel's status, or 0 if compiled code raised): the FMU stays at current_time; False
+        (fmi2Discard) with the reason logged, or do_step's own answer after a raise."""
+        K = importlib.import_module(CORE_PACKAGE + ".compiled")
+        if code >= K.FAILED:
+            return self._step_failed(current_time, self.prop.failure(int(code) - K.FAILED))
+        self.prop.restart()
+        return self.do_step(current_time, step_size)
+
+    def _motion(self):
+        """The motion outputs at the current point into the buffer: kernel.state_outputs on
+        the propagator's path (as the native layer's step computes them), or the linear model's."""
         if self.linear:
-            r = _responses.linear_outputs(self.lm, t, self.x[None, :9], self.x[None, 9:])
+            r = _responses.linear_outputs(self.lm, np.array([self.t]), self.x[None, :9], self.x[None, 9:])
+            self._buffer[:] = np.concatenate([r.q[0], r.qdot[0], r.separation, r.omega1[0], r.omega2[0],
+                                              r.tensions[0]])
         else:
-            r = _responses.nonlinear_outputs(self.model, self.eq, t, self.prop.y[None, :], invariants=False)
-        self.out.update(q=r.q[0], qdot=r.qdot[0], separation=[r.separation[0]], omega1=r.omega1[0],
-                        omega2=r.omega2[0], tension=r.tensions[0])
+            self.prop.state_outputs(self._E, self._buffer)
+        self._ctl[CTL_FRESH] = 1.0
+
+    def _invariants(self):
+        """Energy and angular momentum at the current point (computed only when one is read)."""
+        y = (_coords.state_from_q(self.eq, self.case.Omega, self.x[:9], self.x[9:]) if self.linear
+             else self.prop.y)
+        self.out.update(energy=[self.model.energy(y)], H=self.model.angular_momentum(self.t, y))
+        self._ctl[CTL_INVARIANTS] = 1.0
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):
@@ -396,7 +476,9 @@ class CableStation(Fmi2Slave):
         if "prop" in state:
             self.prop.restore(state["prop"])
             self.x = np.array(state["x"])
-        self._stale, self._inputs_set = {"motion", "invariants"}, True
+        self._ctl[[CTL_FRESH, CTL_INVARIANTS]] = 0.0
+        self._inputs_set = True
+        self._allow_native()
 
 
 def _matrix_unit(name, i, j):

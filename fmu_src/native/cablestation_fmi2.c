@@ -17,6 +17,15 @@
  *   OpenModelica/OMSimulator#1323), and '%' is escaped since hosts format the message.
  * - A Python exception becomes fmi2Error with its message logged; fmi2Fatal only when the
  *   instance cannot go on (fmi2Reset could not rebuild the slave).
+ * - The host's logger is never called with the GIL held (a logger that waits for another
+ *   thread that waits for the GIL would deadlock): messages raised while the GIL is held are
+ *   passed on once it is released.
+ *
+ * Without Python (no GIL), from the arrays the slave shares (its native_layout; layouts NAT_*
+ * and CTL_* below and in the slave): fmi2GetReal of the motion outputs, read from the buffer
+ * the slave fills at each point; and, on the compiled path while the slave allows it
+ * (ctl[CTL_FAST]), fmi2DoStep, as one call of the propagator's C-callable advance
+ * (cablestation.compiled.advance_function). Anything else, or a failure, goes to the slave.
  *
  * Slave API used (pythonfmu's): setup_experiment, enter_initialization_mode,
  * exit_initialization_mode, do_step (True -> fmi2OK, False -> fmi2Discard), terminate,
@@ -30,9 +39,11 @@
 #include <dlfcn.h>
 #include <errno.h>
 #include <fcntl.h>
+#include <math.h>
 #include <pthread.h>
 #include <spawn.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -55,7 +66,7 @@ extern char **environ;
     X(PyLong_FromUnsignedLong) X(PyLong_FromLong) X(PyLong_AsLong) X(PyFloat_FromDouble)       \
     X(PyFloat_AsDouble) X(PyBool_FromLong) X(PyUnicode_FromString) X(PyUnicode_AsUTF8AndSize)  \
     X(PyBytes_FromStringAndSize) X(PyBytes_AsStringAndSize) X(PyObject_IsTrue) X(PyObject_Str) \
-    X(Py_DecRef) X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Restore) X(PyErr_Clear)
+    X(Py_DecRef) X(PyErr_Occurred) X(PyErr_Fetch) X(PyErr_Restore) X(PyErr_Clear) X(PyLong_AsVoidPtr)
 
 #define PY_DECLARE(name) __typeof__(name) *name;
 static struct { PY_API(PY_DECLARE) } py;
@@ -66,12 +77,31 @@ static struct { PY_API(PY_DECLARE) } py;
 static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
 static int py_ready = 0;
 static char py_error[16384] = "";
+static char py_warning[1024] = "";   /* logged at each instantiation (a host's Python of another version) */
+
+/* ------------------------------------------------------------------ the slave's shared arrays */
+/* native (int64) at slave.native_layout: addresses of ctl, of the motion outputs' buffer and of
+ * its value references (int64, -1: none), their number; the compiled advance and its two
+ * array arguments (0 until the slave has them). ctl (double): the slave's time; may step
+ * without Python; the buffer holds the outputs at that time; energy and H are (Python's). */
+enum { NAT_CTL, NAT_OUT, NAT_VRS, NAT_NOUT, NAT_ADVANCE, NAT_ARRAYS, NAT_SCALARS };
+enum { CTL_T, CTL_FAST, CTL_FRESH, CTL_INVARIANTS };
+/* cablestation.compiled.advance_function's C function and its return codes */
+typedef int64_t (*advance_fn)(void **arrays, double *scalars, double t1);
+enum { ADVANCE_RAISED = 0, ADVANCE_DONE = 1, ADVANCE_FAILED = 2 };
 
 /* ------------------------------------------------------------------ the instance */
+typedef struct {
+    fmi2Status status;
+    const char *category;  /* one of CATEGORIES */
+    char *text;            /* escaped */
+} Message;
+
 typedef struct {
     fmi2CallbackFunctions cb;
     char *name;
     char *resources;       /* the resources folder, a path */
+    int visible;
     PyObject *cls;         /* the slave class */
     PyObject *slave;       /* NULL once unusable */
     PyObject *queue;       /* slave.log_queue */
@@ -79,6 +109,12 @@ typedef struct {
     unsigned categories;   /* bit i: CATEGORIES[i] enabled */
     char **strings;        /* fmi2GetString's values, valid until the next call */
     size_t nstrings;
+    int in_python;         /* > 0 while the GIL is held: messages wait in `held` */
+    Message *held;
+    size_t nheld, capheld;
+    const int64_t *native; /* the slave's shared arrays (NULL: none, all through Python) */
+    int32_t *slot;         /* value reference -> index in the outputs' buffer, -1: not there */
+    size_t nslot;
 } Instance;
 
 static const char *CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
@@ -123,10 +159,30 @@ static void vlog(Instance *c, fmi2Status status, const char *category, const cha
             if (*p == '%') *q++ = '%';
         }
         *q = '\0';
-        c->cb.logger(c->cb.componentEnvironment, c->name ? c->name : "", status, category, escaped);
-        free(escaped);
+        category = CATEGORIES[k];
+        if (c->in_python > 0 && c->nheld == c->capheld) {
+            size_t cap = c->capheld ? 2 * c->capheld : 8;
+            Message *bigger = realloc(c->held, cap * sizeof *bigger);
+            if (bigger) c->held = bigger, c->capheld = cap;
+        }
+        if (c->in_python > 0 && c->nheld < c->capheld) {
+            c->held[c->nheld++] = (Message){status, category, escaped};
+        } else {   /* GIL not held (or no memory to wait in: better now than lost) */
+            c->cb.logger(c->cb.componentEnvironment, c->name ? c->name : "", status, category, escaped);
+            free(escaped);
+        }
     }
     if (msg != stack) free(msg);
+}
+
+/* Passes the messages held while the GIL was held to the host's logger (GIL not held). */
+static void pass_held(Instance *c) {
+    for (size_t i = 0; i < c->nheld; i++) {
+        c->cb.logger(c->cb.componentEnvironment, c->name ? c->name : "", c->held[i].status, c->held[i].category,
+                     c->held[i].text);
+        free(c->held[i].text);
+    }
+    c->nheld = 0;
 }
 
 static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...) {
@@ -281,6 +337,15 @@ static int ensure_python(const char *resources) {
         handle = RTLD_DEFAULT;
         if (resolve_api(handle) != 0) goto done;
         if (py.Py_IsInitialized()) {
+            /* The host's own interpreter runs the slave, with its own numpy and scipy. */
+            const char *version = py.Py_GetVersion();
+            char expected[16];
+            snprintf(expected, sizeof expected, "%d.%d.", PY_MAJOR_VERSION, PY_MINOR_VERSION);
+            if (strncmp(version, expected, strlen(expected)) != 0)
+                snprintf(py_warning, sizeof py_warning,
+                         "the host's Python is %.20s but this FMU's layer was built for Python %d.%d: the slave runs "
+                         "in the host's interpreter, with its numpy and scipy; if it fails, run the host with "
+                         "Python %d.%d", version, PY_MAJOR_VERSION, PY_MINOR_VERSION, PY_MAJOR_VERSION, PY_MINOR_VERSION);
             py_ready = 1;
             goto done;
         }
@@ -365,8 +430,14 @@ done:
 }
 
 /* ------------------------------------------------------------------ calling the slave */
-#define GIL_BEGIN PyGILState_STATE gil_ = py.PyGILState_Ensure()
-#define GIL_END py.PyGILState_Release(gil_)
+/* Around every use of Python on instance c; messages logged in between wait for GIL_END. */
+#define GIL_BEGIN                                 \
+    PyGILState_STATE gil_ = py.PyGILState_Ensure(); \
+    c->in_python++
+#define GIL_END                      \
+    c->in_python--;                  \
+    py.PyGILState_Release(gil_);     \
+    if (!c->in_python) pass_held(c)
 
 /* Passes the slave's queued log messages (pythonfmu LogMsg: status, category, msg) to the
  * host, then empties the queue (GIL held; a pending exception stays pending). */
@@ -492,7 +563,34 @@ static void free_strings(Instance *c) {
     c->nstrings = 0;
 }
 
-/* A new slave: cls(instance_name=..., resources=..., visible=...), and its log queue. */
+/* The slave's shared arrays (slave.native_layout) and the value reference -> buffer slot map
+ * (GIL held). Without them every call goes through Python, as it may. */
+static void read_layout(Instance *c) {
+    free(c->slot);
+    c->slot = NULL, c->nslot = 0, c->native = NULL;
+    PyObject *a = py.PyObject_GetAttrString(c->slave, "native_layout");
+    const int64_t *nat = a ? py.PyLong_AsVoidPtr(a) : NULL;
+    py.Py_DecRef(a);
+    if (py.PyErr_Occurred()) py.PyErr_Clear();
+    if (!nat) {
+        logf_(c, fmi2Warning, NULL, "the slave shares no arrays (native_layout): every call goes through Python");
+        return;
+    }
+    const int64_t *vrs = (const int64_t *)(intptr_t)nat[NAT_VRS];
+    size_t n = (size_t)nat[NAT_NOUT], top = 0;
+    for (size_t i = 0; i < n; i++)
+        if (vrs[i] >= 0 && (size_t)vrs[i] + 1 > top) top = (size_t)vrs[i] + 1;
+    c->slot = malloc((top ? top : 1) * sizeof *c->slot);
+    if (!c->slot) return;
+    for (size_t v = 0; v < top; v++) c->slot[v] = -1;
+    for (size_t i = 0; i < n; i++)
+        if (vrs[i] >= 0) c->slot[vrs[i]] = (int32_t)i;
+    c->nslot = top;
+    c->native = nat;
+}
+
+/* A new slave: cls(instance_name=..., resources=..., visible=...), its log queue and its
+ * shared arrays. */
 static int new_slave(Instance *c, int visible) {
     PyObject *kwargs = py.PyDict_New(), *args = py.PyTuple_New(0);
     PyObject *name = py.PyUnicode_FromString(c->name), *res = py.PyUnicode_FromString(c->resources);
@@ -513,6 +611,7 @@ static int new_slave(Instance *c, int visible) {
     py.Py_DecRef(c->queue);
     c->slave = slave;
     c->queue = queue;
+    read_layout(c);
     return 0;
 }
 
@@ -545,6 +644,9 @@ static char *uri_to_path(const char *uri) {
 
 static void free_instance(Instance *c) {
     free_strings(c);
+    pass_held(c);
+    free(c->held);
+    free(c->slot);
     free(c->name);
     free(c->resources);
     free(c);
@@ -589,6 +691,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->resources = uri_to_path(fmuResourceLocation);
     c->logging_on = loggingOn != fmi2False;
     c->categories = (1u << NCATEGORIES) - 1;
+    c->visible = visible != fmi2False;
     if (!c->name || !c->resources) {
         log_early(functions, name, "fmi2Instantiate: resource location %s is not a file URI",
                   fmuResourceLocation ? fmuResourceLocation : "(NULL)");
@@ -617,6 +720,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_instance(c);
         return NULL;
     }
+    if (*py_warning) logf_(c, fmi2Warning, NULL, "fmi2Instantiate: %s", py_warning);
     int ok = 0;
     GIL_BEGIN;
     PyObject *sys = py.PyImport_ImportModule("sys");
@@ -626,7 +730,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (present == 0) present = py.PyList_Insert(sys_path, 0, res) == 0 ? 1 : -1;
     PyObject *mod = present == 1 ? py.PyImport_ImportModule(module) : NULL;
     c->cls = mod ? py.PyObject_GetAttrString(mod, cls) : NULL;
-    if (c->cls && new_slave(c, visible != fmi2False) == 0) {
+    if (c->cls && new_slave(c, c->visible) == 0) {
         drain_log(c);
         ok = 1;
     } else {
@@ -647,10 +751,28 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return c;
 }
 
+/* Python's sys.stdout and sys.stderr flushed: the interpreter is never finalised, so what they
+ * hold would be lost at process exit (GIL held). */
+static void flush_python_streams(void) {
+    PyObject *type, *value, *tb;
+    py.PyErr_Fetch(&type, &value, &tb);
+    PyObject *sys = py.PyImport_ImportModule("sys");
+    for (int i = 0; sys && i < 2; i++) {
+        PyObject *stream = py.PyObject_GetAttrString(sys, i ? "stderr" : "stdout");
+        PyObject *flush = stream ? py.PyObject_GetAttrString(stream, "flush") : NULL;
+        PyObject *r = flush ? py.PyObject_CallObject(flush, NULL) : NULL;
+        py.Py_DecRef(r), py.Py_DecRef(flush), py.Py_DecRef(stream);
+    }
+    py.Py_DecRef(sys);
+    if (py.PyErr_Occurred()) py.PyErr_Clear();   /* no stream (None) or a closed one: nothing to keep */
+    py.PyErr_Restore(type, value, tb);
+}
+
 void fmi2FreeInstance(fmi2Component component) {
     Instance *c = (Instance *)component;
     if (!c) return;
     GIL_BEGIN;
+    flush_python_streams();
     py.Py_DecRef(c->slave);
     py.Py_DecRef(c->queue);
     py.Py_DecRef(c->cls);
@@ -686,18 +808,28 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     return call_simple(c, "fmi2ExitInitializationMode", "exit_initialization_mode");
 }
-fmi2Status fmi2Terminate(fmi2Component c) { return call_simple(c, "fmi2Terminate", "terminate"); }
+fmi2Status fmi2Terminate(fmi2Component component) {
+    fmi2Status status = call_simple(component, "fmi2Terminate", "terminate");
+    Instance *c = (Instance *)component;
+    if (c && c->slave) {
+        GIL_BEGIN;
+        flush_python_streams();
+        GIL_END;
+    }
+    return status;
+}
 
 fmi2Status fmi2Reset(fmi2Component component) {
     Instance *c = (Instance *)component;
     if (!c) return fmi2Error;
     fmi2Status status = fmi2OK;
     GIL_BEGIN;
-    if (new_slave(c, 0) != 0) {
+    if (new_slave(c, c->visible) != 0) {
         log_exception(c, "fmi2Reset", fmi2Fatal);
         py.Py_DecRef(c->slave);
         py.Py_DecRef(c->queue);
         c->slave = c->queue = NULL;
+        c->native = NULL;
         status = fmi2Fatal;
     }
     drain_log(c);
@@ -732,7 +864,23 @@ static fmi2Status get_into(fmi2Component component, const char *fn, const char *
     return status;
 }
 
+/* fmi2GetReal of motion outputs only, at a point whose outputs the buffer holds: from the
+ * buffer, without Python. 1 if served. */
+static int outputs_from_buffer(const Instance *c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    if (!c->native || !vr || !value) return 0;
+    const double *ctl = (const double *)(intptr_t)c->native[NAT_CTL];
+    const double *buffer = (const double *)(intptr_t)c->native[NAT_OUT];
+    if (ctl[CTL_FRESH] == 0.0) return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= c->nslot || c->slot[vr[i]] < 0) return 0;
+        value[i] = buffer[c->slot[vr[i]]];
+    }
+    return 1;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    const Instance *inst = (const Instance *)c;
+    if (inst && inst->slave && outputs_from_buffer(inst, vr, nvr, value)) return fmi2OK;
     return get_into(c, "fmi2GetReal", "get_real", vr, nvr, value, store_real);
 }
 
@@ -938,13 +1086,39 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return unsupported(c, "fmi2GetRealOutputDerivatives", "maxOutputDerivativeOrder is 0");
 }
 
+/* The step as one call of the compiled advance, without Python, when the slave allows it and
+ * the step is one it would take (from its time, of a finite positive size; otherwise it says
+ * why). Returns the compiled advance's code, or -1 if not taken. */
+static int64_t step_natively(const Instance *c, double t0, double h) {
+    const int64_t *nat = c->native;
+    if (!nat || !nat[NAT_ADVANCE]) return -1;
+    double *ctl = (double *)(intptr_t)nat[NAT_CTL];
+    double t = ctl[CTL_T], scale = fabs(t) > 1.0 ? fabs(t) : 1.0;   /* the slave's own test */
+    if (ctl[CTL_FAST] == 0.0 || !isfinite(t0) || !isfinite(h) || !(h > 0.0) || fabs(t0 - t) > 1e-9 * scale)
+        return -1;
+    double t1 = t0 + h;
+    int64_t code = ((advance_fn)(intptr_t)nat[NAT_ADVANCE])((void **)(intptr_t)nat[NAT_ARRAYS],
+                                                            (double *)(intptr_t)nat[NAT_SCALARS], t1);
+    if (code == ADVANCE_DONE) {
+        ctl[CTL_T] = t1;
+        ctl[CTL_FRESH] = 1.0;
+        ctl[CTL_INVARIANTS] = 0.0;
+    }
+    return code;
+}
+
 fmi2Status fmi2DoStep(fmi2Component component, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK(c, "fmi2DoStep");
+    int64_t code = step_natively(c, currentCommunicationPoint, communicationStepSize);
+    if (code == ADVANCE_DONE) return fmi2OK;
     fmi2Status status = fmi2Error;
     GIL_BEGIN;
-    PyObject *r = call(c, "fmi2DoStep", "do_step", "(dd)", currentCommunicationPoint, communicationStepSize);
+    /* not taken: the slave steps; failed or raised: the slave says why (and stays at t0) */
+    PyObject *r = code < 0 ? call(c, "fmi2DoStep", "do_step", "(dd)", currentCommunicationPoint, communicationStepSize)
+                           : call(c, "fmi2DoStep", "_native_failed", "(ddL)", currentCommunicationPoint,
+                                  communicationStepSize, (long long)code);
     if (r) {
         int t = py.PyObject_IsTrue(r);
         if (t < 0) log_exception(c, "fmi2DoStep", fmi2Error);
@@ -959,23 +1133,42 @@ fmi2Status fmi2CancelStep(fmi2Component c) {
     return unsupported(c, "fmi2CancelStep", "fmi2DoStep never returns fmi2Pending");
 }
 
-/* FMI 2.0.2, 4.2.3: a slave that cannot give the status asked for returns fmi2Discard. */
-static fmi2Status no_status(fmi2Component component, const char *fn, const char *why) {
-    CHECK(c, fn);
-    logf_(c, fmi2Discard, NULL, "%s: no such status (%s)", fn, why);
+/* FMI 2.0.2, 4.2.3: the statuses this slave gives (fmi2DoStep never returns fmi2Pending, so none
+ * of a pending step); any other is answered fmi2Discard. One row per getter. */
+enum { Q_STATUS, Q_REAL, Q_INTEGER, Q_BOOLEAN, Q_STRING };
+static const struct {
+    const char *fn;
+    int kind; /* the one fmi2StatusKind answered, -1: none */
+    const char *available;
+} STATUS_QUERIES[] = {
+    [Q_STATUS] = {"fmi2GetStatus", -1, "none (fmi2DoStep never returns fmi2Pending)"},
+    [Q_REAL] = {"fmi2GetRealStatus", fmi2LastSuccessfulTime, "fmi2LastSuccessfulTime"},
+    [Q_INTEGER] = {"fmi2GetIntegerStatus", -1, "none (no integer status is defined)"},
+    [Q_BOOLEAN] = {"fmi2GetBooleanStatus", fmi2Terminated, "fmi2Terminated"},
+    [Q_STRING] = {"fmi2GetStringStatus", -1, "none (fmi2DoStep never returns fmi2Pending)"},
+};
+
+/* fmi2OK if getter q can answer kind s into value, else the status it returns (logged). */
+static fmi2Status status_query(fmi2Component component, int q, fmi2StatusKind s, const void *value) {
+    CHECK(c, STATUS_QUERIES[q].fn);
+    if ((int)s == STATUS_QUERIES[q].kind && value) return fmi2OK;
+    logf_(c, fmi2Discard, NULL, "%s: no such status (available: %s)", STATUS_QUERIES[q].fn,
+          STATUS_QUERIES[q].available);
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)s, (void)value;
-    return no_status(c, "fmi2GetStatus", "fmi2DoStep never returns fmi2Pending");
+    return status_query(c, Q_STATUS, s, value);
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fmi2Real *value) {
-    if (s != fmi2LastSuccessfulTime || !value)
-        return no_status(component, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is available");
-    CHECK(c, "fmi2GetRealStatus");
-    fmi2Status status = fmi2OK;
+    fmi2Status status = status_query(component, Q_REAL, s, value);
+    Instance *c = (Instance *)component;
+    if (status != fmi2OK) return status;
+    if (c->native) {   /* the slave's time, as it shares it */
+        *value = ((const double *)(intptr_t)c->native[NAT_CTL])[CTL_T];
+        return fmi2OK;
+    }
     GIL_BEGIN;
     PyObject *t = py.PyObject_GetAttrString(c->slave, "t");
     double v = t ? py.PyFloat_AsDouble(t) : 0.0;
@@ -991,19 +1184,15 @@ fmi2Status fmi2GetRealStatus(fmi2Component component, const fmi2StatusKind s, fm
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)s, (void)value;
-    return no_status(c, "fmi2GetIntegerStatus", "no integer status is defined");
+    return status_query(c, Q_INTEGER, s, value);
 }
 
-fmi2Status fmi2GetBooleanStatus(fmi2Component component, const fmi2StatusKind s, fmi2Boolean *value) {
-    if (s != fmi2Terminated || !value)
-        return no_status(component, "fmi2GetBooleanStatus", "only fmi2Terminated is available");
-    CHECK(c, "fmi2GetBooleanStatus");
-    *value = fmi2False; /* the slave never asks to end the simulation */
-    return fmi2OK;
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    fmi2Status status = status_query(c, Q_BOOLEAN, s, value);
+    if (status == fmi2OK) *value = fmi2False; /* the slave never asks to end the simulation */
+    return status;
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)s, (void)value;
-    return no_status(c, "fmi2GetStringStatus", "fmi2DoStep never returns fmi2Pending");
+    return status_query(c, Q_STRING, s, value);
 }
