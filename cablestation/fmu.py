@@ -162,9 +162,16 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
         info = {"module": module, "class": SLAVE_CLASS, "core": core, **python_info()}
         (stage / "python.json").write_text(json.dumps(info, indent=1, ensure_ascii=False))
         shutil.copyfile(PYTHON_INFO, stage / "python_info.py")
-        built = FmuBuilder.build_FMU(script, dest=stage / "pythonfmu" / "CableStation.fmu",
-                                     project_files=[stage / core, stage / "case.json", stage / "python.json",
-                                                    stage / "python_info.py"], **FMU_OPTIONS)
+        try:
+            built = FmuBuilder.build_FMU(script, dest=stage / "pythonfmu" / "CableStation.fmu",
+                                         project_files=[stage / core, stage / "case.json", stage / "python.json",
+                                                        stage / "python_info.py"], **FMU_OPTIONS)
+        finally:
+            # pythonfmu imported the slave, and with it the core, from this stage, which is
+            # about to go: an FMU run in this process must import them from its own resources
+            # (else a module imported later, such as the compiled path's, is not found).
+            for name in [n for n in sys.modules if n == module or n == core or n.startswith(core + ".")]:
+                del sys.modules[name]
         native = stage / "CableStation.so"
         _package(Path(built), out, info, native if compile_native(native) else None)
     if with_reference:

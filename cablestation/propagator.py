@@ -311,7 +311,12 @@ class Propagator:
     def state_outputs(self, E, out):
         """out = kernel.state_outputs of the current state (E: kernel.equilibrium_params), on
         this propagator's path."""
-        self._k.state_outputs(self.y, self._P, E, out)
+        if self.compiled:
+            self._k.state_outputs(self.y, self._P, E, out)
+        else:       # on plain floats: numpy's scalars cost more than the arithmetic
+            values = [0.0] * len(out)
+            kernel.state_outputs(self.y.tolist(), self._P.tolist(), np.asarray(E, float).tolist(), values)
+            out[:] = values
         return out
 
     def native_advance(self, E, out):

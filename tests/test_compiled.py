@@ -190,3 +190,109 @@ def test_compiled_once_per_machine_across_processes_and_copies(tmp_path):
     assert runs[0]["misses"] == 1 and runs[0]["hits"] == 0          # compiled in the first process
     assert runs[1]["misses"] == 0 and runs[1]["hits"] == 1          # loaded from the cache in the second
     assert runs[0]["path"] == runs[1]["path"] and runs[0]["path"].startswith(str(tmp_path / "cache"))
+
+
+# ---------------------------------------------------------------- the FMU's outputs and C-callable step
+def states_around(case, e, rng, n=30):
+    """States about equilibrium, up to ~1 m off (some cables slack), with rates."""
+    for _ in range(n):
+        q, qdot = rng.normal(size=9) * 0.05, rng.normal(size=9) * 0.01
+        q[3:6] = rng.normal(size=3) * 0.5
+        yield coords.state_from_q(e, case.Omega, q, qdot)
+
+
+@pytest.mark.parametrize("which", ["fig3", "general-slack", "ring12-damped-slack", "ring40-damped", "designs"])
+def test_state_outputs_equal_the_librarys_outputs(fig3, which):
+    # kernel.state_outputs (the FMU's outputs, one state at a time) against
+    # responses.nonlinear_outputs (the library's, vectorised), on both paths.
+    from design_corpus import corpus
+    cases = {"fig3": [fig3], "general-slack": [general_case(tension_only=True)],
+             "ring12-damped-slack": [ring_case(fig3, 12, 50.0, True)],
+             "ring40-damped": [ring_case(fig3, 40, 80.0, False)], "designs": corpus(6, seed=11)}[which]
+    rng = np.random.default_rng(3)
+    slack = 0
+    for case in cases:
+        e = eqm.solve(case)
+        model = Model(case)
+        E = kernel.equilibrium_params(e.A, e.B, e.R)
+        Y = np.array(list(states_around(case, e, rng)))
+        r = responses.nonlinear_outputs(model, e, np.zeros(len(Y)), Y, invariants=False)
+        want = np.column_stack([r.q, r.qdot, r.separation, r.omega1, r.omega2, r.tensions])
+        scale = np.abs(want).max(axis=0) + 1e-300
+        for compiled in (False, True):
+            p = propagator.Propagator(model, 0.0, Y[0], 1e-10, np.ones(20), compiled=compiled)
+            got = np.empty_like(want)
+            for i, y in enumerate(Y):
+                p.restart(0.0, y)
+                p.state_outputs(E, got[i])
+            assert p.compiled == compiled
+            np.testing.assert_array_less(np.abs(got - want) / scale, 1e-12)
+        slack += np.sum(r.tensions == 0.0)
+    assert slack > 0 or not cases[0].tension_only
+
+
+def native_stepper(p, E, out):
+    """p's C-callable advance (Propagator.native_advance), called through ctypes: t -> code."""
+    import ctypes
+    na = p.native_advance(E, out)
+    f = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double)(na.address)
+    arrays, scalars = na.arrays.ctypes.data, na.scalars.ctypes.data
+    return lambda t1: f(arrays, scalars, t1), na
+
+
+@pytest.mark.parametrize("which", ["case1", "case2-kinks", "ring12-damped-slack"])
+def test_the_native_advance_is_advance_bit_for_bit(fig3, which):
+    # The FMU's step without Python against Propagator.advance: the same states to the bit,
+    # across kinks, an input change and a save/restore, and the outputs of state_outputs.
+    from cablestation import compiled
+    case = ring_case(fig3, 12, 50.0, True) if which.startswith("ring") else fig3
+    if which.startswith("ring"):
+        e = eqm.solve(case)
+        y0 = coords.state_from_q(e, case.Omega, np.r_[0.01, -0.02, 0.01, -2.0, 1.0, 0.5, 0.0, 0.01, 0.0],
+                                 np.full(9, 1e-3))
+        scale = propagator.tolerance_scale(case, e, y0)
+    else:
+        e, y0, scale = start(case, which[:5])
+    E = kernel.equilibrium_params(e.A, e.B, e.R)
+    a = propagator.Propagator(Model(case), 0.0, y0, 1e-10, scale, compiled=True)
+    b = propagator.Propagator(Model(case), 0.0, y0, 1e-10, scale, compiled=True)
+    out_b, want = np.zeros(kernel.OUT_TENSION + case.N), np.zeros(kernel.OUT_TENSION + case.N)
+    step, keep = native_stepper(b, E, out_b)
+    t = np.round(np.arange(1, 4001) * 5e-3, 12)           # 20 s at 5 ms
+    for k, tk in enumerate(t):
+        if k == 1000:
+            for p in (a, b):
+                p.set_input([30.0, 0.0, -5.0], [0.0, 10.0, 0.0])
+        if k == 2000:
+            saved = a.save()
+            b.restore(json.loads(json.dumps(b.save())))
+            a.restore(saved)
+        assert step(tk) == compiled.DONE
+        ya = a.advance(tk)
+        assert b.t == tk and np.array_equal(b.y, ya), (k, tk)
+        if k % 97 == 0:
+            np.testing.assert_array_equal(out_b, a.state_outputs(E, want))
+    assert a.nfev == b.nfev and a.events == b.events
+    assert a.events > (5 if which != "case1" else -1)           # kinks crossed inside the C function
+
+
+def test_a_failed_native_advance_leaves_the_last_good_point(fig3):
+    # As test_a_failed_compiled_advance_leaves_the_last_good_point, through the C function:
+    # it returns FAILED + the kernel's status and leaves t, y and the outputs alone;
+    # Propagator.failure then gives advance()'s error.
+    from cablestation import compiled
+    e, y0, scale = start(fig3)
+    E = kernel.equilibrium_params(e.A, e.B, e.R)
+    p = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale, compiled=True)
+    out = np.zeros(kernel.OUT_TENSION + fig3.N)
+    step, keep = native_stepper(p, E, out)
+    assert step(1.0) == compiled.DONE
+    y1, out1 = p.y.copy(), out.copy()
+    p.set_input([1e300, 0, 0], [0, 0, 0])
+    code = step(2.0)
+    assert code >= compiled.FAILED and code - compiled.FAILED in (kernel.FAIL_STEP, kernel.FAIL_NONFINITE)
+    assert p.t == 1.0 and np.array_equal(p.y, y1) and np.array_equal(out, out1)
+    with pytest.raises(SimulationError, match="integration failed at t = 1 s"):
+        raise p.failure(code - compiled.FAILED)
+    p.set_input([0, 0, 0], [0, 0, 0])
+    assert step(2.0) == compiled.DONE and p.t == 2.0 and np.all(np.isfinite(p.y))
