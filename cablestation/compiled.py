@@ -65,8 +65,9 @@ def _load():
     jit = numba.njit(cache=True)
     mod.rhs, mod.gaps = jit(mod.rhs_numba), jit(mod.gaps_numba)
     mod.combo, mod.sumsq, mod.dense_fill = jit(mod.combo_loop), jit(mod.sumsq_loop), jit(mod.dense_fill_loop)
+    inline = numba.njit(cache=True, inline="always")     # small helpers: no call (and no array passing) per use
     for f in mod.ALGORITHM:
-        setattr(mod, f, jit(getattr(mod, f)))
+        setattr(mod, f, (inline if f in mod.INLINE else jit)(getattr(mod, f)))
     sys.modules[name] = mod
     return mod
 
@@ -81,8 +82,8 @@ def advance_function(args, after):
 
     ``args`` are the arguments of ``sample`` (kernel.sample) with ``args[0]`` the times
     asked for, shape (1,), and ``args[2]`` the states there, shape (1, n); ``after`` is
-    ``[t, y, P, E, out]``. f sets ``args[0][0] = t1``, runs ``sample(*args)`` and, if it
-    succeeds, sets ``t[0] = t1``, ``y`` = the state there and ``state_outputs(y, P, E, out)``;
+    ``[t, y, *rest]``. f sets ``args[0][0] = t1``, runs ``sample(*args)`` and, if it
+    succeeds, sets ``t[0] = t1``, ``y`` = the state there and ``state_outputs(y, *rest)``;
     it returns DONE, FAILED + sample's status (t and y then untouched), or 0 if compiled code
     raised.
 
@@ -122,7 +123,7 @@ def advance_function(args, after):
             scalars.append(float(a))
         else:
             raise TypeError(f"advance_function: cannot pass a {type(a).__name__} to C")
-    t, y, P, E, out = (array(a) for a in after)
+    t, y, *rest = (array(a) for a in after)
     t_eval, Y = call[0], call[2]
     body = "\n".join([
         "def advance(p, s, t1):",
@@ -134,7 +135,7 @@ def advance_function(args, after):
         f"    {t}[0] = t1",
         f"    for j in range({Y}.shape[1]):",
         f"        {y}[j] = {Y}[0, j]",
-        f"    k.state_outputs({y}, {P}, {E}, {out})",
+        f"    k.state_outputs({y}, {', '.join(rest)})",
         f"    return {DONE}",
     ])
     f = _advance_module(k.__name__, body).advance

@@ -183,15 +183,20 @@ def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, k, l0, c):
 
 def quat_A(q0, q1, q2, q3):
     """A (spin -> body) of quaternion (q0, q1, q2, q3), as rotations.quat_rows."""
+    A = np.empty((3, 3))
+    quat_fill(q0, q1, q2, q3, A)
+    return A
+
+
+def quat_fill(q0, q1, q2, q3, A):
+    """A[:] = :func:`quat_A` (q0, q1, q2, q3), into an array of the caller's."""
     s = 2.0 / (q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
     wx, wy, wz = s * q0 * q1, s * q0 * q2, s * q0 * q3
     xx, xy, xz = s * q1 * q1, s * q1 * q2, s * q1 * q3
     yy, yz, zz = s * q2 * q2, s * q2 * q3, s * q3 * q3
-    A = np.empty((3, 3))
     A[0, 0], A[0, 1], A[0, 2] = 1.0 - yy - zz, xy + wz, xz - wy
     A[1, 0], A[1, 1], A[1, 2] = xy - wz, 1.0 - xx - zz, yz + wx
     A[2, 0], A[2, 1], A[2, 2] = xz + wy, yz - wx, 1.0 - xx - yy
-    return A
 
 
 def cable_vector(P, i, A, B, y):
@@ -333,13 +338,15 @@ def relative_rotation(M, E, o, out, k):
     out[k], out[k + 1], out[k + 2] = -f * x, -f * y, -f * z
 
 
-def state_outputs(y, P, E, out):
+def state_outputs(y, P, E, out, AB):
     """out = the response quantities of state y (layout OUT_*), as
     :func:`cablestation.responses.nonlinear_outputs` gives them for one state (which the tests
-    hold equal): the FMU's outputs, one state at a time, on both paths."""
+    hold equal): the FMU's outputs, one state at a time, on both paths. AB, shape (2, 3, 3), is
+    room for A and B (no allocation per call)."""
     Om = P[P_OM]
-    A = quat_A(y[0], y[1], y[2], y[3])
-    B = quat_A(y[13], y[14], y[15], y[16])
+    A, B = AB[0], AB[1]
+    quat_fill(y[0], y[1], y[2], y[3], A)
+    quat_fill(y[13], y[14], y[15], y[16], B)
     relative_rotation(A, E, E_A, out, OUT_Q)
     relative_rotation(B, E, E_B, out, OUT_Q + 6)
     for r in range(3):
@@ -698,5 +705,7 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
              "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
-             "quat_A", "cable_vector", "cable_tension", "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
+             "quat_A", "quat_fill", "cable_vector", "cable_tension", "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
 """The functions the compiled path compiles (besides the primitives it binds)."""
+INLINE = ("quat_fill", "cable_vector", "cable_tension", "relative_rotation")
+"""Those of ALGORITHM it inlines where they are called."""

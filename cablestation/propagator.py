@@ -178,6 +178,7 @@ class Propagator:
         self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, 20))     # the last step's interpolant
         self._G = np.zeros((2, n_cables))                           # gaps l - l0 now and a step ago
         self._work = np.zeros((2, 20))
+        self._work_AB = np.zeros((2, 3, 3))                          # room for state_outputs' A and B
         # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked for
         self._kink_tol = max(self.rtol, 1e-13) * np.asarray(m.l0, float)
 
@@ -312,10 +313,11 @@ class Propagator:
         """out = kernel.state_outputs of the current state (E: kernel.equilibrium_params), on
         this propagator's path."""
         if self.compiled:
-            self._k.state_outputs(self.y, self._P, E, out)
+            self._k.state_outputs(self.y, self._P, E, out, self._work_AB)
         else:       # on plain floats: numpy's scalars cost more than the arithmetic
             values = [0.0] * len(out)
-            kernel.state_outputs(self.y.tolist(), self._P.tolist(), np.asarray(E, float).tolist(), values)
+            kernel.state_outputs(self.y.tolist(), self._P.tolist(), np.asarray(E, float).tolist(), values,
+                                 self._work_AB)
             out[:] = values
         return out
 
@@ -336,5 +338,5 @@ class Propagator:
         t_eval, row = np.zeros(1), np.zeros((1, len(self.y)))
         args = self._kernel_args(t_eval, 0, row)
         f, arrays, scalars = loader.advance_function(args, [self._st[kernel.ST_T:kernel.ST_T + 1], self._y, self._P,
-                                                            E, out])
+                                                            E, out, self._work_AB])
         return SimpleNamespace(address=f.address, arrays=arrays, scalars=scalars, keep=(t_eval, row, E, out))
