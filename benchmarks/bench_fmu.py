@@ -118,9 +118,10 @@ def error(cols, ref, R_e):
 def measure(host, path, case, e, q0, qdot0, numba):
     grid = responses.time_grid(300.0, 0.1)
     m = {}
-    m["c300"], m["c300_loop"], _, m["cols300"] = host.run(300.0, 0.1, numba)
-    m["c30"], m["c30_loop"], _, _ = host.run(30.0, 0.1, numba)
-    m["c30f"], m["c30f_loop"], m["parts"], m["cols_fine"] = host.run(30.0, 1e-3, numba, repeats=2)
+    n = 7 if numba == "1" else 3                                        # repeats: cheap on the compiled path
+    m["c300"], m["c300_loop"], _, m["cols300"] = host.run(300.0, 0.1, numba, n)
+    m["c30"], m["c30_loop"], _, _ = host.run(30.0, 0.1, numba, n)
+    m["c30f"], m["c30f_loop"], m["parts"], m["cols_fine"] = host.run(30.0, 1e-3, numba, n - 1)
     with_path(numba, lambda: fmpy_run(path, 0.1, 0.1))                   # imports, first instantiation
     m["f300"], _ = with_path(numba, lambda: best_of(lambda: fmpy_run(path, 300.0, 0.1)))
     m["f30"], _ = with_path(numba, lambda: best_of(lambda: fmpy_run(path, 30.0, 0.1)))

@@ -705,7 +705,8 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "rk_step", "error_norm", "step", "dense", "brentq_gap",
              "gap_on", "new_solver", "first_root", "predict_kink", "at_kink", "cross", "advance_step", "sample",
-             "quat_A", "quat_fill", "cable_vector", "cable_tension", "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
+             "quat_A", "quat_fill", "cable_vector", "cable_tension", "euler_rate", "quat_rate", "relative_rotation",
+             "state_outputs")
 """The functions the compiled path compiles (besides the primitives it binds)."""
 INLINE = ("quat_fill", "cable_vector", "cable_tension", "relative_rotation")
 """Those of ALGORITHM it inlines where they are called."""
