@@ -339,3 +339,13 @@ def test_the_native_layer_replaces_pythonfmus_binary_and_links_no_python(fmu_pat
     if probe.returncode == 0:
         assert "undefined symbol" not in probe.stdout + probe.stderr and "libpython" not in probe.stdout
 
+
+
+def test_the_build_leaves_no_module_of_its_deleted_stage(fmu_path):
+    # pythonfmu imports the slave, and with it the core, from the build's staging folder, which
+    # is then deleted; left in sys.modules they made an FMU run in the building process miss
+    # its compiled path (the compiled module was looked for in the deleted folder).
+    stale = [name for name, m in list(sys.modules.items())
+             if name.startswith(("cablestation_fmu_", "cablestation_core_"))
+             and getattr(m, "__file__", None) and not Path(m.__file__).exists()]
+    assert not stale
