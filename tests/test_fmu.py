@@ -435,3 +435,13 @@ def test_winch_inputs_the_fmu_cannot_follow_are_refused_with_a_reason(fmu_path, 
                                        events=[], outputs=["cable[1].l0_now"]))
     assert out["time"] == 17.0 and out["rows"][-1][0] == pytest.approx(fig3.l0[0] + 17 * rate, rel=1e-12)
     assert any("cable 1: its winch reels it in to zero unstretched length" in m for m in out["log"]), out["log"]
+
+
+def test_the_build_leaves_no_module_of_its_deleted_stage(fmu_path):
+    # pythonfmu imports the slave, and with it the core, from the build's staging folder, which
+    # is then deleted; left in sys.modules they made an FMU run in the building process miss
+    # its compiled path (the compiled module was looked for in the deleted folder).
+    stale = [name for name, m in list(sys.modules.items())
+             if name.startswith(("cablestation_fmu_", "cablestation_core_"))
+             and getattr(m, "__file__", None) and not Path(m.__file__).exists()]
+    assert not stale
