@@ -282,21 +282,28 @@ def _cable_problem(where, cable, N, allow_all):
     return None
 
 
+def _claim(problems, at, cable, N, allow_all, owner, j, clash):
+    """Check an entry's ``cable`` field and give each of its cables to entry j in ``owner``
+    (cable number -> entry), or name the entry that has it already."""
+    bad = _cable_problem(at, cable, N, allow_all)
+    if bad:
+        problems.append(bad)
+        return
+    for i in range(1, N + 1) if cable == "all" else [cable]:
+        if i in owner:
+            problems.append(f"{at}cable: cable {i} {clash}[{owner[i]}]")
+        else:
+            owner[i] = j
+
+
 def input_problems(where, winch, cut, N):
     """Every reason why the winch schedules and cuts of a scenario are invalid for N cables,
     as messages naming the field (prefix ``where``, e.g. ``"scenario.deploy."``)."""
     problems = []
-    owner = {}
+    scheduled = {}
     for j, w in enumerate(winch, start=1):
         at = f"{where}winch[{j}]."
-        bad = _cable_problem(at, w.cable, N, True)
-        if bad:
-            problems.append(bad)
-        else:
-            for i in range(N) if w.cable == "all" else [w.cable - 1]:
-                if i in owner:
-                    problems.append(f"{at}cable: cable {i + 1} already has the schedule winch[{owner[i]}]")
-                owner.setdefault(i, j)
+        _claim(problems, at, w.cable, N, True, scheduled, j, "already has the schedule winch")
         t = _finite_array(problems, at + "t", w.t, np.shape(w.t)) if np.ndim(w.t) == 1 else None
         l0 = _finite_array(problems, at + "l0", w.l0, np.shape(w.l0)) if np.ndim(w.l0) == 1 else None
         if np.ndim(w.t) != 1 or np.ndim(w.l0) != 1:
@@ -314,16 +321,10 @@ def input_problems(where, winch, cut, N):
                             f"t[{k + 1}] = {t[k]}")
         for k in np.flatnonzero(~(l0 > 0)):
             problems.append(f"{at}l0: unstretched lengths must be > 0, got l0[{k + 1}] = {l0[k]}")
-    cut_seen = {}
+    cut_by = {}
     for j, c in enumerate(cut, start=1):
         at = f"{where}cut[{j}]."
-        bad = _cable_problem(at, c.cable, N, False)
-        if bad:
-            problems.append(bad)
-        elif c.cable in cut_seen:
-            problems.append(f"{at}cable: cable {c.cable} is already cut by cut[{cut_seen[c.cable]}]")
-        else:
-            cut_seen[c.cable] = j
+        _claim(problems, at, c.cable, N, False, cut_by, j, "is already cut by cut")
         tc = _finite_array(problems, at + "t", c.t, ())
         if tc is not None and not tc >= 0:
             problems.append(f"{at}t: a cut must be at t >= 0, got {float(tc)}")

@@ -397,12 +397,17 @@ def deployment(path, r, equilibrium, title="Deployment: paying out the cables"):
     ax.set_ylabel("[kJ]")
     ax.set_title("energy: the winches' work (docs/winches.md)", fontsize=9)
     ax.legend(fontsize=8)
-    for ax in axes[2]:
+    return _save_time_figure(fig, axes[2], title, path)
+
+
+def _save_time_figure(fig, bottom_row, title, path):
+    """Label the bottom row's time axes, title the figure, write it to ``path`` and close it."""
+    for ax in bottom_row:
         ax.set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
     fig.savefig(path)
-    plt.close(fig)
+    _plt().close(fig)
     return path
 
 
@@ -460,10 +465,4 @@ def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"
     ax.set_ylabel("azimuth of R [deg]")
     ax.set_title("spin-frame drift: the new steady spin is slower", fontsize=9)
     ax.legend(fontsize=8)
-    for ax in axes[1]:
-        ax.set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save_time_figure(fig, axes[1], title, path)
