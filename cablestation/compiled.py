@@ -27,6 +27,11 @@ from pathlib import Path
 
 _KERNEL = None
 TABLEAU = "dop853.json"          # the kernel's coefficients, read from beside its source
+_HERE = Path(__file__).resolve().parent
+# Read when this module is imported (the propagator imports it): a copy of the core in an FMU
+# extraction that the host deletes after a run stays in sys.modules, and a later instance in
+# the same process compiles from these bytes instead of missing files (the numpy path, silently).
+KERNEL_SOURCE, TABLEAU_SOURCE = (_HERE / "kernel.py").read_bytes(), (_HERE / TABLEAU).read_bytes()
 _SAMPLER = None
 SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], "
                     "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "
@@ -55,8 +60,7 @@ def kernel_path():
     """Where the kernel's source is copied: cache_dir()/kernel-<hash>/cablestation_kernel_<hash>.py."""
     import numba
 
-    here = Path(__file__).resolve().parent
-    source, tableau = (here / "kernel.py").read_bytes(), (here / TABLEAU).read_bytes()
+    source, tableau = KERNEL_SOURCE, TABLEAU_SOURCE
     tag = hashlib.sha256(source + tableau + numba.__version__.encode()).hexdigest()[:16]
     return cache_dir() / f"kernel-{tag}" / f"cablestation_kernel_{tag}.py", source
 
@@ -65,8 +69,7 @@ def _load():
     import numba
 
     path, source = kernel_path()
-    tableau = (Path(__file__).resolve().parent / TABLEAU).read_bytes()
-    for target, data in ((path.with_name(TABLEAU), tableau), (path, source)):
+    for target, data in ((path.with_name(TABLEAU), TABLEAU_SOURCE), (path, source)):
         if not target.is_file() or target.read_bytes() != data:
             target.parent.mkdir(parents=True, exist_ok=True)
             tmp = target.with_suffix(f".{os.getpid()}.tmp")
@@ -109,9 +112,7 @@ def aot_path():
     if spec is None or not spec.origin:
         raise ImportError("numba is not installed")
     version = (Path(spec.origin).parent / "_version.py").read_bytes()
-    here = Path(__file__).resolve().parent
-    source, tableau = (here / "kernel.py").read_bytes(), (here / TABLEAU).read_bytes()
-    tag = hashlib.sha256(source + tableau + version + sys.version.encode()).hexdigest()[:16]
+    tag = hashlib.sha256(KERNEL_SOURCE + TABLEAU_SOURCE + version + sys.version.encode()).hexdigest()[:16]
     return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{sysconfig.get_config_var('EXT_SUFFIX')}"
 
 

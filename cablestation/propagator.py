@@ -30,6 +30,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import checks, kernel
+from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
 from .errors import CaseError, SimulationError
 from .nonlinear import SLICES, Model
 
@@ -118,7 +119,6 @@ def _compiled(model, compiled, what):
             raise CaseError([f"compiled: the compiled path has the RHS of Model, not of {type(model).__name__}"])
         return None
     try:
-        from . import compiled as loader
         return getattr(loader, what)()
     except (ImportError, OSError):
         if compiled:
@@ -429,7 +429,6 @@ class Propagator:
         """
         if not self.compiled:
             return None
-        from . import compiled as loader
         t_eval, row = np.zeros(1), np.zeros((1, len(self.y)))
         args = self._kernel_args(t_eval, 0, row)
         f, arrays, scalars = loader.advance_function(args, [self._st[kernel.ST_T:kernel.ST_T + 1], self._y, self._P,

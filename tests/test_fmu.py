@@ -1,6 +1,7 @@
 """The CableStation FMU, built once per session, driven by fmpy in fresh processes (tests/fmu_runner.py),
 each of which must exit normally."""
 
+import importlib
 import json
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import pytest
 from scipy.linalg import expm
 
 from cablestation import equilibrium as eqm
-from cablestation import linear, responses
+from cablestation import fmu, linear, responses
 
 fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
@@ -437,11 +438,27 @@ def test_winch_inputs_the_fmu_cannot_follow_are_refused_with_a_reason(fmu_path, 
     assert any("cable 1: its winch reels it in to zero unstretched length" in m for m in out["log"]), out["log"]
 
 
-def test_the_build_leaves_no_module_of_its_deleted_stage(fmu_path):
-    # pythonfmu imports the slave, and with it the core, from the build's staging folder, which
-    # is then deleted; left in sys.modules they made an FMU run in the building process miss
-    # its compiled path (the compiled module was looked for in the deleted folder).
-    stale = [name for name, m in list(sys.modules.items())
-             if name.startswith(("cablestation_fmu_", "cablestation_core_"))
-             and getattr(m, "__file__", None) and not Path(m.__file__).exists()]
-    assert not stale
+def test_an_fmu_core_left_in_sys_modules_keeps_its_compiled_path(tmp_path, fig3):
+    # A Python host keeps the modules of an FMU it loaded, and fmpy deletes the extraction
+    # folder they came from. A later instance in the same process reuses those modules: its
+    # compiled path must not look for their deleted files (it did, and quietly ran the numpy
+    # path). An FMU of its own (rtol 3e-10: another tag) so that no earlier test compiled it.
+    pytest.importorskip("numba")
+    import shutil
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmu.build(fig3, tmp_path / "Own.fmu", scenario=None, rtol=3e-10)
+    md = read_model_description(str(path))
+    unzipdir = extract(str(path))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="load")
+    slave.instantiate()                       # imports the slave and its core from unzipdir
+    slave.freeInstance()
+    shutil.rmtree(unzipdir)
+    core = next(name for name, m in sys.modules.items() if name.startswith("cablestation_core_")
+                and "." not in name and str(Path(m.__file__)).startswith(str(Path(unzipdir).resolve())))
+    nonlinear = importlib.import_module(core + ".nonlinear")
+    propagator = importlib.import_module(core + ".propagator")
+    assert propagator.compiled_kernel(nonlinear.Model(fig3)) is not None
