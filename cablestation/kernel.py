@@ -242,28 +242,6 @@ def cable_vector(P, i, A, B, y):
     return lx, ly, lz, math.sqrt(lx * lx + ly * ly + lz * lz)
 
 
-def cable_tension(tau, P, i, A, B, y, p1, p2, p3, r1, r2, r3):
-    """l_i, |l_i|, l0_i(t) and the tension AE_i (|l_i| - l0_i(t)) / l0_i(t) + c_i (d|l_i|/dt - l̇0_i)
-    of cable i (eqs 13, 15, the unstretched length following its winch), before the
-    tension-only clip; tau = t - t_ref, (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ."""
-    o = P_CAB + CAB * i
-    AE, l0dot, c = P[o + C_AE], P[o + C_L0DOT], P[o + C_C]
-    l0 = P[o + C_L0] + l0dot * tau                           # the winch
-    lx, ly, lz, L = cable_vector(P, i, A, B, y)
-    tn = AE / l0 * (L - l0)                                  # eq 13, l0 = l0(t)
-    if P[P_DAMPED] != 0.0 and c != 0.0:
-        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-        vx, vy, vz = y[10], y[11], y[12]
-        # dl/dt = Ṙ + Bᵀ(ω2' × b) - Aᵀ(ω1' × a); damping acts on the strain rate dL/dt - l0dot
-        ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
-        sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
-        dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
-        dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
-        dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
-        tn += c * ((lx * dx + ly * dy + lz * dz) / L - l0dot)
-    return lx, ly, lz, L, l0, tn
-
-
 def euler_rate(P, oI, oIinv, w0, w1, w2, T0, T1, T2, out, o):
     """out[o:o+3] = I⁻¹ (T - ω × I ω) (eqs 1, 2)."""
     h0 = P[oI] * w0 + P[oI + 1] * w1 + P[oI + 2] * w2
@@ -285,15 +263,13 @@ def quat_rate(y, o, w0, w1, w2, out):
     out[o + 3] = 0.5 * (q0 * w2 + q1 * w1 - q2 * w0)
 
 
-def rhs_numba(t, y, P):
-    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
-    compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
-    Om, m = P[P_OM], P[P_M]
-    tension_only = P[P_TO] != 0.0
-    A = quat_A(y[0], y[1], y[2], y[3])
-    B = quat_A(y[13], y[14], y[15], y[16])
-    p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
-    r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
+def cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, tensions, k0):
+    """The cables' total force F (spin axes) and torques on body 1 and body 2 (body axes) at
+    (t, y) (eqs 11-15, the unstretched lengths following their winches, cut cables carrying
+    nothing); (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ. If k0 >= 0 the tensions are
+    written to tensions[k0:k0 + N] (those set to 0 beforehand stay 0 for slack and cut cables).
+    Returns (Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z)."""
+    tension_only, damped = P[P_TO] != 0.0, P[P_DAMPED] != 0.0
     vx, vy, vz = y[10], y[11], y[12]
     Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
     tau = t - P[P_TREF]
@@ -302,9 +278,21 @@ def rhs_numba(t, y, P):
         if P[o + C_ALIVE] == 0.0:                                # cut: no force from then on
             continue
         ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-        lx, ly, lz, L, l0, tn = cable_tension(tau, P, i, A, B, y, p1, p2, p3, r1, r2, r3)
+        AE, l0dot, c = P[o + C_AE], P[o + C_L0DOT], P[o + C_C]
+        l0 = P[o + C_L0] + l0dot * tau                           # the winch
+        lx, ly, lz, L = cable_vector(P, i, A, B, y)
+        tn = AE / l0 * (L - l0)                                  # eq 13, l0 = l0(t)
+        if damped and c != 0.0:
+            ux, uy, uz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
+            sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
+            dx = vx + B[0, 0] * ux + B[1, 0] * uy + B[2, 0] * uz - (A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz)
+            dy = vy + B[0, 1] * ux + B[1, 1] * uy + B[2, 1] * uz - (A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz)
+            dz = vz + B[0, 2] * ux + B[1, 2] * uy + B[2, 2] * uz - (A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz)
+            tn += c * ((lx * dx + ly * dy + lz * dz) / L - l0dot)
         if tension_only and (tn <= 0.0 or L <= l0):
             continue
+        if k0 >= 0:
+            tensions[k0 + i] = tn
         f = tn / L
         fx, fy, fz = f * lx, f * ly, f * lz
         Fx += fx
@@ -322,6 +310,19 @@ def rhs_numba(t, y, P):
         T2x -= by * hz - bz * hy                                 # eq 12: -b × B F
         T2y -= bz * hx - bx * hz
         T2z -= bx * hy - by * hx
+    return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
+
+
+def rhs_numba(t, y, P):
+    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
+    compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
+    Om, m = P[P_OM], P[P_M]
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
+    r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
+    vx, vy, vz = y[10], y[11], y[12]
+    Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z = cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, y, -1)
     out = np.empty(N)
     quat_rate(y, 0, p1, p2, p3, out)
     euler_rate(P, P_I1, P_I1INV, y[4], y[5], y[6], T1x + P[P_T1], T1y + P[P_T1 + 1], T1z + P[P_T1 + 2], out, 4)
@@ -401,17 +402,10 @@ def state_outputs(t, y, P, E, out, AB):
         out[OUT_OMEGA1 + r] = y[4 + r]
         out[OUT_OMEGA2 + r] = y[17 + r]
     out[OUT_SEP] = math.sqrt(y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
-    tension_only = P[P_TO] != 0.0
-    tau = t - P[P_TREF]
     for i in range(int(P[P_NC])):
-        tn = 0.0
-        if P[P_CAB + CAB * i + C_ALIVE] != 0.0:                  # a cut cable carries nothing
-            _, _, _, L, l0, tn = cable_tension(tau, P, i, A, B, y, out[OUT_QDOT], out[OUT_QDOT + 1],
-                                               out[OUT_QDOT + 2], out[OUT_QDOT + 6], out[OUT_QDOT + 7],
-                                               out[OUT_QDOT + 8])
-            if tension_only and (tn <= 0.0 or L <= l0):
-                tn = 0.0
-        out[OUT_TENSION + i] = tn
+        out[OUT_TENSION + i] = 0.0
+    cable_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
+               out[OUT_QDOT + 7], out[OUT_QDOT + 8], out, OUT_TENSION)
 
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
@@ -831,8 +825,8 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
              "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
-             "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_tension",
+             "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_sums",
              "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
 """The functions the compiled path compiles (besides the primitives it binds)."""
-INLINE = ("quat_fill", "cable_vector", "cable_tension", "relative_rotation")
+INLINE = ("quat_fill", "relative_rotation", "cable_sums")
 """Those of ALGORITHM it inlines where they are called."""
