@@ -25,6 +25,7 @@ path (the same source compiled by numba with its own statement of the RHS,
 """
 
 import os
+from functools import cached_property
 from types import SimpleNamespace
 
 import numpy as np
@@ -239,7 +240,7 @@ class Propagator:
         # for. In place: native_advance's C function holds the array's address.
         self._kink_tol[:] = max(self.rtol, 1e-13) * np.abs(self.model.cables_at(self.t).l0)
 
-    @property
+    @cached_property
     def _k(self):
         """The kernel module of this propagator's path (numba's, on the compiled path: for
         state_outputs and native_advance, which the FMU uses; the loop itself runs _run)."""
