@@ -22,7 +22,6 @@ import importlib.machinery
 import importlib.util
 import os
 import sys
-import sysconfig
 from pathlib import Path
 
 _KERNEL = None
@@ -113,7 +112,9 @@ def aot_path():
         raise ImportError("numba is not installed")
     version = (Path(spec.origin).parent / "_version.py").read_bytes()
     tag = hashlib.sha256(KERNEL_SOURCE + TABLEAU_SOURCE + version + sys.version.encode()).hexdigest()[:16]
-    return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{sysconfig.get_config_var('EXT_SUFFIX')}"
+    # the interpreter's own extension suffix: sysconfig's EXT_SUFFIX is None in an interpreter
+    # embedded by a C host (fmuCheck, OMSimulator), which then built for a name ending in "None"
+    return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{importlib.machinery.EXTENSION_SUFFIXES[0]}"
 
 
 def _load_aot(path):

@@ -23,6 +23,26 @@ STOP = 5.0
 COMPARED = [f"q[{i}]" for i in range(1, 10)] + ["separation", "tension[1]", "omega1[3]", "energy"]
 
 
+@pytest.fixture(scope="module", autouse=True)
+def no_failed_ahead_of_time_build():
+    """After this module's hosts ran, their embedded interpreters found the propagator's
+    ahead-of-time module: no build failure is recorded beside it in the cache folder they use
+    (their environment has no cache variables). An embedded interpreter's sysconfig has no
+    EXT_SUFFIX, and a build for a name ending in "None" once failed there and was recorded."""
+    import importlib.util
+    from unittest import mock
+
+    from cablestation import compiled
+    yield
+    if shutil.which("cc") is None or importlib.util.find_spec("numba") is None:
+        return                         # no ahead-of-time module to find: nothing to check
+    with mock.patch.dict(os.environ):
+        os.environ.pop("CABLESTATION_CACHE_DIR", None)
+        os.environ.pop("XDG_CACHE_HOME", None)
+        failed = compiled.aot_path().parent / "failed"
+    assert not failed.is_file(), failed.read_text()
+
+
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory):
     from cablestation.fmu import build
@@ -127,6 +147,7 @@ def test_omsimulator_runs_consecutively_and_matches_fmpy(fmu_path, oms, referenc
         cols = hosts.read_oms_mat(tmp_path / "out.mat")
         assert cols["time"][-1] == pytest.approx(STOP)
         assert_matches(cols, reference, cols["time"])
+
 
 
 # OMSimulator's Lua models pass their tolerance (default 1e-4) to fmi2SetupExperiment; the
