@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cablestation import CablestationError, coords, kernel, propagator, responses
+from cablestation import CablestationError, coords, propagator, responses
+from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case

@@ -1,4 +1,4 @@
-"""The compiled path: :mod:`cablestation.kernel` compiled by numba (the ``fast`` extra).
+"""The compiled path: :mod:`cablestation.core.kernel` compiled by numba (the ``fast`` extra).
 
 numba caches compiled code keyed by the path of the source file. A copy of the core that an FMU
 extracts into a fresh temporary folder on each run would compile again every time, so the kernel
@@ -30,7 +30,7 @@ _HERE = Path(__file__).resolve().parent
 # Read when this module is imported (the propagator imports it): a copy of the core in an FMU
 # extraction that the host deletes after a run stays in sys.modules, and a later instance in
 # the same process compiles from these bytes instead of missing files (the numpy path, silently).
-KERNEL_SOURCE, TABLEAU_SOURCE = (_HERE / "kernel.py").read_bytes(), (_HERE / TABLEAU).read_bytes()
+KERNEL_SOURCE, TABLEAU_SOURCE = (_HERE / "core" / "kernel.py").read_bytes(), (_HERE / "core" / TABLEAU).read_bytes()
 _SAMPLER = None
 SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], "
                     "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "

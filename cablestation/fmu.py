@@ -33,8 +33,8 @@ from .caseio import load_case
 from .errors import CablestationError, CaseError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-                "coords", "checks", "kernel", "compiled", "propagator", "responses")
-CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + ("dop853.json",)      # the kernel reads its tableau
+                "coords", "checks", "core/__init__", "core/kernel", "compiled", "propagator", "responses")
+CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + ("core/dop853.json",)      # the kernel reads its tableau
 SLAVE_CLASS = "CableStation"
 NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
 # Capability flags (modelDescription.xml), true to fact: any step size; FMU states saved,
@@ -155,6 +155,7 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
         stage = Path(tmp)
         (stage / core).mkdir()
         for name, text in zip(CORE_FILES, sources, strict=True):
+            (stage / core / name).parent.mkdir(parents=True, exist_ok=True)
             (stage / core / name).write_text(text)
         script = stage / f"{module}.py"
         shutil.copyfile(SLAVE_SOURCE, script)

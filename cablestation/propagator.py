@@ -1,6 +1,6 @@
 """Integration of the nonlinear model (eqs 1-15): the one propagator of the library and the FMU.
 
-:class:`Propagator` steps DOP853 (a port of scipy's, :mod:`cablestation.kernel`) at its natural
+:class:`Propagator` steps DOP853 (a port of scipy's, :mod:`cablestation.core.kernel`) at its natural
 step size, never bounded by the times it is asked for, and reads each requested time off the
 step's dense output (order 7). So a co-simulation master's communication step costs only an
 interpolation when it is shorter than the solver's step, and the result does not depend on how finely a run is sampled.
@@ -16,7 +16,7 @@ The integrator is restarted only where the right-hand side is not smooth:
   anyway is re-integrated from its start to the crossing located on its interpolant. The
   integrator restarts exactly there, and the kink costs no accuracy.
 
-The algorithm (:mod:`cablestation.kernel`) runs on one of two paths, with the same steps and
+The algorithm (:mod:`cablestation.core.kernel`) runs on one of two paths, with the same steps and
 the same results to the bit on the cases tested:
 the numpy path (plain Python calling :meth:`cablestation.nonlinear.Model.rhs`) and the compiled
 path (the same source compiled by numba with its own statement of the RHS,
@@ -30,7 +30,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import checks, kernel
+from . import checks
+from .core import kernel
 from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
 from .errors import CaseError, SimulationError
 from .nonlinear import SLICES, Model

@@ -43,7 +43,7 @@ _propagator = importlib.import_module(CORE_PACKAGE + ".propagator")
 _coords = importlib.import_module(CORE_PACKAGE + ".coords")
 _checks = importlib.import_module(CORE_PACKAGE + ".checks")
 _nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
-_kernel = importlib.import_module(CORE_PACKAGE + ".kernel")
+_kernel = importlib.import_module(CORE_PACKAGE + ".core.kernel")
 np = importlib.import_module("numpy")
 
 P, CP, IN, OUT = (Fmi2Causality.parameter, Fmi2Causality.calculatedParameter,

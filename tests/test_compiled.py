@@ -11,7 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cablestation import SimulationError, coords, kernel, propagator, responses
+from cablestation import SimulationError, coords, propagator, responses
+from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.nonlinear import Model
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from cablestation import SimulationError, coords, kernel, propagator, responses
+from cablestation import SimulationError, coords, propagator, responses
+from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.nonlinear import SLICES, Model
@@ -82,7 +83,7 @@ def test_set_input_checks_and_restarts_only_on_change(fig3):
     e, y0, scale = start(fig3)
     prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
     prop.advance(1.0)
-    from cablestation import kernel
+    from cablestation.core import kernel
     nfev = prop.nfev
     prop.set_input([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
     assert prop._st[kernel.ST_ALIVE] == 1.0          # unchanged input: same integration
