@@ -24,13 +24,15 @@ import os
 import sys
 from pathlib import Path
 
-_KERNEL = None
 TABLEAU = "dop853.json"          # the kernel's coefficients, read from beside its source
 _HERE = Path(__file__).resolve().parent
 # Read when this module is imported (the propagator imports it): a copy of the core in an FMU
 # extraction that the host deletes after a run stays in sys.modules, and a later instance in
 # the same process compiles from these bytes instead of missing files (the numpy path, silently).
-KERNEL_SOURCE, TABLEAU_SOURCE = (_HERE / "core" / "kernel.py").read_bytes(), (_HERE / "core" / TABLEAU).read_bytes()
+CORE_SOURCES = {f.name: f.read_bytes() for f in sorted((_HERE / "core").iterdir())
+                if f.suffix == ".py" or f.name == TABLEAU}
+KERNEL_SOURCE, TABLEAU_SOURCE = CORE_SOURCES["kernel.py"], CORE_SOURCES[TABLEAU]
+_CORES = {}
 _SAMPLER = None
 SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], "
                     "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "
@@ -49,45 +51,78 @@ def cache_dir():
 def kernel():
     """The kernel module with its primitives bound to the compiled RHS; raises ImportError
     without numba."""
-    global _KERNEL
-    if _KERNEL is None:
-        _KERNEL = _load()
-    return _KERNEL
+    return core().kernel
 
 
-def kernel_path():
-    """Where the kernel's source is copied: cache_dir()/kernel-<hash>/cablestation_kernel_<hash>.py."""
+def core_path():
+    """Where the core's sources are copied: cache_dir()/core-<hash>/, the hash covering every
+    source of the core and numba's version (numba's cache does not notice a change in a
+    function that a cached one calls, so a change anywhere gives a new folder)."""
     import numba
 
-    source, tableau = KERNEL_SOURCE, TABLEAU_SOURCE
-    tag = hashlib.sha256(source + tableau + numba.__version__.encode()).hexdigest()[:16]
-    return cache_dir() / f"kernel-{tag}" / f"cablestation_kernel_{tag}.py", source
+    digest = hashlib.sha256(numba.__version__.encode())
+    for name, data in CORE_SOURCES.items():
+        digest.update(name.encode() + b"\0" + data)
+    tag = digest.hexdigest()[:16]
+    return cache_dir() / f"core-{tag}", tag
 
 
-def _load():
+def core(cache=True):
+    """The compiled core: every module of :mod:`cablestation.core`, copied to :func:`core_path`
+    and imported there as the package ``cablestation_core_<hash>``, with each of its functions
+    compiled by numba (lazily, on first call) and every call between them bound to the compiled
+    copies. The kernel's primitives are bound to the compiled path's (``rhs = rhs_numba`` ...).
+    ``cache=False`` gives a separate copy compiled afresh, whose LLVM IR is complete (numba's
+    cache keeps machine code only): the native build's. Returns a namespace of the modules;
+    raises ImportError without numba."""
+    if cache not in _CORES:
+        _CORES[cache] = _load_core(cache)
+    return _CORES[cache]
+
+
+def _load_core(cache):
+    import types
+
     import numba
 
-    path, source = kernel_path()
-    for target, data in ((path.with_name(TABLEAU), TABLEAU_SOURCE), (path, source)):
+    folder, tag = core_path()
+    for name, data in CORE_SOURCES.items():
+        target = folder / name
         if not target.is_file() or target.read_bytes() != data:
             target.parent.mkdir(parents=True, exist_ok=True)
             tmp = target.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_bytes(data)
             os.replace(tmp, target)    # atomic: a concurrent process sees the old file or the new
-    name = path.stem
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    jit = numba.njit(cache=True)
-    mod.rhs, mod.gaps = jit(mod.rhs_numba), jit(mod.gaps_numba)
-    mod.combo, mod.sumsq, mod.dense_fill = jit(mod.combo_loop), jit(mod.sumsq_loop), jit(mod.dense_fill_loop)
-    inline = numba.njit(cache=True, inline="always")     # small helpers: no call (and no array passing) per use
-    for f in mod.ALGORITHM:
-        setattr(mod, f, (inline if f in mod.INLINE else jit)(getattr(mod, f)))
-    sys.modules[name] = mod
-    return mod
+    package = f"cablestation_core_{tag}" + ("" if cache else "_fresh")
+    if package not in sys.modules:
+        pkg = types.ModuleType(package)
+        pkg.__path__, pkg.__package__ = [str(folder)], package
+        sys.modules[package] = pkg
+    names = [n[:-3] for n in CORE_SOURCES if n.endswith(".py") and n != "__init__.py"]
+    mods = {n: importlib.import_module(f"{package}.{n}") for n in names}
+    k = mods["kernel"]
+    if getattr(k, "_compiled", False):
+        return types.SimpleNamespace(**mods)
+    k.rhs, k.gaps = k.rhs_numba, k.gaps_numba
+    k.combo, k.sumsq, k.dense_fill = k.combo_loop, k.sumsq_loop, k.dense_fill_loop
+    jit = numba.njit(cache=cache)
+    inline = numba.njit(cache=cache, inline="always")   # small helpers: no call (and no array passing) per use
+    compiled, by_name = {}, {}
+    for name, mod in mods.items():
+        for attr, f in vars(mod).items():
+            if isinstance(f, types.FunctionType) and f.__module__ == mod.__name__:
+                if f not in compiled:
+                    compiled[f] = (inline if attr in getattr(mod, "INLINE", ()) else jit)(f)
+                by_name[name, attr] = compiled[f]
+    for mod in mods.values():
+        for attr, f in list(vars(mod).items()):
+            if isinstance(f, types.FunctionType):
+                if f in compiled:
+                    setattr(mod, attr, compiled[f])
+                elif f.__module__.startswith("cablestation.core."):     # an absolute import of a sibling
+                    setattr(mod, attr, by_name[f.__module__.rsplit(".", 1)[1], f.__name__])
+    k._compiled = True
+    return types.SimpleNamespace(**mods)
 
 
 def sampler():
@@ -238,7 +273,7 @@ def _advance_module(kernel_name, body):
     name = f"cablestation_advance_{tag}"
     if name in sys.modules:
         return sys.modules[name]
-    path = kernel_path()[0].parent / f"{name}.py"
+    path = core_path()[0] / f"{name}.py"
     if not path.is_file() or path.read_text() != source:
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(source)

@@ -823,10 +823,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
-             "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
-             "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_sums",
-             "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
-"""The functions the compiled path compiles (besides the primitives it binds)."""
 INLINE = ("quat_fill", "relative_rotation", "cable_sums")
-"""Those of ALGORITHM it inlines where they are called."""
+"""The functions the compiled path inlines where they are called."""
