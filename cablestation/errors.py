@@ -54,3 +54,7 @@ class NoEquilibriumError(CablestationError, ValueError):
 
 class SimulationError(CablestationError, RuntimeError):
     """A time integration failed or reached a state where the model is undefined."""
+
+
+class FmuBuildError(CablestationError):
+    """The FMU could not be built (e.g. its native library did not compile or link)."""

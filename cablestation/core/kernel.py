@@ -191,10 +191,15 @@ CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
 
+def params_size(n):
+    """The size of the flat parameter array P for n cables."""
+    return P_CAB + CAB * n
+
+
 def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref):
     """The flat parameter array of :func:`rhs_numba`."""
     n = len(AE)
-    P = np.zeros(P_CAB + CAB * n)
+    P = np.zeros(params_size(n))
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
     P[P_I1:P_I1 + 9] = np.asarray(I1, float).ravel()
     P[P_I1INV:P_I1INV + 9] = np.linalg.inv(I1).ravel()

@@ -1,4 +1,5 @@
-"""Build the CableStation FMU for a case and run it (fmpy).
+"""The fallback FMU: a Python slave (pythonfmu), built where the native FMU cannot be (no
+numba, or no C/C++ compiler at build time). It needs Python with numpy and scipy at the target.
 
 The FMU carries a copy of the numeric core (numpy and scipy only) under a name unique to the
 build, with the slave module renamed likewise: the native layer imports the slave by module
@@ -27,14 +28,14 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from . import responses
-from .api import Station
-from .caseio import load_case
-from .errors import CablestationError, CaseError
+from ..errors import FmuBuildError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-                "coords", "checks", "core/__init__", "core/kernel", "compiled", "propagator", "responses")
-CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + ("core/dop853.json",)      # the kernel reads its tableau
+                "coords", "checks", "compiled", "propagator", "responses")
+# ... and the whole compiled core (the kernel reads its tableau from beside it)
+CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + tuple(
+    f"core/{f.name}" for f in sorted((Path(__file__).resolve().parents[1] / "core").iterdir())
+    if f.suffix == ".py" or f.name == "dop853.json")
 SLAVE_CLASS = "CableStation"
 NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
 # Capability flags (modelDescription.xml), true to fact: any step size; FMU states saved,
@@ -44,17 +45,13 @@ FMU_OPTIONS = dict(needsExecutionTool=False, canHandleVariableCommunicationStepS
                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 
 
-class FmuBuildError(CablestationError):
-    """The FMU could not be built (e.g. the native layer did not compile)."""
-
-
 class FmuBuildWarning(UserWarning):
     """The FMU was built, with a limitation the warning names."""
 
 
 def _fmu_src(name):
     """A file of fmu_src/: installed as cablestation.fmu_src, or beside the package in a checkout."""
-    checkout = Path(__file__).resolve().parent.parent / "fmu_src" / name
+    checkout = Path(__file__).resolve().parents[2] / "fmu_src" / name
     if checkout.is_file():
         return checkout
     from importlib import resources
@@ -64,7 +61,6 @@ def _fmu_src(name):
 SLAVE_SOURCE = _fmu_src("cablestation_fmu.py")
 PYTHON_INFO = _fmu_src("python_info.py")
 NATIVE_SOURCE = _fmu_src("native/cablestation_fmi2.c")
-DEFAULT_RTOL = 1e-10
 
 PYTHONFMU_LIMITS = (
     "pythonfmu 0.7.0's binary, whose limits are: C/C++ hosts load it only with libpython preloaded "
@@ -72,16 +68,6 @@ PYTHONFMU_LIMITS = (
     "its fatal log messages have no category (OMSimulator aborts on them), and every Python "
     "exception is fmi2Fatal. Install a C compiler (e.g. gcc, or set CC) and the Python headers, "
     "then build again")
-
-
-def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
-    """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
-    q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
-    return {"name": case.name, "Omega": case.Omega, "tension_only": bool(case.tension_only),
-            "body1.mass": case.body1.mass, "body1.inertia": np.asarray(case.body1.inertia).tolist(),
-            "body2.mass": case.body2.mass, "body2.inertia": np.asarray(case.body2.inertia).tolist(),
-            "a": case.a.tolist(), "b": case.b.tolist(), "AE": case.AE.tolist(), "l0": case.l0.tolist(),
-            "damping": case.damping.tolist(), "dq0": q0.tolist(), "dqdot0": qdot0.tolist(), "rtol": rtol}
 
 
 def python_info():
@@ -128,29 +114,17 @@ def _fmi_headers():
     return folder if (folder / "fmi2Functions.h").is_file() else None
 
 
-def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEFAULT_RTOL, with_reference=False):
-    """Build CableStation.fmu for ``case`` (bundled name, path or Case); returns the FMU's path.
-
-    ``scenario`` sets the start values of dq0, dqdot0: a scenario name, ``"default"`` (the
-    case's first scenario, or zeros if it has none) or None (zeros). ``with_reference`` also
-    writes the cross-check files of :func:`write_reference` for that scenario. Without a C
-    compiler the FMU carries pythonfmu's binary instead of the native layer (FmuBuildWarning).
-    """
+def build(data, out):
+    """Build the Python-slave FMU with the start values ``data`` (:func:`cablestation.fmu.case_data`)
+    at ``out``. Without a C compiler the FMU carries pythonfmu's binary instead of the Python-loading
+    FMI layer (FmuBuildWarning)."""
     from pythonfmu import FmuBuilder
 
-    case = load_case(case) if isinstance(case, (str, Path)) else case
-    if scenario == "default":
-        scenario = next(iter(case.scenarios), None)
-    data = case_data(case, scenario, rtol)
-    core_dir = Path(__file__).resolve().parent
+    core_dir = Path(__file__).resolve().parents[1]
     sources = [(core_dir / f).read_text() for f in CORE_FILES]
     tag = hashlib.sha1(json.dumps(data, sort_keys=True).encode() + SLAVE_SOURCE.read_bytes()
                        + NATIVE_SOURCE.read_bytes() + "".join(sources).encode()).hexdigest()[:12]
     module, core = f"cablestation_fmu_{tag}", f"cablestation_core_{tag}"
-    out = Path(out)
-    if out.suffix != ".fmu":
-        raise FmuBuildError(f"{out}: the FMU's file name must end in .fmu")
-    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="cablestation_fmu_") as tmp:
         stage = Path(tmp)
         (stage / core).mkdir()
@@ -175,10 +149,6 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
                 del sys.modules[name]
         native = stage / "CableStation.so"
         _package(Path(built), out, info, native if compile_native(native) else None)
-    if with_reference:
-        if scenario is None:
-            raise CaseError(["--with-reference: the case has no scenario to take initial conditions from"])
-        write_reference(out, case, scenario, rtol=rtol)
     return out
 
 
@@ -202,85 +172,3 @@ def _package(built, out, info, native):
     os.replace(tmp, out)
 
 
-REFERENCE_OUTPUTS = ("separation", "q[1]", "q[2]", "q[3]", "q[4]", "q[7]", "q[8]", "q[9]", "omega1[3]", "tension[1]")
-
-
-def reference_input(t):
-    """The torque history of the reference files: slow sinusoids about body x [N m], (n, 6)."""
-    u = np.zeros((len(t), 6))
-    u[:, 0] = 20.0 * np.sin(2 * np.pi * t / 60.0)
-    u[:, 3] = -10.0 * np.cos(2 * np.pi * t / 45.0)
-    return u
-
-
-def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, step=0.1, rtol=DEFAULT_RTOL):
-    """Files for a compliance or cross-check run, in the FMI cross-check layout, beside the FMU:
-    <Model>_ref.csv (from the library, not the FMU), <Model>_in.csv, <Model>_ref.opt, ReadMe.txt.
-
-    The FMU's start values must be the scenario's (``build(..., scenario=scenario)``).
-    """
-    station = Station(case)
-    fmu_path = Path(fmu_path)
-    model_name = fmu_path.stem
-    t = responses.time_grid(stop_time, step)
-    u = reference_input(t)
-    r = station.simulate(scenario, t=t, rtol=rtol, torques=u)
-    columns = {"separation": r.separation, "omega1[3]": r.omega1[:, 2], "tension[1]": r.tensions[:, 0]}
-    columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
-    folder = fmu_path.parent
-    _write_csv(folder / f"{model_name}_ref.csv", t, {k: columns[k] for k in REFERENCE_OUTPUTS})
-    _write_csv(folder / f"{model_name}_in.csv", t,
-               {f"T{b}[{i}]": u[:, 3 * (b - 1) + i - 1] for b in (1, 2) for i in (1, 2, 3)})
-    (folder / f"{model_name}_ref.opt").write_text(
-        f"StartTime,0.0\nStopTime,{stop_time!r}\nStepSize,{step!r}\nRelTol,{rtol!r}\n")
-    (folder / "ReadMe.txt").write_text(
-        f"{model_name}.fmu: case {station.case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
-        f"{model_name}_ref.csv: reference outputs computed by the cablestation library (not by the FMU)\n"
-        f"  with DOP853 at rtol {rtol}, inputs held constant over each communication step.\n"
-        f"{model_name}_in.csv: the torque inputs T1[1..3], T2[1..3] [N m] at each communication point.\n"
-        f"{model_name}_ref.opt: start time, stop time, communication step, relative tolerance.\n"
-        "Check: simulate the FMU with these inputs and options, then compare with\n"
-        "fmpy.util.validate_result(result, reference) (0 means no outliers).\n")
-    return [folder / f"{model_name}{s}" for s in ("_ref.csv", "_in.csv", "_ref.opt")] + [folder / "ReadMe.txt"]
-
-
-def _write_csv(path, t, columns):
-    names = ["time", *columns]
-    data = np.column_stack([t, *columns.values()])
-    with open(path, "w") as f:
-        f.write(",".join(f'"{n}"' for n in names) + "\n")
-        for row in data:
-            f.write(",".join(repr(float(v)) for v in row) + "\n")
-
-
-def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=None, start_time=0.0):
-    """Run the FMU with fmpy's co-simulation master; returns (result, log messages).
-
-    fmpy stops quietly when a step is discarded; this raises SimulationError (with the FMU's
-    log) unless the run reached ``stop_time``. A failed initialisation raises it as well.
-    """
-    from fmpy import simulate_fmu
-    from fmpy.fmi1 import FMICallException
-
-    from .errors import SimulationError
-
-    log = []
-
-    def logger(env, instance, status, category, message):
-        log.append((int(status), _text(category), _text(message)))
-
-    try:
-        result = simulate_fmu(str(path), start_time=start_time, stop_time=stop_time, step_size=step,
-                              output_interval=step, output=outputs, start_values=start_values or {},
-                              input=input, logger=logger, debug_logging=True)
-    except FMICallException as exc:
-        raise SimulationError(f"{exc}; FMU log: " + " | ".join(m for _, _, m in log)) from None
-    end = float(result["time"][-1])
-    if end < stop_time - 1e-9 * max(1.0, abs(stop_time)):
-        raise SimulationError(f"the FMU stopped at t = {end} s before {stop_time} s; FMU log: "
-                              + " | ".join(m for _, _, m in log))
-    return result, log
-
-
-def _text(b):
-    return b.decode("utf-8", "replace") if isinstance(b, bytes) else str(b)

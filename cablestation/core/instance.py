@@ -1,0 +1,454 @@
+"""One FMU instance in one float64 block, and the operations on it: the native core's entry.
+
+Everything an instance holds (its parameters and inputs, the equilibrium and M, C, K computed
+from them, the integrator's state, the outputs, the messages for the host) lives in one flat
+block ``m`` that the caller owns. The block starts with a header: the number of cables, then
+for each region (:data:`REGIONS`) its offset and size, so the code here is the same for every
+case (nothing is sized at compile time) and a saved FMU state is a copy of the block.
+
+:func:`core` is the one entry: ``core(op, m, arg)`` runs operation ``op`` (``OP_*``) and returns
+a status (``OK`` .. ``ERROR``, possibly with ``STATES_CHANGED``); a message for the host, if any,
+is left at ``m[MSG]`` (an index in :data:`MESSAGES`) with its arguments at ``m[MSG_ARGS:]``. It
+never raises. The FMI layer (fmu_src/native/fmi2.c) maps the FMI calls onto it; the variable
+table (:mod:`cablestation.fmu.variables`) says where each FMI variable lives in the block.
+"""
+
+import math
+
+import numpy as np
+
+from .design import (
+    EQ_NO_EQUILIBRIUM,
+    EQ_NOT_CONVERGED,
+    EQ_OK_NOT_DESIGN_BRANCH,
+    design_size,
+    equilibrium,
+    euler123_fill,
+    initial_state,
+    to_params,
+    tolerance_scale,
+    validate,
+)
+from .invariants import inv_size, invariants
+from .kernel import (
+    C_ALIVE,
+    C_L0,
+    C_L0DOT,
+    CAB,
+    E_A,
+    E_B,
+    E_R,
+    E_SIZE,
+    FAIL_STEP,
+    INTERPOLATOR_POWER,
+    N_STAGES_EXTENDED,
+    OK,
+    OUT_TENSION,
+    P_CAB,
+    P_T1,
+    P_TO,
+    P_TREF,
+    SOL_SIZE,
+    ST_ALIVE,
+    ST_FAIL_T,
+    ST_GVALID,
+    ST_SIZE,
+    ST_SPAN,
+    ST_T,
+    gaps_numba,
+    params_size,
+    rhs_numba,
+    sample,
+    state_outputs,
+)
+from .linear import linear_map, linear_model, linear_outputs
+
+# ---------------------------------------------------------------- statuses and operations
+STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATES_CHANGED = 0, 1, 2, 3, 16
+OP_INITIALIZE, OP_OUTPUTS, OP_DO_STEP, OP_DERIVATIVES, OP_EVENT_INDICATORS, OP_EVENT_UPDATE, OP_ENTER_CONTINUOUS = (
+    1, 2, 3, 4, 5, 6, 7)
+
+NSTATE = 20                      # the nonlinear state (cablestation.nonlinear.SLICES)
+MAX_PROBLEMS = 64
+LIN_WORK = 8 * 24 * 24              # room for linear_map's matrix exponential
+EQ_TOL, EQ_MAX_ITER = 1e-10, 50  # cablestation.defaults.EQ_TOL, EQ_MAX_ITER
+RTOL_MIN, RTOL_MAX = 1e-14, 1e-2  # cablestation.checks.RTOL_RANGE
+
+# ---------------------------------------------------------------- messages
+# Templates with {field} (the name of the field at v0's block offset, for problems) and
+# {v0}..{v5}; the build turns them into printf formats for the FMI layer.
+MSG_NONE = -1
+(MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
+ MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME) = range(13)
+MESSAGES = (
+    "{field}: must be a number between 1e-14 and 0.01, got {v1}",
+    "{field}: must be finite, got {v1}",
+    "no equilibrium: spin_rate {v0} rad/s is at or beyond the centrifugal limit {v1} rad/s = sqrt(sum k_i / m): "
+    "the centripetal force m Omega^2 |R| grows faster with the stretch than the cable tensions can",
+    "equilibrium not found: globalised Newton from the design orientation and continuation from the symmetric "
+    "relative of the design (and along the spin rate) stalled (best scaled residual at the design's spin rate "
+    "{v0}, continuation stopped at spin rate {v1} rad/s, tol {v2})",
+    "the equilibrium reached by Newton from the design orientation may not be the design branch (continuation "
+    "from the symmetric relative failed)",
+    "{v0} cable(s) slack at equilibrium, the first is cable {v1}",
+    "integration failed at t = {v0} s: the step size fell below the spacing of floating-point numbers",
+    "integration failed at t = {v0} s: the state became non-finite (a cable of zero length?)",
+    "cable {v0}: its winch reels it in to zero unstretched length at t = {v1} s (payout rate {v2} m/s); stop or "
+    "reverse it sooner",
+    "winch[k].rate, cable[k].cut: the linear mode takes no winch or cut inputs (they drive the nonlinear model)",
+    "the instance has not been initialised",
+    "rtol = {v0} is overridden by the tolerance {v1} the host gave fmi2SetupExperiment",
+    "linear: Model Exchange integrates the nonlinear model only; use Co-Simulation for the linear mode",
+)
+
+# ---------------------------------------------------------------- the block's layout
+# header: [0] the block's size, [1] N, [2] the FMU kind (0 Co-Simulation, 1 Model Exchange),
+# [3] initialised, [4] outputs fresh, [5] message, [6:12] its arguments, [12] problems,
+# then (offset, size) for each region.
+H_SIZE, H_N, H_ME, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_REGIONS = 0, 1, 2, 3, 4, 5, 6, 12, 13
+REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applied", "eq_p", "eq_separation",
+           "eq_tension", "active", "eq_info", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
+           "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
+           "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work")
+(R_DESIGN, R_LINEAR, R_DQ0, R_DQDOT0, R_RTOL, R_TOL, R_INPUTS, R_APPLIED, R_EQ_P, R_EQ_SEPARATION, R_EQ_TENSION,
+ R_ACTIVE, R_EQ_INFO, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
+ R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB, R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H,
+ R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK) = range(len(REGIONS))
+
+
+def region_sizes(n):
+    """The size of each region of :data:`REGIONS` for n cables."""
+    s = NSTATE
+    sizes = dict(design=design_size(n), linear=1, dq0=9, dqdot0=9, rtol=1, tol=1, inputs=6 + 2 * n,
+                 applied=6 + 2 * n, eq_p=9, eq_separation=1, eq_tension=n, active=n, eq_info=2, M=81, C=81, K=81,
+                 Bu=54, Bl=9 * n, out=OUT_TENSION + n, inv=inv_size(n), y=s, P=params_size(n), E=E_SIZE,
+                 st=ST_SIZE, sol=SOL_SIZE, sub=SOL_SIZE, sv=3 * s, subv=3 * s, K_stages=N_STAGES_EXTENDED * s,
+                 K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * n, work=2 * s, AB=18, kink_tol=n,
+                 atol=s, scale=s, t_eval=1, row=s, x=18, Phi=18 * 18, Gam=18 * 6, map_h=1, dx=s, z=n,
+                 problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=LIN_WORK)
+    return [sizes[r] for r in REGIONS]
+
+
+def layout(n):
+    """{region: (offset, size)} of the block for n cables, and its total size."""
+    at, out = H_REGIONS + 2 * len(REGIONS), {}
+    for name, size in zip(REGIONS, region_sizes(n), strict=True):
+        out[name] = (at, size)
+        at += size
+    return out, at
+
+
+def new_block(n):
+    """A fresh block for n cables: the header filled in, everything else 0 (the caller writes
+    the parameters' start values)."""
+    regions, size = layout(n)
+    m = np.zeros(size)
+    m[H_SIZE], m[H_N], m[MSG] = size, n, MSG_NONE
+    for i, name in enumerate(REGIONS):
+        m[H_REGIONS + 2 * i], m[H_REGIONS + 2 * i + 1] = regions[name]
+    return m
+
+
+# ---------------------------------------------------------------- access (compiled code)
+def reg(m, r):
+    """Region r of the block, a view."""
+    o = int(m[H_REGIONS + 2 * r])
+    return m[o:o + int(m[H_REGIONS + 2 * r + 1])]
+
+
+def reg2(m, r, cols):
+    """Region r as a (size / cols, cols) view."""
+    v = reg(m, r)
+    return v.reshape((v.size // cols, cols))
+
+
+def say(m, code, v0, v1, v2):
+    """Leave message ``code`` (MESSAGES) with its arguments for the host."""
+    m[MSG] = code
+    a = MSG_ARGS
+    m[a], m[a + 1], m[a + 2] = v0, v1, v2
+
+
+INLINE = ("reg", "reg2", "say")
+
+
+# ---------------------------------------------------------------- operations
+def core(op, m, arg):
+    """Run operation ``op`` on block ``m`` (``arg``: the communication point to reach, for
+    OP_DO_STEP); returns a status. See the module's docstring."""
+    m[MSG] = MSG_NONE
+    if op == OP_INITIALIZE:
+        return initialize(m)
+    if op == OP_OUTPUTS:
+        return outputs(m)
+    if m[H_INITIALIZED] == 0.0:
+        say(m, MSG_NOT_INITIALIZED, 0.0, 0.0, 0.0)
+        return STATUS_ERROR
+    if op == OP_DO_STEP:
+        return do_step(m, arg)
+    if op == OP_DERIVATIVES:
+        apply_inputs(m)
+        st = reg(m, R_ST)
+        reg(m, R_DX)[:] = rhs_numba(st[ST_T], reg(m, R_Y), reg(m, R_P))
+        return STATUS_OK
+    if op == OP_EVENT_INDICATORS:
+        event_indicators(m)
+        return STATUS_OK
+    if op == OP_EVENT_UPDATE:
+        apply_inputs(m)
+        m[H_FRESH] = 0.0
+        return STATUS_OK
+    return STATUS_OK            # OP_ENTER_CONTINUOUS: nothing to prepare
+
+
+def initialize(m):
+    """Check the parameters, solve the equilibrium, build M, C, K, the initial state, the
+    integrator and the outputs at the start time (the block's time, st[ST_T])."""
+    m[H_INITIALIZED] = 0.0
+    n = int(m[H_N])
+    d = reg(m, R_DESIGN)
+    problems = reg2(m, R_PROBLEMS, 5)
+    count = validate(d, n, problems)
+    rtol = reg(m, R_RTOL)[0]
+    o_rtol = int(m[H_REGIONS + 2 * R_RTOL])
+    if not (RTOL_MIN <= rtol <= RTOL_MAX):
+        count = add_problem(problems, count, MSG_RTOL, o_rtol, rtol)
+    for r in (R_DQ0, R_DQDOT0):
+        v, o = reg(m, r), int(m[H_REGIONS + 2 * r])
+        for i in range(v.size):
+            if not math.isfinite(v[i]):
+                count = add_problem(problems, count, MSG_NONFINITE, o + i, v[i])
+    m[H_NPROBLEMS] = count
+    if count > 0:
+        return STATUS_ERROR
+    P = reg(m, R_P)
+    to_params(d, n, P)
+    p, tensions, active, info = reg(m, R_EQ_P), reg(m, R_EQ_TENSION), reg(m, R_ACTIVE), reg(m, R_EQ_INFO)
+    status = equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, tensions, active, info)
+    if status == EQ_NO_EQUILIBRIUM:
+        say(m, MSG_NO_EQUILIBRIUM, abs(P[0]), info[0], 0.0)
+        return STATUS_ERROR
+    if status == EQ_NOT_CONVERGED:
+        say(m, MSG_NOT_CONVERGED, info[0], info[1], EQ_TOL)
+        return STATUS_ERROR
+    result = STATUS_OK
+    if status == EQ_OK_NOT_DESIGN_BRANCH:
+        say(m, MSG_NOT_DESIGN_BRANCH, 0.0, 0.0, 0.0)
+        result = STATUS_WARNING
+    else:
+        slack, first = 0, 0
+        for i in range(n):
+            if active[i] == 0.0:
+                slack += 1
+                first = i + 1 if first == 0 else first
+        if slack > 0:
+            say(m, MSG_SLACK, slack, first, 0.0)
+            result = STATUS_WARNING
+    linear_model(P, p, active, reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6),
+                 reg2(m, R_BL, max(n, 1)))
+    reg(m, R_EQ_SEPARATION)[0] = math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5])
+    E = reg(m, R_E)
+    AB = reg2(m, R_AB, 3)
+    euler123_fill(p[0], p[1], p[2], AB[0:3])
+    euler123_fill(p[6], p[7], p[8], AB[3:6])
+    for i in range(3):
+        for j in range(3):
+            E[E_A + 3 * i + j], E[E_B + 3 * i + j] = AB[i, j], AB[3 + i, j]
+        E[E_R + i] = p[3 + i]
+    dq0, dqdot0, y = reg(m, R_DQ0), reg(m, R_DQDOT0), reg(m, R_Y)
+    initial_state(P, p, dq0, dqdot0, y)
+    scale = reg(m, R_SCALE)
+    tolerance_scale(P, p, y, scale)
+    tol = reg(m, R_TOL)[0]
+    if tol > 0.0:
+        if tol != rtol and result == STATUS_OK:
+            say(m, MSG_TOLERANCE, rtol, tol, 0.0)
+            result = STATUS_WARNING
+        rtol = min(max(tol, RTOL_MIN), RTOL_MAX)
+    # DOP853's error norm is an RMS over the 20 components (see propagator.Propagator)
+    rtol_eff = max(rtol / math.sqrt(NSTATE), 100 * 2.220446049250313e-16)
+    reg(m, R_ATOL)[:] = rtol_eff * scale
+    reg(m, R_RTOL_EFF)[0] = rtol_eff
+    st = reg(m, R_ST)
+    t0 = st[ST_T]
+    st[:] = 0.0
+    st[ST_T] = t0
+    P[P_TREF] = t0
+    applied = reg(m, R_APPLIED)
+    applied[:] = np.nan                  # every input counts as changed: apply_inputs takes them all
+    apply_inputs(m)
+    x = reg(m, R_X)
+    x[:9], x[9:] = dq0, dqdot0
+    reg(m, R_MAP_H)[0] = 0.0
+    if m[H_ME] != 0.0 and reg(m, R_LINEAR)[0] != 0.0:
+        say(m, MSG_LINEAR_ME, 0.0, 0.0, 0.0)
+        return STATUS_ERROR
+    m[H_INITIALIZED] = 1.0
+    outputs(m)
+    return result
+
+
+def add_problem(problems, count, code, offset, value):
+    """Append the problem (code, the field's block offset, its value) if there is room."""
+    if count < problems.shape[0]:
+        problems[count, 0], problems[count, 1], problems[count, 2] = code, offset, value
+        problems[count, 3] = problems[count, 4] = 0.0
+    return count + 1
+
+
+def restart(st):
+    """Drop the integrator's history, keeping its step size (Propagator.restart)."""
+    st[ST_ALIVE] = st[ST_SPAN] = st[ST_GVALID] = 0.0
+
+
+def apply_inputs(m):
+    """The inputs in the block (T1, T2, winch rates, cuts) from the current time on, as
+    Propagator.set_input takes them: a changed rate rebases l0 at the current time (so l0 stays
+    continuous), a cut cable stays cut; the integrator restarts if anything changed. Returns
+    whether it did."""
+    n = int(m[H_N])
+    u, applied, P, st = reg(m, R_INPUTS), reg(m, R_APPLIED), reg(m, R_P), reg(m, R_ST)
+    t = st[ST_T]
+    changed = False
+    for i in range(6):
+        if u[i] != applied[i]:
+            P[P_T1 + i] = u[i]
+            changed = True
+    rates = False
+    for k in range(n):
+        if u[6 + k] != applied[6 + k]:
+            rates = True
+    cuts = False
+    for k in range(n):
+        if u[6 + n + k] != 0.0 and P[P_CAB + CAB * k + C_ALIVE] != 0.0:
+            cuts = True
+    if rates:
+        for k in range(n):
+            o = P_CAB + CAB * k
+            P[o + C_L0] = P[o + C_L0] + P[o + C_L0DOT] * (t - P[P_TREF])
+            P[o + C_L0DOT] = u[6 + k]
+        P[P_TREF] = t
+    if cuts:
+        for k in range(n):
+            if u[6 + n + k] != 0.0:
+                P[P_CAB + CAB * k + C_ALIVE] = 0.0
+    if rates or cuts:
+        rtol = reg(m, R_RTOL)[0]
+        tol = reg(m, R_TOL)[0]
+        kt = max(min(max(tol, RTOL_MIN), RTOL_MAX) if tol > 0.0 else rtol, 1e-13)
+        kink_tol = reg(m, R_KINK_TOL)
+        for k in range(n):
+            o = P_CAB + CAB * k
+            kink_tol[k] = kt * abs(P[o + C_L0] + P[o + C_L0DOT] * (t - P[P_TREF]))
+        changed = True
+    applied[:] = u
+    if changed:
+        restart(st)
+        m[H_FRESH] = 0.0
+    return changed
+
+
+def reeled_in(m, t1):
+    """The first cable whose winch reels it in to zero unstretched length by t1 (1-based; 0 if
+    none), with the time it does (Propagator._check_lengths)."""
+    n = int(m[H_N])
+    P = reg(m, R_P)
+    for k in range(n):
+        o = P_CAB + CAB * k
+        ending = not (P[o + C_L0] + P[o + C_L0DOT] * (t1 - P[P_TREF]) > 0.0)
+        if P[o + C_ALIVE] != 0.0 and P[o + C_L0DOT] < 0.0 and ending:
+            return k + 1, P[P_TREF] - P[o + C_L0] / P[o + C_L0DOT]
+    return 0, 0.0
+
+
+def do_step(m, t1):
+    """Advance the instance from its time to t1 with the inputs in the block."""
+    st = reg(m, R_ST)
+    if reg(m, R_LINEAR)[0] != 0.0:
+        return linear_step(m, t1)
+    apply_inputs(m)
+    k, t_zero = reeled_in(m, t1)
+    if k > 0:
+        P = reg(m, R_P)
+        say(m, MSG_REELED_IN, k, t_zero, P[P_CAB + CAB * (k - 1) + C_L0DOT])
+        return STATUS_DISCARD
+    t_eval, row, y = reg(m, R_T_EVAL), reg2(m, R_ROW, NSTATE), reg(m, R_Y)
+    t_eval[0] = t1
+    P = reg(m, R_P)
+    status = sample(t_eval, 0, row, y, st, reg(m, R_SOL), reg2(m, R_SV, NSTATE), reg2(m, R_KSTAGES, NSTATE),
+                    reg2(m, R_D, NSTATE), reg2(m, R_G, max(int(m[H_N]), 1)), reg(m, R_SUB),
+                    reg2(m, R_SUBV, NSTATE), reg2(m, R_K2, NSTATE), reg2(m, R_WORK, NSTATE), reg(m, R_KINK_TOL),
+                    reg(m, R_RTOL_EFF)[0], reg(m, R_ATOL), P, P[P_TO] != 0.0)[1]
+    if status != OK:
+        restart(st)
+        say(m, MSG_FAIL_STEP if status == FAIL_STEP else MSG_FAIL_NONFINITE, st[ST_FAIL_T], 0.0, 0.0)
+        return STATUS_DISCARD
+    y[:] = row[0]
+    st[ST_T] = t1
+    m[H_FRESH] = 0.0
+    return STATUS_OK
+
+
+def linear_step(m, t1):
+    """The linear model's exact step x <- Φ x + Γ u over h = t1 - t (the map recomputed when h
+    changes), the inputs held (responses.linear_propagator)."""
+    n = int(m[H_N])
+    u, st, x = reg(m, R_INPUTS), reg(m, R_ST), reg(m, R_X)
+    for k in range(2 * n):
+        if u[6 + k] != 0.0:
+            say(m, MSG_LINEAR_INPUTS, 0.0, 0.0, 0.0)
+            return STATUS_ERROR
+    h = t1 - st[ST_T]
+    Phi, Gam = reg2(m, R_PHI, 18), reg2(m, R_GAM, 6)
+    if reg(m, R_MAP_H)[0] != h:
+        linear_map(reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6), h, Phi, Gam,
+                   reg(m, R_LIN_WORK))
+        reg(m, R_MAP_H)[0] = h
+    x_new = reg(m, R_DX)                 # room for the new x (dx is Model Exchange's only)
+    for i in range(18):
+        acc = 0.0
+        for j in range(18):
+            acc += Phi[i, j] * x[j]
+        for j in range(6):
+            acc += Gam[i, j] * u[j]
+        x_new[i] = acc
+    x[:] = x_new[:18]
+    st[ST_T] = t1
+    m[H_FRESH] = 0.0
+    return STATUS_OK
+
+
+def outputs(m):
+    """The outputs of the current state into the block (before initialisation: of the start
+    values, computed by a trial initialisation that leaves the instance uninitialised)."""
+    if m[H_INITIALIZED] == 0.0:
+        status = initialize(m)
+        m[H_INITIALIZED] = 0.0
+        return status
+    fill_outputs(m)
+    return STATUS_OK
+
+
+def fill_outputs(m):
+    st, P, out, inv = reg(m, R_ST), reg(m, R_P), reg(m, R_OUT), reg(m, R_INV)
+    t = st[ST_T]
+    if reg(m, R_LINEAR)[0] != 0.0:
+        x, p, y = reg(m, R_X), reg(m, R_EQ_P), reg(m, R_Y_LINEAR)
+        linear_outputs(P, p, reg(m, R_E), reg(m, R_EQ_TENSION), reg2(m, R_M, 9), reg2(m, R_K, 9), x, out)
+        initial_state(P, p, x[:9], x[9:], y)
+        invariants(t, y, P, inv)
+    else:
+        y = reg(m, R_Y)
+        state_outputs(t, y, P, reg(m, R_E), out, reg(m, R_AB).reshape((2, 3, 3)))
+        invariants(t, y, P, inv)
+    m[H_FRESH] = 1.0
+
+
+def event_indicators(m):
+    """Model Exchange's event indicators: each tension-only cable's gap l - l0 (its slack kink
+    at 0; cut cables and two-sided designs have none and hold 1)."""
+    z, P, st = reg(m, R_Z), reg(m, R_P), reg(m, R_ST)
+    if P[P_TO] != 0.0:
+        z[:] = gaps_numba(st[ST_T], reg(m, R_Y), P)
+    else:
+        z[:] = 1.0

@@ -1,0 +1,172 @@
+"""The CableStation FMU: build it for a case, and run it with fmpy.
+
+Two engines build the same FMU (the same variables, from :mod:`.variables`):
+
+- **native** (:mod:`.native`, the default): the compiled core (:mod:`cablestation.core`),
+  emitted as machine code by llvmlite and linked with the C FMI 2.0 layer
+  (fmu_src/native/fmi2.c) into ``binaries/linux64/CableStation.so`` and, where the MinGW-w64
+  cross compilers are installed, ``binaries/win64/CableStation.dll``. Co-Simulation and Model
+  Exchange; the FMU needs nothing installed at the target.
+- **python** (:mod:`.python_slave`, the fallback where numba or a C/C++ compiler is missing at
+  build time): a pythonfmu slave that needs Python with numpy and scipy at the target.
+
+:func:`engine` tells which one an FMU file carries.
+"""
+
+import warnings
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+
+from .. import responses
+from ..api import Station
+from ..caseio import load_case
+from ..defaults import DT, RTOL, T_END
+from ..errors import CaseError, FmuBuildError, InputError
+from .python_slave import FmuBuildWarning
+
+DEFAULT_RTOL = RTOL
+ENGINES = ("native", "python")
+__all__ = ["ENGINES", "FmuBuildError", "FmuBuildWarning", "build", "case_data", "engine", "run", "write_reference"]
+
+
+def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
+    """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
+    q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
+    return {"name": case.name, "Omega": case.Omega, "tension_only": bool(case.tension_only),
+            "body1.mass": case.body1.mass, "body1.inertia": np.asarray(case.body1.inertia).tolist(),
+            "body2.mass": case.body2.mass, "body2.inertia": np.asarray(case.body2.inertia).tolist(),
+            "a": case.a.tolist(), "b": case.b.tolist(), "AE": case.AE.tolist(), "l0": case.l0.tolist(),
+            "damping": case.damping.tolist(), "dq0": q0.tolist(), "dqdot0": qdot0.tolist(), "rtol": rtol}
+
+
+def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEFAULT_RTOL, with_reference=False,
+          engine=None):
+    """Build CableStation.fmu for ``case`` (bundled name, path or Case); returns the FMU's path.
+
+    ``scenario`` sets the start values of dq0, dqdot0 and the default experiment's stop time: a
+    scenario name, ``"default"`` (the case's first scenario, or zeros if it has none) or None
+    (zeros). ``with_reference`` also writes the cross-check files of :func:`write_reference` for
+    that scenario. ``engine``: "native", "python", or None for native where it can be built, else
+    the Python slave with an FmuBuildWarning that says why.
+    """
+    from . import native, python_slave
+
+    case = load_case(case) if isinstance(case, (str, Path)) else case
+    if scenario == "default":
+        scenario = next(iter(case.scenarios), None)
+    if engine not in (None, *ENGINES):
+        raise InputError(f"engine: expected one of {ENGINES} or None, got {engine!r}")
+    data = case_data(case, scenario, rtol)
+    out = Path(out)
+    if out.suffix != ".fmu":
+        raise FmuBuildError(f"{out}: the FMU's file name must end in .fmu")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if engine is None:
+        missing = native.missing()
+        engine = "python" if missing else "native"
+        if missing:
+            warnings.warn(f"the native FMU cannot be built here ({missing}): built the Python-slave FMU, which "
+                          "needs Python with numpy and scipy at the target", FmuBuildWarning, stacklevel=2)
+    if engine == "native":
+        t_end = case.scenario(scenario).t_end if scenario is not None else T_END
+        native.build(case, data, out, stop_time=t_end, step=DT)
+    else:
+        python_slave.build(data, out)
+    if with_reference:
+        if scenario is None:
+            raise CaseError(["--with-reference: the case has no scenario to take initial conditions from"])
+        write_reference(out, case, scenario, rtol=rtol)
+    return out
+
+
+def engine(path):
+    """Which engine built the FMU at ``path``: "native" or "python"."""
+    import zipfile
+
+    with zipfile.ZipFile(path) as z:
+        tool = ElementTree.fromstring(z.read("modelDescription.xml")).get("generationTool", "")
+    return "native" if tool.startswith("cablestation native") else "python"
+REFERENCE_OUTPUTS = ("separation", "q[1]", "q[2]", "q[3]", "q[4]", "q[7]", "q[8]", "q[9]", "omega1[3]", "tension[1]")
+
+
+def reference_input(t):
+    """The torque history of the reference files: slow sinusoids about body x [N m], (n, 6)."""
+    u = np.zeros((len(t), 6))
+    u[:, 0] = 20.0 * np.sin(2 * np.pi * t / 60.0)
+    u[:, 3] = -10.0 * np.cos(2 * np.pi * t / 45.0)
+    return u
+
+
+def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, step=0.1, rtol=DEFAULT_RTOL):
+    """Files for a compliance or cross-check run, in the FMI cross-check layout, beside the FMU:
+    <Model>_ref.csv (from the library, not the FMU), <Model>_in.csv, <Model>_ref.opt, ReadMe.txt.
+
+    The FMU's start values must be the scenario's (``build(..., scenario=scenario)``).
+    """
+    station = Station(case)
+    fmu_path = Path(fmu_path)
+    model_name = fmu_path.stem
+    t = responses.time_grid(stop_time, step)
+    u = reference_input(t)
+    r = station.simulate(scenario, t=t, rtol=rtol, torques=u)
+    columns = {"separation": r.separation, "omega1[3]": r.omega1[:, 2], "tension[1]": r.tensions[:, 0]}
+    columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
+    folder = fmu_path.parent
+    _write_csv(folder / f"{model_name}_ref.csv", t, {k: columns[k] for k in REFERENCE_OUTPUTS})
+    _write_csv(folder / f"{model_name}_in.csv", t,
+               {f"T{b}[{i}]": u[:, 3 * (b - 1) + i - 1] for b in (1, 2) for i in (1, 2, 3)})
+    (folder / f"{model_name}_ref.opt").write_text(
+        f"StartTime,0.0\nStopTime,{stop_time!r}\nStepSize,{step!r}\nRelTol,{rtol!r}\n")
+    (folder / "ReadMe.txt").write_text(
+        f"{model_name}.fmu: case {station.case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
+        f"{model_name}_ref.csv: reference outputs computed by the cablestation library (not by the FMU)\n"
+        f"  with DOP853 at rtol {rtol}, inputs held constant over each communication step.\n"
+        f"{model_name}_in.csv: the torque inputs T1[1..3], T2[1..3] [N m] at each communication point.\n"
+        f"{model_name}_ref.opt: start time, stop time, communication step, relative tolerance.\n"
+        "Check: simulate the FMU with these inputs and options, then compare with\n"
+        "fmpy.util.validate_result(result, reference) (0 means no outliers).\n")
+    return [folder / f"{model_name}{s}" for s in ("_ref.csv", "_in.csv", "_ref.opt")] + [folder / "ReadMe.txt"]
+
+
+def _write_csv(path, t, columns):
+    names = ["time", *columns]
+    data = np.column_stack([t, *columns.values()])
+    with open(path, "w") as f:
+        f.write(",".join(f'"{n}"' for n in names) + "\n")
+        for row in data:
+            f.write(",".join(repr(float(v)) for v in row) + "\n")
+
+
+def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=None, start_time=0.0):
+    """Run the FMU with fmpy's co-simulation master; returns (result, log messages).
+
+    fmpy stops quietly when a step is discarded; this raises SimulationError (with the FMU's
+    log) unless the run reached ``stop_time``. A failed initialisation raises it as well.
+    """
+    from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
+
+    from .errors import SimulationError
+
+    log = []
+
+    def logger(env, instance, status, category, message):
+        log.append((int(status), _text(category), _text(message)))
+
+    try:
+        result = simulate_fmu(str(path), start_time=start_time, stop_time=stop_time, step_size=step,
+                              output_interval=step, output=outputs, start_values=start_values or {},
+                              input=input, logger=logger, debug_logging=True)
+    except FMICallException as exc:
+        raise SimulationError(f"{exc}; FMU log: " + " | ".join(m for _, _, m in log)) from None
+    end = float(result["time"][-1])
+    if end < stop_time - 1e-9 * max(1.0, abs(stop_time)):
+        raise SimulationError(f"the FMU stopped at t = {end} s before {stop_time} s; FMU log: "
+                              + " | ".join(m for _, _, m in log))
+    return result, log
+
+
+def _text(b):
+    return b.decode("utf-8", "replace") if isinstance(b, bytes) else str(b)
