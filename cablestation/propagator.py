@@ -31,8 +31,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from . import checks
-from .core import kernel
 from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
+from .core import kernel
 from .errors import CaseError, SimulationError
 from .nonlinear import SLICES, Model
 

@@ -100,6 +100,8 @@ MESSAGES = (
     "rtol = {v0} is overridden by the tolerance {v1} the host gave fmi2SetupExperiment",
     "linear: Model Exchange integrates the nonlinear model only; use Co-Simulation for the linear mode",
 )
+N_MESSAGES = len(MESSAGES)
+"""The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
 
 # ---------------------------------------------------------------- the block's layout
 # header: [0] the block's size, [1] N, [2] the FMU kind (0 Co-Simulation, 1 Model Exchange),
@@ -209,6 +211,10 @@ def initialize(m):
     d = reg(m, R_DESIGN)
     problems = reg2(m, R_PROBLEMS, 5)
     count = validate(d, n, problems)
+    o_design = int(m[H_REGIONS + 2 * R_DESIGN])
+    for i in range(min(count, MAX_PROBLEMS)):      # design's codes and offsets into the block's
+        problems[i, 0] += N_MESSAGES
+        problems[i, 1] += o_design
     rtol = reg(m, R_RTOL)[0]
     o_rtol = int(m[H_REGIONS + 2 * R_RTOL])
     if not (RTOL_MIN <= rtol <= RTOL_MAX):

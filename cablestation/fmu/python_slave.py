@@ -26,8 +26,6 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-import numpy as np
-
 from ..errors import FmuBuildError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",

@@ -22,11 +22,11 @@
 
 static _Thread_local const char *cs_fault;
 
-/* The fault recorded on this thread since the last call (NULL if none), cleared. */
-CS_HIDDEN const char *cs_shim_fault(void) {
-    const char *what = cs_fault;
+/* Whether a fault was recorded on this thread since the last call (1) or not (0); clears it. */
+CS_HIDDEN int cs_shim_fault(void) {
+    int faulted = cs_fault != NULL;
     cs_fault = NULL;
-    return what;
+    return faulted;
 }
 
 static void fault(const char *what) {
