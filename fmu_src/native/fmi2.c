@@ -292,7 +292,8 @@ static fmi2Status core(Instance *c, const char *fn, int64_t op, double arg, int 
     }
     fmi2Status status = (fmi2Status)code;
     if (status == fmi2Discard && !discard_allowed) status = fmi2Error;
-    if (!log_core_message(c, fn, status) && status >= fmi2Discard)
+    int explained = op == CS_OP_INITIALIZE && c->mem[CS_MEM_NPROBLEMS] > 0.0;   /* logged by the caller */
+    if (!log_core_message(c, fn, status) && status >= fmi2Discard && !explained)
         logf_(c, status, "%s: the core's %s failed (status %lld) and gave no reason", fn, op_name(op), (long long)r);
     if (status == fmi2Error) c->state = Error;
     return status;
