@@ -104,10 +104,9 @@ N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
 
 # ---------------------------------------------------------------- the block's layout
-# header: [0] the block's size, [1] N, [2] the FMU kind (0 Co-Simulation, 1 Model Exchange),
-# [3] initialised, [4] outputs fresh, [5] message, [6:12] its arguments, [12] problems,
-# then (offset, size) for each region.
-H_SIZE, H_N, H_ME, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_REGIONS = 0, 1, 2, 3, 4, 5, 6, 12, 13
+# header: [0] the block's size, [1] N, [2] initialised, [3] outputs fresh, [4] message, [5:11] its
+# arguments, [11] number of problems, then (offset, size) for each region.
+H_SIZE, H_N, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_REGIONS = 0, 1, 2, 3, 4, 5, 11, 12
 REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applied", "eq_p", "eq_separation",
            "eq_tension", "active", "eq_info", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
            "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
@@ -189,6 +188,9 @@ def core(op, m, arg):
     if op == OP_DO_STEP:
         return do_step(m, arg)
     if op == OP_DERIVATIVES:
+        if reg(m, R_LINEAR)[0] != 0.0:
+            say(m, MSG_LINEAR_ME, 0.0, 0.0, 0.0)
+            return STATUS_ERROR
         apply_inputs(m)
         st = reg(m, R_ST)
         reg(m, R_DX)[:] = rhs_numba(st[ST_T], reg(m, R_Y), reg(m, R_P))
@@ -286,9 +288,6 @@ def initialize(m):
     x = reg(m, R_X)
     x[:9], x[9:] = dq0, dqdot0
     reg(m, R_MAP_H)[0] = 0.0
-    if m[H_ME] != 0.0 and reg(m, R_LINEAR)[0] != 0.0:
-        say(m, MSG_LINEAR_ME, 0.0, 0.0, 0.0)
-        return STATUS_ERROR
     m[H_INITIALIZED] = 1.0
     outputs(m)
     return result

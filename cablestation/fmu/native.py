@@ -240,7 +240,7 @@ def header(case, data, guid):
              f"#define CS_MEM_MSG {instance.MSG}", f"#define CS_MEM_MSG_ARGS {instance.MSG_ARGS}",
              f"#define CS_MEM_NPROBLEMS {instance.H_NPROBLEMS}", f"#define CS_MEM_PROBLEMS {regions['problems'][0]}",
              f"#define CS_MAX_PROBLEMS {instance.MAX_PROBLEMS}", f"#define CS_MEM_FRESH {instance.H_FRESH}",
-             f"#define CS_MEM_ME {instance.H_ME}", f"#define CS_MEM_INITIALIZED {instance.H_INITIALIZED}",
+             f"#define CS_MEM_INITIALIZED {instance.H_INITIALIZED}",
              "enum { CS_REAL = 0, CS_BOOLEAN = 1 };",
              "typedef struct { unsigned int vr; int offset; char causality; char variability; const char *name; }"
              " cs_variable;"]
@@ -262,7 +262,7 @@ def header(case, data, guid):
               "enum { CS_OP_INITIALIZE = 1, CS_OP_OUTPUTS = 2, CS_OP_DO_STEP = 3, CS_OP_DERIVATIVES = 4,",
               "       CS_OP_EVENT_INDICATORS = 5, CS_OP_EVENT_UPDATE = 6, CS_OP_ENTER_CONTINUOUS = 7 };",
               "enum { CS_OK = 0, CS_WARNING = 1, CS_DISCARD = 2, CS_ERROR = 3, CS_STATES_CHANGED = 16 };",
-              _nominals(data, n), "#endif", ""]
+              *_nominals(case, data), "#endif", ""]
     assert (instance.OP_INITIALIZE, instance.OP_ENTER_CONTINUOUS, instance.STATES_CHANGED) == (1, 7, 16)
     return "\n".join(lines)
 
@@ -271,9 +271,22 @@ def _causality(var):
     return {"parameter": "p", "calculatedParameter": "c", "input": "i", "output": "o", "local": "l"}[var.causality]
 
 
-def _nominals(data, n):
-    """Nominal values of the states: their size at the built case's steady spin (quaternions 1)."""
-    return ""
+def _nominals(case, data):
+    """Model Exchange's nominal values of the states: each component's size at the built case's
+    steady spin, or the excursion it carries if larger (propagator.tolerance_scale); 1 for the
+    quaternions."""
+    import numpy as np
+
+    from .. import coords, propagator
+    from ..api import Station
+
+    e = Station(case).equilibrium
+    y_e = coords.state_from_q(e, case.Omega, np.zeros(9), np.zeros(9))
+    y0 = coords.state_from_q(e, case.Omega, data["dq0"], data["dqdot0"])
+    nominal = np.maximum(np.abs(y_e), propagator.tolerance_scale(case, e, y0))
+    nominal[0:4] = nominal[13:17] = 1.0
+    return ["static const double CS_NOMINALS_DATA[CS_N_STATES] = {" + ", ".join(repr(float(x)) for x in nominal)
+            + "};", "#define CS_NOMINALS CS_NOMINALS_DATA"]
 
 
 def model_description(case, data, guid, stop_time, step, platforms):
