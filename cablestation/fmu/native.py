@@ -42,8 +42,9 @@ TARGETS = {
     "linux64": ("x86_64-unknown-linux-gnu", "cc", ".so"),
     "win64": ("x86_64-w64-windows-gnu", "x86_64-w64-mingw32-gcc", ".dll"),
 }
-GLIBC_FLOOR = (2, 17)
-"""The newest glibc symbol version the Linux library may need (manylinux2014's floor)."""
+GLIBC_WRAPPED = ("exp", "exp2", "log", "log2", "pow")
+"""libm functions whose GLIBC_2.29 versions the Linux library replaces by their GLIBC_2.2.5 ones
+(fmu_src/native/shim.c), so that it needs no glibc newer than 2.17 (manylinux2014's floor)."""
 LOG_CATEGORIES = {
     "logStatusWarning": "Messages with fmi2Warning status.",
     "logStatusDiscard": "Messages with fmi2Discard status.",
@@ -376,11 +377,13 @@ def link(platform, header_text, out):
         hidden = ["-fvisibility=hidden"] if platform == "linux64" else []
         compile_(nrt, [*pic, *hidden, "-fno-exceptions", "-fno-rtti", "-w", f"-I{numba_dir}",
                        f"-I{numba_dir / 'core' / 'runtime'}"], "c++")
-        compile_(_src("shim.c"), [*pic, *hidden, "-std=c11", "-Wall", "-Wextra"])
+        compat = ["-DCS_GLIBC_COMPAT"] if platform == "linux64" else []
+        compile_(_src("shim.c"), [*pic, *hidden, *compat, "-std=c11", "-Wall", "-Wextra"])
         compile_(_src("fmi2.c"), [*pic, *hidden, "-std=c11", "-Wall", "-Wextra", f"-I{tmp}", f"-I{headers}"])
         libs = ["-lm"]
         if platform == "linux64":
-            flags = ["-shared", "-Wl,--no-undefined", "-Wl,-z,noexecstack", "-static-libgcc"]
+            flags = ["-shared", "-Wl,--no-undefined", "-Wl,-z,noexecstack", "-static-libgcc",
+                     *(f"-Wl,--wrap={name}" for name in GLIBC_WRAPPED)]
         else:
             flags = ["-shared", "-static", "-static-libgcc"]
         cmd = [*cc, *flags, *map(str, objects), str(core_object(platform)), "-o", str(out), *libs]

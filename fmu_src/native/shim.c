@@ -87,6 +87,22 @@ CS_HIDDEN void *PyBytes_FromStringAndSize(const char *s, intptr_t n) { (void)s; 
 CS_HIDDEN int PyGILState_Ensure(void) { fault("an exception was raised"); return 0; }
 CS_HIDDEN void PyGILState_Release(int state) { (void)state; }
 
+/* ---- glibc's symbol versions. glibc 2.29 gave exp, exp2, log, log2 and pow new versions; the
+ * Linux library is linked with --wrap for them (fmu/native.py), and each wrapper calls the
+ * GLIBC_2.2.5 version (the same computation with the old error handling), so that the library
+ * needs nothing newer than glibc 2.17 (manylinux2014's floor). */
+#if defined(__linux__) && defined(__x86_64__) && defined(CS_GLIBC_COMPAT)
+#define CS_OLD(name, args, params)                                              \
+    double cs_old_##name args;                                                  \
+    __asm__(".symver cs_old_" #name "," #name "@GLIBC_2.2.5");                  \
+    CS_HIDDEN double __wrap_##name args { return cs_old_##name params; }
+CS_OLD(exp, (double x), (x))
+CS_OLD(exp2, (double x), (x))
+CS_OLD(log, (double x), (x))
+CS_OLD(log2, (double x), (x))
+CS_OLD(pow, (double x, double y), (x, y))
+#endif
+
 /* ---- numba's runtime, started once when the library is loaded */
 void NRT_MemSys_init(void);
 __attribute__((constructor)) static void cs_runtime_start(void) { NRT_MemSys_init(); }
