@@ -1,5 +1,6 @@
-"""FMU benchmark: Case I in a minimal C host and in fmpy, on the compiled path and on the numpy
-path (CABLESTATION_NUMBA=0), beside the library's free run, all measured in this one run.
+"""FMU benchmark: Case I in a minimal C host and in fmpy, for the native FMU and the Python-slave
+FMU (the fallback, on its compiled path), beside the library's compiled free run, all measured
+side by side in this one run.
 
     python benchmarks/bench_fmu.py
 
@@ -9,12 +10,13 @@ simulator pays for the FMU: it loads the FMU's binary once and runs whole simula
 fmi2GetReal of six outputs. fmpy.simulate_fmu adds its own Python work per step (tens of us),
 which is not the FMU's; both are shown.
 
-Prints, for each path:
-- 300 s at 0.1 s communication steps: the FMU against the library's free run on the same grid
-  (target: FMU / library <= 1.5);
-- 30 s at 1 ms communication steps against the same 30 s at 0.1 s steps (target <= 10);
-- the C host's cost of one 1 ms step, split into fmi2DoStep and fmi2GetReal of the outputs,
-  beside a call that the slave answers in Python (fmi2GetReal of a parameter);
+Prints, for each FMU:
+- instantiate to the end of initialisation, fig3 (target for the native FMU: <= 5 ms);
+- one 1 ms communication step (target <= 0.5 us), split into fmi2DoStep and fmi2GetReal;
+- 300 s at 0.1 s communication steps in the C host against the library's compiled free run on
+  the same grid (target <= 1.2);
+- 30 s at 1 ms against 30 s at 0.1 s communication steps;
+- the FMU file's size (target <= 2 MB);
 - the FMU's accuracy (C host) and the library's against a tight reference (the library at
   rtol 1e-13), largest error relative to each signal's size.
 Each time is the best of a few repeats; the load average is printed (the machine is shared).
@@ -35,12 +37,13 @@ from fmpy import read_model_description, simulate_fmu
 from cablestation import equilibrium as eqm
 from cablestation import responses
 from cablestation.caseio import load_case
-from cablestation.fmu import NATIVE_LIBRARY, build
+from cablestation.fmu import build
 
 OUTPUTS = ["q[1]", "q[2]", "q[4]", "q[7]", "separation", "tension[1]"]
 RTOL = 1e-10
 HOST_SOURCE = Path(__file__).with_name("fmu_host.c")
-PATHS = {"compiled": "1", "numpy": "0"}          # CABLESTATION_NUMBA
+ENGINES = ("native", "python")
+NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
 
 
 def best_of(f, n=3):
@@ -69,9 +72,10 @@ class CHost:
         self.vrs = [str(vr["spin_rate"])] + [str(vr[n]) for n in OUTPUTS]
         self.out = Path(folder) / "out.bin"
 
-    def run(self, stop, step, numba, repeats=3):
-        """Best whole run and best loop [s], the parts of a step [s], and the first run's outputs."""
-        env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "CABLESTATION_NUMBA": numba}
+    def run(self, stop, step, repeats=3):
+        """Best whole run, best initialisation and best loop [s], the parts of a step [s], and the
+        first run's outputs."""
+        env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
         proc = subprocess.run([str(self.exe), *self.args, repr(stop), repr(step), str(repeats), str(self.out),
                                *self.vrs], capture_output=True, text=True, env=env, timeout=3600)
         if proc.returncode != 0:
@@ -81,20 +85,7 @@ class CHost:
         parts = {ln.split()[0]: float(ln.split()[1]) for ln in proc.stdout.splitlines() if not ln.startswith("run ")}
         rows = np.fromfile(self.out).reshape(-1, len(OUTPUTS) + 1)
         cols = {"time": rows[:, 0]} | {n: rows[:, i + 1] for i, n in enumerate(OUTPUTS)}
-        return runs[:, 0].min(), runs[:, 2].min(), parts, cols
-
-
-def with_path(numba, f):
-    """f() with CABLESTATION_NUMBA=numba in this process (the FMU's slave in fmpy reads it too)."""
-    old = os.environ.get("CABLESTATION_NUMBA")
-    os.environ["CABLESTATION_NUMBA"] = numba
-    try:
-        return f()
-    finally:
-        if old is None:
-            del os.environ["CABLESTATION_NUMBA"]
-        else:
-            os.environ["CABLESTATION_NUMBA"] = old
+        return runs[:, 0].min(), runs[:, 1].min(), runs[:, 2].min(), parts, cols
 
 
 def fmpy_run(path, stop, step):
@@ -115,19 +106,15 @@ def error(cols, ref, R_e):
                for n in OUTPUTS)
 
 
-def measure(host, path, case, e, q0, qdot0, numba):
-    grid = responses.time_grid(300.0, 0.1)
+def measure(host, path, case, e, q0, qdot0):
     m = {}
-    n = 7 if numba == "1" else 3                                        # repeats: cheap on the compiled path
-    m["c300"], m["c300_loop"], _, m["cols300"] = host.run(300.0, 0.1, numba, n)
-    m["c30"], m["c30_loop"], _, _ = host.run(30.0, 0.1, numba, n)
-    m["c30f"], m["c30f_loop"], m["parts"], m["cols_fine"] = host.run(30.0, 1e-3, numba, n - 1)
-    with_path(numba, lambda: fmpy_run(path, 0.1, 0.1))                   # imports, first instantiation
-    m["f300"], _ = with_path(numba, lambda: best_of(lambda: fmpy_run(path, 300.0, 0.1)))
-    m["f30"], _ = with_path(numba, lambda: best_of(lambda: fmpy_run(path, 30.0, 0.1)))
-    m["f30f"], _ = with_path(numba, lambda: best_of(lambda: fmpy_run(path, 30.0, 1e-3), n=2))
-    m["lib"], m["lib300"] = with_path(numba, lambda: best_of(
-        lambda: responses.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=RTOL)))
+    m["c300"], m["init"], m["c300_loop"], _, m["cols300"] = host.run(300.0, 0.1, 7)
+    m["c30"], _, m["c30_loop"], _, _ = host.run(30.0, 0.1, 7)
+    m["c30f"], _, m["c30f_loop"], m["parts"], m["cols_fine"] = host.run(30.0, 1e-3, 5)
+    fmpy_run(path, 0.1, 0.1)                                           # imports, first instantiation
+    m["f300"], _ = best_of(lambda: fmpy_run(path, 300.0, 0.1))
+    m["f30f"], _ = best_of(lambda: fmpy_run(path, 30.0, 1e-3), n=2)
+    m["size"] = Path(path).stat().st_size
     return m
 
 
@@ -135,52 +122,52 @@ def main():
     case = load_case("fig3")
     e = eqm.solve(case)
     q0, qdot0 = responses.initial_q(e, case.scenario("case1"))
-    load0 = os.getloadavg()
-    with tempfile.TemporaryDirectory() as tmp:
-        path = build(case, Path(tmp) / "CableStation.fmu", scenario="case1", rtol=RTOL)
-        host = CHost(path, tmp)
-        host.run(0.1, 0.1, "1", repeats=1)                            # numba's cache, warm
-        results = {name: measure(host, path, case, e, q0, qdot0, numba) for name, numba in PATHS.items()}
-    load1 = os.getloadavg()
     grid = responses.time_grid(300.0, 0.1)
+    load0 = os.getloadavg()
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for engine in ENGINES:
+            folder = Path(tmp) / engine
+            folder.mkdir()
+            path = build(case, folder / "CableStation.fmu", scenario="case1", rtol=RTOL, engine=engine)
+            host = CHost(path, folder)
+            host.run(0.1, 0.1, repeats=1)                                  # caches warm
+            results[engine] = measure(host, path, case, e, q0, qdot0)
+        responses.simulate_nonlinear(case, e, q0, qdot0, grid[:10], rtol=RTOL)      # the compiled path, warm
+        lib, lib300 = best_of(lambda: responses.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=RTOL), n=7)
+    load1 = os.getloadavg()
     tight = columns(responses.simulate_nonlinear(case, e, q0, qdot0, grid, rtol=1e-13))
-    fine_t = results["compiled"]["cols_fine"]["time"]
+    fine_t = results["native"]["cols_fine"]["time"]
     tight_fine = columns(responses.simulate_nonlinear(case, e, q0, qdot0, fine_t, rtol=1e-13))
     R_e = e.separation
 
     def row(label, f, fmt="{:.4f} s"):
-        print(f"  {label:<52}" + "".join(f"{fmt.format(f(results[p])):>18}" for p in PATHS))
+        print(f"  {label:<56}" + "".join(f"{fmt.format(f(results[p])):>18}" for p in ENGINES))
 
     print(f"CableStation FMU, Case I, rtol {RTOL}, Python {sys.version.split()[0]}; load average "
           f"{load0[0]:.2f} at the start, {load1[0]:.2f} at the end (2 cores, shared)")
-    print(f"  {'':<52}" + "".join(f"{p + ' path':>18}" for p in PATHS))
-    print("300 s at 0.1 s communication steps")
+    print(f"  {'':<56}" + "".join(f"{p + ' FMU':>18}" for p in ENGINES))
+    row("instantiate to end of initialisation (native target <= 5 ms)", lambda m: m["init"] * 1e3, "{:.3f} ms")
+    print("one 1 ms communication step in the C host")
+    row("fmi2DoStep (target <= 0.5 us)", lambda m: m["parts"]["dostep"] * 1e6, "{:.3f} us")
+    row(f"fmi2GetReal of {len(OUTPUTS)} outputs after a doStep", lambda m: m["parts"]["getreal"] * 1e6, "{:.3f} us")
+    row("fmi2GetReal of a parameter", lambda m: m["parts"]["parameter"] * 1e6, "{:.3f} us")
+    print(f"300 s at 0.1 s communication steps (library's compiled free run: {lib:.4f} s)")
     row("C host, whole run (instantiate to free)", lambda m: m["c300"])
     row("C host, the doStep + getReal loop", lambda m: m["c300_loop"])
+    row("C host whole run / library (target <= 1.2)", lambda m: m["c300"] / lib, "{:.2f}")
     row("fmpy.simulate_fmu", lambda m: m["f300"])
-    row("library free run (simulate_nonlinear)", lambda m: m["lib"])
-    row("FMU / library, C host whole run (target <= 1.5)", lambda m: m["c300"] / m["lib"], "{:.2f}")
-    row("FMU / library, C host loop", lambda m: m["c300_loop"] / m["lib"], "{:.2f}")
-    row("FMU / library, fmpy", lambda m: m["f300"] / m["lib"], "{:.2f}")
     print("30 s at 1 ms against 30 s at 0.1 s communication steps")
     row("C host, whole run: at 1 ms", lambda m: m["c30f"])
     row("C host, whole run: at 0.1 s", lambda m: m["c30"])
-    row("C host, whole run: ratio (target <= 10)", lambda m: m["c30f"] / m["c30"], "{:.1f}")
-    row("C host, loop: at 1 ms", lambda m: m["c30f_loop"])
-    row("C host, loop: at 0.1 s", lambda m: m["c30_loop"])
-    row("C host, loop: ratio", lambda m: m["c30f_loop"] / m["c30_loop"], "{:.1f}")
+    row("C host, whole run: ratio", lambda m: m["c30f"] / m["c30"], "{:.1f}")
     row("fmpy: at 1 ms", lambda m: m["f30f"])
-    row("fmpy: at 0.1 s", lambda m: m["f30"])
-    row("fmpy: ratio", lambda m: m["f30f"] / m["f30"], "{:.1f}")
-    print("one 1 ms communication step in the C host")
-    row("fmi2DoStep", lambda m: m["parts"]["dostep"] * 1e6, "{:.2f} us")
-    row(f"fmi2GetReal of {len(OUTPUTS)} outputs (after a doStep: buffer)", lambda m: m["parts"]["getreal"] * 1e6,
-        "{:.3f} us")
-    row("fmi2GetReal of a parameter (answered in Python)", lambda m: m["parts"]["parameter"] * 1e6, "{:.2f} us")
+    print("the FMU file")
+    row("size (target <= 2 MB)", lambda m: m["size"] / 1e6, "{:.3f} MB")
     print("accuracy against the library at rtol 1e-13 (largest error relative to each signal's size)")
     row("FMU (C host), 300 s at 0.1 s", lambda m: error(m["cols300"], tight, R_e), "{:.2e}")
-    row("library free run, 300 s at 0.1 s", lambda m: error(columns(m["lib300"]), tight, R_e), "{:.2e}")
     row("FMU (C host), 30 s at 1 ms", lambda m: error(m["cols_fine"], tight_fine, R_e), "{:.2e}")
+    print(f"  {'library free run, 300 s at 0.1 s':<56}{error(columns(lib300), tight, R_e):>18.2e}")
 
 
 if __name__ == "__main__":
