@@ -1,0 +1,289 @@
+"""core/design.py: the design vector, its checks, the kernel's parameters, the initial state and
+the equilibrium, in plain Python and compiled by numba, against the library's statements of the
+same ideas (case.validate, kernel.params, equilibrium.solve, coords.state_from_q,
+propagator.tolerance_scale)."""
+
+import importlib.util
+import re
+import sys
+import types
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from design_corpus import corpus
+from hypothesis import HealthCheck, given, settings
+from numpy.testing import assert_allclose
+
+from cablestation import coords, propagator
+from cablestation import equilibrium as eqm
+from cablestation.case import Body, validate
+from cablestation.core import design as D
+from cablestation.core import kernel
+from cablestation.nonlinear import SLICES, Model
+
+from conftest import cases, general_case
+
+
+def jitted_copy(name="_cs_design_jit"):
+    """A fresh copy of core/design.py with every core function compiled by numba (nopython),
+    as the lead's loader will bind them; calls between them resolve to the compiled copies. The
+    module imports only integer constants from the kernel, so no kernel function needs binding."""
+    import numba
+
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, D.__file__)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for fname, f in list(vars(mod).items()):
+        if isinstance(f, types.FunctionType) and f.__module__ == name and fname not in mod.PYTHON_ONLY:
+            setattr(mod, fname, numba.njit(cache=False)(f))
+    sys.modules[name] = mod
+    return mod
+
+
+@pytest.fixture(scope="module")
+def jit():
+    return jitted_copy()
+
+
+@pytest.fixture(params=["python", "numba"])
+def core(request):
+    return D if request.param == "python" else request.getfixturevalue("jit")
+
+
+def designs(size=24, seed=7):
+    return corpus(size, seed=seed)
+
+
+# ---------------------------------------------------------------- layout
+def test_design_vector_holds_the_case_by_named_offsets(fig3):
+    d = D.design_from_case(fig3)
+    names = D.field_names(fig3.N)
+    assert len(d) == D.design_size(fig3.N) == len(names) == D.D_CAB + D.DCAB * 4
+    assert d[D.D_OMEGA] == fig3.Omega and names[D.D_OMEGA] == "spin_rate"
+    assert d[D.D_M2] == fig3.body2.mass and names[D.D_M2] == "body2.mass"
+    assert_allclose(d[D.D_I1:D.D_I1 + 9].reshape(3, 3), fig3.body1.inertia, rtol=0)
+    assert names[D.D_I1 + 5] == "body1.inertia[2,3]"
+    o = D.D_CAB + 2 * D.DCAB
+    assert_allclose(d[o + D.DC_B:o + D.DC_B + 3], fig3.b[2], rtol=0)
+    assert d[o + D.DC_L0] == fig3.l0[2] and names[o + D.DC_L0] == "cable[3].l0"
+    assert names[o + D.DC_A + 1] == "cable[3].a[2]" and d[D.D_TENSION_ONLY] == 1.0
+
+
+def test_state_offsets_are_the_nonlinear_layout():
+    assert (D.Y_Q1, D.Y_W1, D.Y_R, D.Y_RDOT, D.Y_Q2, D.Y_W2, D.Y_SIZE) == (
+        SLICES.quat1.start, SLICES.omega1.start, SLICES.R.start, SLICES.Rdot.start, SLICES.quat2.start,
+        SLICES.omega2.start, SLICES.size)
+
+
+def test_shared_constants_are_the_librarys():
+    assert D.AMPLITUDE_FLOOR == propagator.AMPLITUDE_FLOOR
+    assert (D.FLOOR_FACTOR, D.MAX_ANGLE_STEP, D.DESIGN_ANGLE, D.CONTINUATION_STRAIN) == (
+        eqm.FLOOR_FACTOR, eqm.MAX_ANGLE_STEP, eqm.DESIGN_ANGLE, eqm.CONTINUATION_STRAIN)
+    assert (D.CRAWL_FIRST, D.CRAWL_SPAN, D.CRAWL_FACTOR) == eqm.CRAWL
+    assert D.Y_INDEX == eqm.Y_INDEX
+
+
+# ---------------------------------------------------------------- small linear algebra
+def test_linear_algebra_against_numpy(core):
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        n, m = int(rng.integers(1, 9)), int(rng.integers(1, 4))
+        M, X = rng.normal(size=(n, n)), rng.normal(size=(n, m))
+        Y = X.copy()
+        assert core.gauss_solve(M.copy(), Y, n, m) == 0
+        assert_allclose(Y, np.linalg.solve(M, X), rtol=1e-10, atol=1e-10 * np.abs(Y).max())
+        rows, cols = n + int(rng.integers(0, 4)), n
+        J, g, x = rng.normal(size=(rows, cols)), rng.normal(size=rows), np.zeros(cols)
+        assert core.lstsq(J.copy(), g.copy(), rows, cols, x) == 0
+        assert_allclose(x, np.linalg.lstsq(J, g, rcond=None)[0], rtol=1e-10, atol=1e-10 * np.abs(x).max())
+        S = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-3, 6)
+        S = S + S.T
+        w = np.zeros(3)
+        core.sym_eigvals3(S.copy(), w)
+        assert_allclose(w, np.linalg.eigvalsh(S), rtol=1e-13, atol=1e-14 * np.abs(S).max())
+    singular = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 1.0, 0.0]])
+    assert core.gauss_solve(singular.copy(), np.eye(3), 3, 3) == 1
+    assert core.lstsq(singular[:, :2].copy() * [1, 0], np.ones(3), 3, 2, np.zeros(2)) == 1
+
+
+# ---------------------------------------------------------------- checks
+def _ns(d, n):
+    """The object case.validate reads, holding design d as a Case would (unvalidated)."""
+    cab = d[D.D_CAB:].reshape(n, D.DCAB)
+    return SimpleNamespace(body1=Body(d[D.D_M1], d[D.D_I1:D.D_I1 + 9].reshape(3, 3)),
+                           body2=Body(d[D.D_M2], d[D.D_I2:D.D_I2 + 9].reshape(3, 3)), Omega=d[D.D_OMEGA],
+                           a=cab[:, 0:3], b=cab[:, 3:6], AE=cab[:, D.DC_AE], l0=cab[:, D.DC_L0],
+                           damping=cab[:, D.DC_C], scenarios={})
+
+
+NUMBER = re.compile(r"[-+]?(?:nan|inf|(?:\d+\.?\d*|\.\d+)(?:e[-+]?\d+)?)", re.I)
+
+
+def _key(message):
+    """(field, reason, numbers) of a problem message: the reason is the text with its numbers and
+    lists masked and without the value after ", got"; a non-finite entry is keyed by its array
+    (case.validate names the array, design.validate the entry, as the FMU names it)."""
+    field, rest = message.split(": ", 1)
+    if "must be finite" in rest:
+        return re.sub(r"\[[^\]]*\]", "", field), "finite", ()
+    reason = rest.split(", got")[0]
+    numbers = () if ", got" in rest and "symmetric" in rest else tuple(float(x) for x in NUMBER.findall(rest))
+    return field, NUMBER.sub("#", re.sub(r"\[[-+.\deE, ]*\]", "#", reason)), numbers
+
+
+def _same_problems(core, d, n, rows=40):
+    problems = np.full((rows, D.PROBLEM_SIZE), np.nan)
+    count = core.validate(d, n, problems)
+    names = D.field_names(n)
+    mine = []
+    for row in problems[:min(count, rows)]:
+        k = _key(D.problem_text(row, names))
+        if not mine or mine[-1] != k or k[1] != "finite":      # case.validate: one line per array
+            mine.append(k)
+    theirs = [_key(m) for m in validate(_ns(d, n))]
+    assert [k[:2] for k in mine] == [k[:2] for k in theirs], (mine, theirs)
+    for a, b in zip(mine, theirs, strict=True):
+        assert_allclose(a[2], b[2], rtol=1e-12, atol=1e-12 * max(np.abs(b[2]).max(initial=0), 1e-300))
+    return count, [D.problem_text(row, names) for row in problems[:min(count, rows)]]
+
+
+def _corruptions(n):
+    """Single faults of a design of n cables: (description, function d -> None)."""
+    cab = D.D_CAB + D.DCAB * (n - 1)
+
+    def put(offset, value):
+        return lambda d: d.__setitem__(offset, value)
+
+    def inertia(o, M):
+        return lambda d: d.__setitem__(slice(o, o + 9), np.ravel(M))
+
+    return [
+        ("mass 0", put(D.D_M1, 0.0)), ("mass < 0", put(D.D_M2, -3.0)), ("mass nan", put(D.D_M1, np.nan)),
+        ("inertia inf", put(D.D_I1 + 4, np.inf)), ("inertia nan twice", lambda d: d.__setitem__(
+            [D.D_I2 + 1, D.D_I2 + 7], np.nan)),
+        ("asymmetric", put(D.D_I2 + 5, 1.0e3)),
+        ("indefinite", inertia(D.D_I1, np.diag([-1.0, 2.0, 2.5]))),
+        ("triangle", inertia(D.D_I2, np.diag([1.0, 1.0, 3.0]))),
+        ("spin 0", put(D.D_OMEGA, 0.0)), ("spin nan", put(D.D_OMEGA, np.nan)),
+        ("a nan", put(D.D_CAB + D.DC_A + 2, np.nan)), ("b inf", put(cab + D.DC_B, -np.inf)),
+        ("AE 0", put(cab + D.DC_AE, 0.0)), ("AE < 0", put(D.D_CAB + D.DC_AE, -5.0)),
+        ("AE nan", put(cab + D.DC_AE, np.nan)), ("l0 < 0", put(cab + D.DC_L0, -1.0)),
+        ("l0 nan", put(D.D_CAB + D.DC_L0, np.nan)), ("damping < 0", put(cab + D.DC_C, -2.0)),
+        ("damping nan", put(D.D_CAB + D.DC_C, np.nan)),
+        ("backwards", lambda d: d.__setitem__(slice(D.D_CAB + D.DC_B, None, D.DCAB), 1e4)),
+    ]
+
+
+def _base_designs(fig3):
+    return [D.design_from_case(c) for c in [fig3, general_case(), *designs(6)]]
+
+
+def test_good_designs_have_no_problems(core, fig3):
+    for c in [fig3, general_case(True), *designs(30, seed=11)]:
+        problems = np.zeros((4, D.PROBLEM_SIZE))
+        assert core.validate(D.design_from_case(c), c.N, problems) == 0, c.name
+
+
+def test_each_fault_alone_is_named_as_case_validate_names_it(core, fig3):
+    for d0 in _base_designs(fig3):
+        n = (len(d0) - D.D_CAB) // D.DCAB
+        for what, fault in _corruptions(n):
+            d = d0.copy()
+            fault(d)
+            count, texts = _same_problems(core, d, n)
+            assert count >= 1, what
+
+
+def test_several_faults_at_once_are_all_named_in_order(core, fig3):
+    rng = np.random.default_rng(5)
+    for d0 in _base_designs(fig3):
+        n = (len(d0) - D.D_CAB) // D.DCAB
+        faults = _corruptions(n)
+        for _ in range(12):
+            d = d0.copy()
+            for j in rng.choice(len(faults), size=int(rng.integers(2, 6)), replace=False):
+                faults[j][1](d)
+            _same_problems(core, d, n)
+
+
+def test_the_cables_own_checks_and_their_words(core):
+    # Two cables along x: cable 2 ends at cable 1's mean unstretched separation (160 m), so it has
+    # zero length there; turned round, the separation is (50 - 100 + 10 - 160) / 2 = -100 m.
+    d = np.zeros(D.design_size(2))
+    d[D.D_OMEGA], d[D.D_M1], d[D.D_M2] = 0.1, 1e3, 1e3
+    d[D.D_I1:D.D_I1 + 9] = d[D.D_I2:D.D_I2 + 9] = np.diag([1.0, 2.0, 2.5]).ravel()
+    for i, (bx, l0) in enumerate(((-100.0, 50.0), (-160.0, 10.0))):
+        o = D.D_CAB + D.DCAB * i
+        d[o + D.DC_B], d[o + D.DC_AE], d[o + D.DC_L0] = bx, 1e5, l0
+    count, texts = _same_problems(core, d, 2)
+    assert texts == ["cable[2]: zero length at the unstretched configuration"]
+    d[D.D_CAB + D.DC_B::D.DCAB] = [100.0, 160.0]
+    count, texts = _same_problems(core, d, 2)
+    assert count == 1 and texts[0].startswith("cable: the unstretched separation along body x is -100 m;")
+    d[D.D_TENSION_ONLY] = 0.5
+    count, texts = _same_problems(core, d[:D.D_CAB], 0)
+    assert texts[-1] == "cable: at least one cable is needed"
+    problems = np.zeros((3, D.PROBLEM_SIZE))
+    assert core.validate(d, 2, problems) == 1 and D.problem_text(problems[0], D.field_names(2)) == (
+        "tension_only: must be 0 or 1, got 0.5")
+
+
+def test_more_problems_than_rows_are_counted_and_the_first_kept(core, fig3):
+    d = D.design_from_case(fig3)
+    d[D.D_CAB + D.DC_AE::D.DCAB] = -1.0
+    d[D.D_CAB + D.DC_L0::D.DCAB] = -1.0
+    problems = np.zeros((3, D.PROBLEM_SIZE))
+    assert core.validate(d, 4, problems) == 8
+    assert [D.problem_text(r, D.field_names(4)) for r in problems] == [
+        "cable[1].AE: must be > 0, got -1", "cable[2].AE: must be > 0, got -1", "cable[3].AE: must be > 0, got -1"]
+
+
+# ---------------------------------------------------------------- kernel parameters
+def _library_params(case):
+    m = Model(case)
+    return kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0, m.c,
+                         m.l0dot, m.alive, m.t_ref)
+
+
+def test_to_params_equals_kernel_params(core, fig3):
+    rng = np.random.default_rng(2)
+    for c in [fig3, general_case(), *designs(12)]:
+        d = D.design_from_case(c)
+        if rng.random() < 0.5:              # damping on some cables
+            d[D.D_CAB + D.DC_C::D.DCAB] = rng.uniform(0, 1e3, c.N) * (rng.random(c.N) < 0.5)
+            c = type(c)(**{**c.__dict__, "damping": d[D.D_CAB + D.DC_C::D.DCAB].copy()})
+        ref = _library_params(c)
+        P = np.full(len(ref), np.nan)
+        assert core.to_params(d, c.N, P) == 0
+        for o in (kernel.P_I1INV, kernel.P_I2INV):     # an inverse: to 1e-15 of its size
+            assert_allclose(P[o:o + 9], ref[o:o + 9], rtol=0, atol=1e-15 * np.abs(ref[o:o + 9]).max())
+        rest = np.r_[0:kernel.P_I1INV, kernel.P_I1INV + 9:kernel.P_I2INV, kernel.P_I2INV + 9:len(ref)]
+        assert_allclose(P[rest], ref[rest], rtol=1e-15, atol=0), c.name
+
+
+# ---------------------------------------------------------------- initial state, tolerances
+def test_initial_state_and_tolerance_scale_equal_the_librarys(core, fig3):
+    rng = np.random.default_rng(4)
+    for c in [fig3, general_case(True), *designs(10)]:
+        e = eqm.solve(c)
+        P = np.zeros(kernel.P_CAB + kernel.CAB * c.N)
+        core.to_params(D.design_from_case(c), c.N, P)
+        for scale_dq in (0.0, 1e-3, 0.3):
+            dq, dqdot = rng.normal(size=9) * scale_dq, rng.normal(size=9) * scale_dq * abs(c.Omega)
+            dq[3:6] *= e.separation
+            y = np.full(20, np.nan)
+            core.initial_state(P, np.array(e.p), dq, dqdot, y)
+            ref = coords.state_from_q(e, c.Omega, dq, dqdot)
+            assert_allclose(y, ref, rtol=1e-15, atol=1e-15 * np.abs(ref[SLICES.R]).max()), c.name
+            s = np.full(20, np.nan)
+            core.tolerance_scale(P, np.array(e.p), ref, s)
+            assert_allclose(s, propagator.tolerance_scale(c, e, ref), rtol=1e-14, atol=0), c.name
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases())
+def test_valid_cases_drawn_by_hypothesis_pass_the_checks(case):
+    assert D.validate(D.design_from_case(case), case.N, np.zeros((4, D.PROBLEM_SIZE))) == 0
