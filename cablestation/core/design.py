@@ -297,7 +297,10 @@ def sym_eigvals3(M, w):
                 if M[p, q] == 0.0:
                     continue
                 theta = (M[q, q] - M[p, p]) / (2.0 * M[p, q])
-                t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if abs(theta) > 1e150:     # theta² would overflow; t ~ 1 / (2 theta)
+                    t = 0.5 / theta
+                else:
+                    t = math.copysign(1.0, theta) / (abs(theta) + math.sqrt(theta * theta + 1.0))
                 c = 1.0 / math.sqrt(t * t + 1.0)
                 s = t * c
                 for k in range(3):         # M <- Jᵀ M J, J the rotation in the (p, q) plane
@@ -548,5 +551,701 @@ CONTINUATION_STRAIN = 0.03
 EPS = 2.220446049250313e-16
 
 
-PYTHON_ONLY = ("design_from_case", "field_names", "problem_text", "_number")
+EQ_OK, EQ_OK_NOT_DESIGN_BRANCH, EQ_NO_EQUILIBRIUM, EQ_NOT_CONVERGED, EQ_BAD_TOL, EQ_BAD_MAX_ITER = range(6)
+"""Status codes of :func:`equilibrium`."""
+EQ_MESSAGES = (
+    "equilibrium found",
+    "continuation from the symmetric relative failed, so this equilibrium (reached by Newton from the design "
+    "orientation) may not be the design branch",
+    "no equilibrium: spin_rate {v1} rad/s is at or beyond the centrifugal limit {v0} rad/s = sqrt(sum k_i / m): "
+    "the centripetal force m Omega^2 |R| grows faster with the stretch than the cable tensions can",
+    "equilibrium not found: globalised Newton from the design orientation and continuation from the symmetric "
+    "relative of the design (and along the spin rate) stalled (best scaled residual {v0} at the design's spin "
+    "rate, continuation stopped at spin rate {v1} rad/s, tol {v2}); try a larger max_iter, a looser tol",
+    "tol: must be a number in (0, 1e-3], got {v0}",
+    "max_iter: must be an integer >= 1, got {v0}",
+)
+"""Words of each status, indexed by status, filled from info[0:3] ({v0}.. {v2})."""
+EQ_I_ITERATIONS, EQ_I_STRETCH, EQ_I_STEPS, EQ_I_RESIDUAL, EQ_I_FLAGS, INFO_SIZE = 3, 4, 5, 6, 7, 8
+"""info beyond the message's values: Newton iterations over all stages, steps of the axial
+pre-stretch, accepted continuation steps, the scaled residual max_j |f_j| / ref_j, and flags."""
+EQ_FLAG_NOT_DESIGN, EQ_FLAG_OTHER_FIRST, EQ_FLAG_COMPRESSED, EQ_FLAG_TURNED = 1, 2, 4, 8
+"""Flags (the notes of equilibrium.solve): continuation failed and the answer may not be the
+design branch; Newton from the design orientation reached another equilibrium first; two-sided
+cables in compression; a body turned by more than 90 degrees."""
+LG_ENTRIES, LG_NEWTON, LG_BEST, LG_BEST_OWN, LOG_SIZE = 0, 1, 2, 3, 4
+"""The solver's log: iterates seen, Newton iterations, best scaled residual, best at the design's
+own spin rate."""
+
+
+def eq_text(status, info):
+    """The words of an equilibrium status (plain Python)."""
+    return EQ_MESSAGES[status].format(v0=_number(info[0]), v1=_number(info[1]), v2=_number(info[2]))
+
+
+def log_add(lg, norm, own, newton):
+    """Record an iterate's scaled residual (NaN never counts as best)."""
+    lg[LG_ENTRIES] += 1.0
+    if newton:
+        lg[LG_NEWTON] += 1.0
+    if norm < lg[LG_BEST]:
+        lg[LG_BEST] = norm
+    if own and norm < lg[LG_BEST_OWN]:
+        lg[LG_BEST_OWN] = norm
+
+
+def stiffness_sum(P):
+    """Σ k_i, k_i = AE_i / l0_i (eq 13)."""
+    s = 0.0
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        s += P[o + C_AE] / P[o + C_L0]
+    return s
+
+
+def cable_geometry(P, p, A, B, l, L):
+    """A, B at p's angles (eq 9), cable vectors l (n, 3) and lengths L (n,) (eq 15)."""
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    for i in range(int(P[P_NC])):
+        l[i, 0], l[i, 1], l[i, 2], L[i] = _cable(P, i, A, B, p[3], p[4], p[5])
+
+
+def spring_tensions(P, L, active, t):
+    """t_i = k_i (L_i - l0_i) (eq 13, two-sided), 0 for a cable not active."""
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        AE = P[o + C_AE] if active[i] != 0.0 else 0.0
+        t[i] = AE / P[o + C_L0] * (L[i] - P[o + C_L0])
+
+
+def dynamic_torque(Om, P, oI, A, f, o):
+    """f[o:o+3] = T_d = Ω_b × I Ω_b, Ω_b = A (0, 0, Ω) (eqs 18, 33, 37)."""
+    w0, w1, w2 = Om * A[0, 2], Om * A[1, 2], Om * A[2, 2]
+    h0 = P[oI] * w0 + P[oI + 1] * w1 + P[oI + 2] * w2
+    h1 = P[oI + 3] * w0 + P[oI + 4] * w1 + P[oI + 5] * w2
+    h2 = P[oI + 6] * w0 + P[oI + 7] * w1 + P[oI + 8] * w2
+    f[o], f[o + 1], f[o + 2] = w1 * h2 - w2 * h1, w2 * h0 - w0 * h2, w0 * h1 - w1 * h0
+
+
+def balances(P, p, t, A, B, l, L, f):
+    """f[0:9] = the balances of eq 26 with cable tensions t (n,): T_d1 - T1, F - m Ω² (x, y, 0),
+    T_d2 - T2, the forces F_i = t_i l_i / L_i (eq 13) and torques of eqs 11-12."""
+    Om = P[P_OM]
+    Fx = Fy = Fz = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        s = t[i] / L[i]
+        fx, fy, fz = l[i, 0] * s, l[i, 1] * s, l[i, 2] * s
+        Fx += fx
+        Fy += fy
+        Fz += fz
+        gx = A[0, 0] * fx + A[0, 1] * fy + A[0, 2] * fz
+        gy = A[1, 0] * fx + A[1, 1] * fy + A[1, 2] * fz
+        gz = A[2, 0] * fx + A[2, 1] * fy + A[2, 2] * fz
+        T1x += ay * gz - az * gy                                 # eq 11: a × A F
+        T1y += az * gx - ax * gz
+        T1z += ax * gy - ay * gx
+        hx = B[0, 0] * fx + B[0, 1] * fy + B[0, 2] * fz
+        hy = B[1, 0] * fx + B[1, 1] * fy + B[1, 2] * fz
+        hz = B[2, 0] * fx + B[2, 1] * fy + B[2, 2] * fz
+        T2x -= by * hz - bz * hy                                 # eq 12: -b × B F
+        T2y -= bz * hx - bx * hz
+        T2z -= bx * hy - by * hx
+    dynamic_torque(Om, P, P_I1, A, f, 0)
+    dynamic_torque(Om, P, P_I2, B, f, 6)
+    mW2 = P[P_M] * Om ** 2
+    f[0], f[1], f[2] = f[0] - T1x, f[1] - T1y, f[2] - T1z
+    f[3], f[4], f[5] = Fx - mW2 * p[3], Fy - mW2 * p[4], Fz
+    f[6], f[7], f[8] = f[6] - T2x, f[7] - T2y, f[8] - T2z
+
+
+def residual(P, p, active, f, A, B, l, L, t):
+    """f(p) of eq 26 into f (9,), the cables two-sided springs (eq 13), those not active left
+    out; A, B, l, L and the tensions t (n,) at p are left in the arrays given."""
+    cable_geometry(P, p, A, B, l, L)
+    spring_tensions(P, L, active, t)
+    balances(P, p, t, A, B, l, L, f)
+
+
+def tolerances(P, p, L, t, ref, floor):
+    """Reference size ref (9,) and rounding floor (9,) of each balance at p (L, t: the lengths
+    and tensions there), as equilibrium.tolerances: forces ref = m Ω² |R| + Σ |t_i|, floor =
+    FLOOR_FACTOR eps Σ k_i (|R| + |a_i| + |b_i| + L_i); torques of body 1 ref = Ω² |I1| + Σ |t_i|
+    |a_i| with the floor's lever arms |a_i|; body 2 likewise with b. Converged: |f_j| <= tol ref_j + floor_j."""
+    Rn = math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5])
+    W2 = P[P_OM] ** 2
+    s_a = s_b = s_t = r_a = r_b = r_t = 0.0
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        na = math.sqrt(P[o] * P[o] + P[o + 1] * P[o + 1] + P[o + 2] * P[o + 2])
+        nb = math.sqrt(P[o + 3] * P[o + 3] + P[o + 4] * P[o + 4] + P[o + 5] * P[o + 5])
+        rounding = FLOOR_FACTOR * EPS * (P[o + C_AE] / P[o + C_L0]) * (Rn + na + nb + L[i])
+        at = abs(t[i])
+        s_a += at * na
+        s_b += at * nb
+        s_t += at
+        r_a += rounding * na
+        r_b += rounding * nb
+        r_t += rounding
+    size1 = size2 = 0.0
+    for j in range(9):
+        size1 += P[P_I1 + j] * P[P_I1 + j]
+        size2 += P[P_I2 + j] * P[P_I2 + j]
+    for j in range(3):
+        ref[j], ref[3 + j] = W2 * math.sqrt(size1) + s_a, P[P_M] * W2 * Rn + s_t
+        ref[6 + j] = W2 * math.sqrt(size2) + s_b
+        floor[j], floor[3 + j], floor[6 + j] = r_a, r_t, r_b
+
+
+def torque_partial(Om, P, oI, A, D, J, o):
+    """J[o:o+3, o:o+3] += ∂T_d/∂φ_m = Ω² ε_ijk I_kl (P_j3m A_l3 + A_j3 P_l3m) (eqs 41, 43): column m
+    is Ω² (∂w × I w + w × I ∂w) with w = A ẑ, ∂w = ∂(A ẑ)/∂φ_m."""
+    w0, w1, w2 = A[0, 2], A[1, 2], A[2, 2]
+    h0 = P[oI] * w0 + P[oI + 1] * w1 + P[oI + 2] * w2
+    h1 = P[oI + 3] * w0 + P[oI + 4] * w1 + P[oI + 5] * w2
+    h2 = P[oI + 6] * w0 + P[oI + 7] * w1 + P[oI + 8] * w2
+    W2 = Om ** 2
+    for m in range(3):
+        d0, d1, d2 = D[0, 2, m], D[1, 2, m], D[2, 2, m]
+        e0 = P[oI] * d0 + P[oI + 1] * d1 + P[oI + 2] * d2
+        e1 = P[oI + 3] * d0 + P[oI + 4] * d1 + P[oI + 5] * d2
+        e2 = P[oI + 6] * d0 + P[oI + 7] * d1 + P[oI + 8] * d2
+        J[o, o + m] += W2 * ((d1 * h2 - d2 * h1) + (w1 * e2 - w2 * e1))
+        J[o + 1, o + m] += W2 * ((d2 * h0 - d0 * h2) + (w2 * e0 - w0 * e2))
+        J[o + 2, o + m] += W2 * ((d0 * h1 - d1 * h0) + (w0 * e1 - w1 * e0))
+
+
+def _product(X, M, out):
+    """out = X M (3x3)."""
+    for r in range(3):
+        for c in range(3):
+            out[r, c] = X[r, 0] * M[0, c] + X[r, 1] * M[1, c] + X[r, 2] * M[2, c]
+
+
+def _cross_rows(v0, v1, v2, M, J, r, c, sign):
+    """J[r:r+3, c:c+3] += sign ṽ M (columnwise v × M[:, j])."""
+    for j in range(3):
+        J[r, c + j] += sign * (v1 * M[2, j] - v2 * M[1, j])
+        J[r + 1, c + j] += sign * (v2 * M[0, j] - v0 * M[2, j])
+        J[r + 2, c + j] += sign * (v0 * M[1, j] - v1 * M[0, j])
+
+
+def mixed(P, p, tt, idx, na, g, J, jac, A, B, Dp, Dq, l, L, tall, W):
+    """The mixed form of :func:`newton`: g (9 + na,) = (f(p, t), L_i - l0_i - t_i / k_i) for the
+    na active cables idx[:na] with tensions tt (na,), and if ``jac`` its Jacobian J (9 + na,
+    9 + na) in (p, t): ∇ = ∇c + ∇d of eqs 30-67 at fixed tension (∂F_i/∂l_i = t_i (δ - u uᵀ) / L_i,
+    then eqs 56-59 and 62-67), the unit tensions' forces and torques (eqs 11-13), the lengths'
+    partials (eqs 15, 48, 56) and -1/k_i. W (8, 3, 3) is room for 3x3 blocks."""
+    n = int(P[P_NC])
+    cable_geometry(P, p, A, B, l, L)
+    for i in range(n):
+        tall[i] = 0.0
+    for jj in range(na):
+        tall[idx[jj]] = tt[jj]
+    balances(P, p, tall, A, B, l, L, g)
+    for jj in range(na):
+        o = P_CAB + CAB * idx[jj]
+        g[9 + jj] = L[idx[jj]] - P[o + C_L0] - tt[jj] / (P[o + C_AE] / P[o + C_L0])
+    if not jac:
+        return
+    euler123_partials(p[0], p[1], p[2], Dp)
+    euler123_partials(p[6], p[7], p[8], Dq)
+    size = 9 + na
+    for r in range(size):
+        for c in range(size):
+            J[r, c] = 0.0
+    Dl, dlp, dlt, dFp, dFt, Ga, Gb = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    for jj in range(na):
+        i = idx[jj]
+        o = P_CAB + CAB * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        s = tall[i] / L[i]
+        u0, u1, u2 = l[i, 0] / L[i], l[i, 1] / L[i], l[i, 2] / L[i]
+        F0, F1, F2 = s * l[i, 0], s * l[i, 1], s * l[i, 2]
+        u = (u0, u1, u2)
+        for r in range(3):
+            for c in range(3):
+                Dl[r, c] = s * ((1.0 if r == c else 0.0) - u[r] * u[c])
+                dlp[r, c] = -(Dp[0, r, c] * ax + Dp[1, r, c] * ay + Dp[2, r, c] * az)     # eq 56
+                dlt[r, c] = Dq[0, r, c] * bx + Dq[1, r, c] * by + Dq[2, r, c] * bz       # from eq 48
+        for r in range(3):
+            for c in range(3):
+                dFp[r, c] = Dl[r, 0] * dlp[0, c] + Dl[r, 1] * dlp[1, c] + Dl[r, 2] * dlp[2, c]    # eq 58
+                dFt[r, c] = Dl[r, 0] * dlt[0, c] + Dl[r, 1] * dlt[1, c] + Dl[r, 2] * dlt[2, c]    # eq 59
+                Ga[r, c] = Dp[r, 0, c] * F0 + Dp[r, 1, c] * F1 + Dp[r, 2, c] * F2                 # P_klm F_l
+                Gb[r, c] = Dq[r, 0, c] * F0 + Dq[r, 1, c] * F1 + Dq[r, 2, c] * F2
+        for r in range(3):
+            for c in range(3):
+                J[3 + r, c] += dFp[r, c]
+                J[3 + r, 3 + c] += Dl[r, c]
+                J[3 + r, 6 + c] += dFt[r, c]
+        # -∂T1 = -ã A ∂F (eqs 62, 64, 66) - ã P F (eq 66); -∂T2 = b̃ B ∂F (eqs 63, 65, 67) + b̃ Q F (eq 67)
+        XM = W[7]
+        for blk in range(3):
+            M = dFp if blk == 0 else Dl if blk == 1 else dFt
+            _product(A, M, XM)
+            _cross_rows(ax, ay, az, XM, J, 0, 3 * blk, -1.0)
+            _product(B, M, XM)
+            _cross_rows(bx, by, bz, XM, J, 6, 3 * blk, 1.0)
+        _cross_rows(ax, ay, az, Ga, J, 0, 0, -1.0)
+        _cross_rows(bx, by, bz, Gb, J, 6, 6, 1.0)
+        # a unit tension's force u and torques a × A u (eq 11), -b × B u (eq 12)
+        c = 9 + jj
+        g0, g1, g2 = A[0, 0] * u0 + A[0, 1] * u1 + A[0, 2] * u2, A[1, 0] * u0 + A[1, 1] * u1 + A[1, 2] * u2, \
+            A[2, 0] * u0 + A[2, 1] * u1 + A[2, 2] * u2
+        h0, h1, h2 = B[0, 0] * u0 + B[0, 1] * u1 + B[0, 2] * u2, B[1, 0] * u0 + B[1, 1] * u1 + B[1, 2] * u2, \
+            B[2, 0] * u0 + B[2, 1] * u1 + B[2, 2] * u2
+        J[0, c], J[1, c], J[2, c] = -(ay * g2 - az * g1), -(az * g0 - ax * g2), -(ax * g1 - ay * g0)
+        J[3, c], J[4, c], J[5, c] = u0, u1, u2
+        J[6, c], J[7, c], J[8, c] = by * h2 - bz * h1, bz * h0 - bx * h2, bx * h1 - by * h0
+        for m in range(3):                 # ∂L/∂p = uᵀ ∂l/∂p
+            J[c, m] = u0 * dlp[0, m] + u1 * dlp[1, m] + u2 * dlp[2, m]
+            J[c, 6 + m] = u0 * dlt[0, m] + u1 * dlt[1, m] + u2 * dlt[2, m]
+        J[c, 3], J[c, 4], J[c, 5] = u0, u1, u2
+        J[c, c] = -1.0 / (P[o + C_AE] / P[o + C_L0])
+    torque_partial(P[P_OM], P, P_I1, A, Dp, J, 0)
+    torque_partial(P[P_OM], P, P_I2, B, Dq, J, 6)
+    mW2 = P[P_M] * P[P_OM] ** 2
+    J[3, 3] -= mW2
+    J[4, 4] -= mW2
+
+
+def newton(P, p, active, tol, max_iter, lg, own):
+    """Globalised Newton from p (changed in place) with the cables ``active`` (n,) (1.0/0.0);
+    True when f(p) passes the test of :func:`tolerances`.
+
+    As equilibrium._newton: Newton on the mixed form, tensions t of the active cables unknowns
+    beside p with the balances f(p, t) = 0 and the cable laws L_i - l0_i - t_i / k_i = 0; rows
+    scaled by the tolerance (forces and torques by tol ref + floor, lengths by tol L), columns
+    by |R| and the force scale; y held at 0 (the least-squares step of the 9 + na balances in
+    8 + na unknowns); each step bounded (MAX_ANGLE_STEP, a quarter of |R|) and cut back until
+    the scaled residual falls (Armijo). Given up after max_iter iterations, at a step with no
+    descent, or when crawling (after CRAWL_FIRST iterations the last CRAWL_SPAN have not cut the
+    residual by CRAWL_FACTOR)."""
+    n = int(P[P_NC])
+    p[Y_INDEX] = 0.0
+    idx = np.empty(n, np.int64)
+    na = 0
+    for i in range(n):
+        if active[i] != 0.0:
+            idx[na] = i
+            na += 1
+    size = 9 + na
+    A, B, l, L, t = np.empty((3, 3)), np.empty((3, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    Dp, Dq, W = np.empty((3, 3, 3)), np.empty((3, 3, 3)), np.empty((8, 3, 3))
+    f, ref, floor = np.empty(9), np.empty(9), np.empty(9)
+    tall, tt, ttt = np.empty(n), np.empty(na), np.empty(na)
+    g, gt, row, col, step = np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size)
+    J, Js, gs, x = np.empty((size, size)), np.empty((size, size - 1)), np.empty(size), np.empty(size - 1)
+    pt = np.empty(9)
+    hist = np.empty(max_iter + 1)
+    residual(P, p, active, f, A, B, l, L, t)
+    for jj in range(na):
+        tt[jj] = t[idx[jj]]
+    for it in range(max_iter + 1):
+        residual(P, p, active, f, A, B, l, L, t)
+        tolerances(P, p, L, t, ref, floor)
+        finite, norm = True, 0.0
+        for j in range(9):
+            if not math.isfinite(f[j]):
+                finite = False
+            else:
+                norm = max(norm, abs(f[j]) / ref[j])
+        if not finite:
+            norm = math.nan
+        log_add(lg, norm, own, it > 0)
+        hist[it] = norm
+        if not finite:
+            return False
+        done = True
+        for j in range(9):
+            if not abs(f[j]) <= tol * ref[j] + floor[j]:
+                done = False
+        if done:
+            return True
+        if it == max_iter or (it >= CRAWL_FIRST and hist[it] > CRAWL_FACTOR * hist[it - CRAWL_SPAN]):
+            return False
+        Lc = max(math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5]), 1e-300)
+        for j in range(9):
+            row[j] = 1.0 / (tol * ref[j] + floor[j])
+            col[j] = Lc if 3 <= j < 6 else 1.0
+        for jj in range(na):
+            Li = L[idx[jj]]
+            row[9 + jj] = 1.0 / (tol * Li + FLOOR_FACTOR * EPS * (Lc + Li))
+            col[9 + jj] = ref[3]
+        mixed(P, p, tt, idx, na, g, J, True, A, B, Dp, Dq, l, L, tall, W)
+        merit = 0.0
+        for r in range(size):
+            gs[r] = g[r] * row[r]
+            merit += gs[r] * gs[r]
+            cc = 0
+            for c in range(size):
+                if c != Y_INDEX:
+                    Js[r, cc] = J[r, c] * row[r] * col[c]
+                    cc += 1
+        if lstsq(Js, gs, size, size - 1, x) != 0:
+            return False
+        cc = 0
+        for c in range(size):
+            if c == Y_INDEX:
+                step[c] = 0.0
+            else:
+                step[c] = -x[cc] * col[c]
+                cc += 1
+        big = max(math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2) / (0.25 * Lc), 1.0)
+        for j in (0, 1, 2, 6, 7, 8):
+            big = max(big, abs(step[j]) / MAX_ANGLE_STEP)
+        for c in range(size):
+            step[c] /= big
+        alpha, descent = 1.0, False
+        for _ in range(30):                # Armijo backtracking on the scaled |g|²
+            for j in range(9):
+                pt[j] = p[j] + alpha * step[j]
+            for jj in range(na):
+                ttt[jj] = tt[jj] + alpha * step[9 + jj]
+            mixed(P, pt, ttt, idx, na, gt, J, False, A, B, Dp, Dq, l, L, tall, W)
+            mt = 0.0
+            for r in range(size):
+                mt += (gt[r] * row[r]) ** 2
+            if math.isfinite(mt) and mt <= (1 - 1e-4 * alpha) * merit:
+                descent = True
+                break
+            alpha *= 0.5
+        if not descent:
+            return False                   # no descent: Newton has stalled here
+        for j in range(9):
+            p[j] = pt[j]
+        for jj in range(na):
+            tt[jj] = ttt[jj]
+    return False
+
+
+def taut_set(P, p, active):
+    """active_i = 1.0 where cable i is at least l0 long at p, else 0.0; returns how many are."""
+    n = int(P[P_NC])
+    A, B, l, L = np.empty((3, 3)), np.empty((3, 3)), np.empty((n, 3)), np.empty(n)
+    cable_geometry(P, p, A, B, l, L)
+    count = 0
+    for i in range(n):
+        active[i] = 1.0 if L[i] >= P[P_CAB + CAB * i + C_L0] else 0.0
+        count += int(active[i])
+    return count
+
+
+def solve_active(P, p, active, tol, max_iter, lg, own):
+    """Newton, then for tension-only cables the slack set made consistent (a cable is active
+    exactly when L >= l0); p and active are changed in place; True on success."""
+    n = int(P[P_NC])
+    taut = np.empty(n)
+    for _ in range(n + 2):
+        if not newton(P, p, active, tol, max_iter, lg, own):
+            return False
+        if P[P_TO] == 0.0:
+            return True
+        count = taut_set(P, p, taut)
+        same = True
+        for i in range(n):
+            if taut[i] != active[i]:
+                same = False
+        if same:
+            return True
+        if count == 0:
+            return False
+        for i in range(n):
+            active[i] = taut[i]
+    return False
+
+
+def max_angle(p):
+    return max(abs(p[0]), abs(p[1]), abs(p[2]), abs(p[6]), abs(p[7]), abs(p[8]))
+
+
+def angle_change(p, q):
+    return max(abs(p[0] - q[0]), abs(p[1] - q[1]), abs(p[2] - q[2]), abs(p[6] - q[6]), abs(p[7] - q[7]),
+               abs(p[8] - q[8]))
+
+
+def compressed(P, p, active):
+    """How many active cables are compressed (two-sided tension < 0) at p."""
+    n = int(P[P_NC])
+    A, B, l, L, t = np.empty((3, 3)), np.empty((3, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    cable_geometry(P, p, A, B, l, L)
+    spring_tensions(P, L, active, t)
+    count = 0
+    for i in range(n):
+        if active[i] != 0.0 and t[i] < 0:
+            count += 1
+    return count
+
+
+def on_design_branch(P, p, active):
+    """Near the design orientation with no compressed cable: Newton's answer stands."""
+    return max_angle(p) <= DESIGN_ANGLE and compressed(P, p, active) == 0
+
+
+def same_point(p, q):
+    return angle_change(p, q) < 1e-6 and abs(p[3] - q[3]) < 1e-6 * abs(q[3]) + 1e-9
+
+
+def copy_params(P, Q):
+    for j in range(P.shape[0]):
+        Q[j] = P[j]
+
+
+def symmetric_relative(P, Ps, ps):
+    """Ps = the design's symmetric relative (each inertia's diagonal, n parallel cables on body 1's
+    pattern, centred, the mean AE and l0), ps its exact equilibrium: φ = θ = 0, R = (x, 0, 0) with
+    n k (x + d - l0) = m Ω² x, d = b_x - a_x (as equilibrium.symmetric_relative)."""
+    n = int(P[P_NC])
+    copy_params(P, Ps)
+    for j in (1, 2, 3, 5, 6, 7):
+        Ps[P_I1 + j], Ps[P_I2 + j] = 0.0, 0.0
+    ax = ay = az = bx = AE = l0 = 0.0
+    for i in range(n):
+        o = P_CAB + CAB * i
+        ax += P[o]
+        ay += P[o + 1]
+        az += P[o + 2]
+        bx += P[o + 3]
+        AE += P[o + C_AE]
+        l0 += P[o + C_L0]
+    ax, ay, az, bx, AE, l0 = ax / n, ay / n, az / n, bx / n, AE / n, l0 / n
+    Nk = 0.0
+    for i in range(n):
+        o = P_CAB + CAB * i
+        Ps[o], Ps[o + 1], Ps[o + 2] = ax, P[o + 1] - ay, P[o + 2] - az
+        Ps[o + 3], Ps[o + 4], Ps[o + 5] = bx, P[o + 1] - ay, P[o + 2] - az
+        Ps[o + C_AE], Ps[o + C_L0] = AE, l0
+        Nk += AE / l0
+    for j in range(9):
+        ps[j] = 0.0
+    ps[3] = Nk * (l0 - (bx - ax)) / (Nk - P[P_M] * P[P_OM] ** 2)
+
+
+def blend(Ps, Pd, lam, Ph):
+    """Ph = every property of Ps and Pd blended, (1 - λ) Ps + λ Pd (the homotopy's design)."""
+    copy_params(Pd, Ph)
+    for j in range(9):
+        Ph[P_I1 + j] = (1 - lam) * Ps[P_I1 + j] + lam * Pd[P_I1 + j]
+        Ph[P_I2 + j] = (1 - lam) * Ps[P_I2 + j] + lam * Pd[P_I2 + j]
+    for i in range(int(Pd[P_NC])):
+        o = P_CAB + CAB * i
+        for j in (0, 1, 2, 3, 4, 5, C_AE, C_L0):
+            Ph[o + j] = (1 - lam) * Ps[o + j] + lam * Pd[o + j]
+
+
+def homotopy(P, tol, max_iter, lg, own, p, active):
+    """Continuation in λ from the symmetric relative (λ = 0) to the design P (λ = 1), each step
+    predicted from the last two and corrected by Newton, halved where the corrector fails or
+    jumps (as equilibrium._homotopy). The answer into p, active; returns the accepted steps, or
+    -1. ``own``: P is the design itself (its last step then counts for the best residual)."""
+    n = int(P[P_NC])
+    Ps, Ph = np.empty(P.shape[0]), np.empty(P.shape[0])
+    cur, prev, guess, pw = np.empty(9), np.empty(9), np.empty(9), np.empty(9)
+    act, aw = np.empty(n), np.empty(n)
+    symmetric_relative(P, Ps, cur)
+    if not cur[3] > 0:
+        return -1
+    lam, dlam, steps, prev_lam, has_prev = 0.0, 0.25, 0, 0.0, False
+    for i in range(n):
+        act[i] = 1.0
+    cap = min(max_iter, 12)
+    while lam < 1.0:
+        if dlam < 1e-4:
+            return -1
+        new = min(1.0, lam + dlam)
+        for j in range(9):
+            guess[j] = cur[j] if not has_prev else cur[j] + (cur[j] - prev[j]) * (new - lam) / (lam - prev_lam)
+            pw[j] = guess[j]
+        for i in range(n):
+            aw[i] = act[i]
+        entries = lg[LG_ENTRIES]
+        blend(Ps, P, new, Ph)
+        ok = solve_active(Ph, pw, aw, tol, cap, lg, own and new == 1.0)
+        if not ok or angle_change(pw, guess) > 2 * MAX_ANGLE_STEP:
+            dlam *= 0.5
+            continue
+        for j in range(9):
+            prev[j], cur[j] = cur[j], pw[j]
+        for i in range(n):
+            act[i] = aw[i]
+        prev_lam, has_prev, lam, steps = lam, True, new, steps + 1
+        if lg[LG_ENTRIES] - entries <= 4:
+            dlam *= 2.0
+    for j in range(9):
+        p[j] = cur[j]
+    for i in range(n):
+        active[i] = act[i]
+    return steps
+
+
+def along_spin(P, p, active, Omega_from, tol, max_iter, lg, info):
+    """Continuation in log Ω² from Omega_from to P's spin rate, p and active carried along (in
+    place); returns the accepted steps, or -1 with info[1] = the spin rate reached (as
+    equilibrium._along_spin)."""
+    n = int(P[P_NC])
+    Om_d = P[P_OM]
+    Pw = np.empty(P.shape[0])
+    pw, aw = np.empty(9), np.empty(n)
+    u, u_end = math.log(Omega_from ** 2), math.log(Om_d ** 2)
+    du, steps, Om_at = (u_end - u) / 4, 0, Omega_from
+    while u > u_end:
+        if abs(du) < math.log(1.01):
+            info[1] = Om_at
+            return -1
+        new = max(u_end, u + du)
+        Om = math.copysign(1.0, Om_d) * math.exp(new / 2)
+        copy_params(P, Pw)
+        Pw[P_OM] = Om
+        for j in range(9):
+            pw[j] = p[j]
+        for i in range(n):
+            aw[i] = active[i]
+        ok = solve_active(Pw, pw, aw, tol, min(max_iter, 12), lg, new == u_end)
+        if not ok or angle_change(pw, p) > 2 * MAX_ANGLE_STEP:
+            du *= 0.5
+            continue
+        for j in range(9):
+            p[j] = pw[j]
+        for i in range(n):
+            active[i] = aw[i]
+        u, steps, Om_at = new, steps + 1, Om
+        du *= 1.5
+    return steps
+
+
+def continuation(P, tol, max_iter, lg, p, active, info):
+    """The design branch by continuation (as equilibrium._continuation): the homotopy at the
+    design's spin rate, or for slow designs (strain m Ω² / Σk below CONTINUATION_STRAIN) at the
+    spin rate of that strain, then along Ω to the design's. Returns the accepted steps, or -1
+    with info[1] = the spin rate where continuation stopped."""
+    Om, k_sum = P[P_OM], stiffness_sum(P)
+    if P[P_M] * Om ** 2 / k_sum >= CONTINUATION_STRAIN:
+        steps = homotopy(P, tol, max_iter, lg, True, p, active)
+        if steps < 0:
+            info[1] = Om
+        return steps
+    Omega_hi = math.copysign(1.0, Om) * math.sqrt(CONTINUATION_STRAIN * k_sum / P[P_M])
+    Pw = np.empty(P.shape[0])
+    copy_params(P, Pw)
+    Pw[P_OM] = Omega_hi
+    steps = homotopy(Pw, tol, max_iter, lg, False, p, active)
+    if steps < 0:
+        info[1] = Omega_hi
+        return -1
+    more = along_spin(P, p, active, Omega_hi, tol, max_iter, lg, info)
+    return -1 if more < 0 else steps + more
+
+
+def unstretched_x(P):
+    """x0 of :func:`cablestation.case.unstretched_x` for the cables of P."""
+    n = int(P[P_NC])
+    acc = 0.0
+    for i in range(n):
+        o = P_CAB + CAB * i
+        acc += _unstretched_one(P[o + 3] - P[o], P[o + 4] - P[o + 1], P[o + 5] - P[o + 2], P[o + C_L0])
+    return acc / n
+
+
+def stretch_x(P, p, lg, tol):
+    """x at which the cables' resultant balances m Ω² x with the bodies untilted (scalar Newton on
+    f_x, ∂f_x/∂x from eq 54), p[3] set to it; returns the iterations (as equilibrium._stretch_x)."""
+    n = int(P[P_NC])
+    A, B, l, L, t = np.empty((3, 3)), np.empty((3, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    f, ref, floor, ones = np.empty(9), np.empty(9), np.empty(9), np.ones(n)
+    x0 = p[3]
+    mW2 = P[P_M] * P[P_OM] ** 2
+    for it in range(1, 51):
+        residual(P, p, ones, f, A, B, l, L, t)
+        tolerances(P, p, L, t, ref, floor)
+        log_add(lg, abs(f[3]) / ref[3], True, False)
+        if abs(f[3]) <= tol * ref[3] + floor[3]:
+            return it - 1
+        dfdx = 0.0
+        for i in range(n):
+            o = P_CAB + CAB * i
+            l0 = P[o + C_L0]
+            dfdx += P[o + C_AE] / l0 * ((1 - l0 / L[i]) + l0 * l[i, 0] ** 2 / L[i] ** 3)
+        dfdx -= mW2
+        dx = -f[3] / dfdx if dfdx != 0 else math.nan
+        if not math.isfinite(dx):
+            p[3] = x0
+            return it
+        p[3] = max(p[3] + dx, 0.5 * p[3])   # never through the origin
+    return 50
+
+
+def equilibrium(P, tol, max_iter, p, tensions, active, info):
+    """The steady-spin equilibrium f(p) = 0 (eqs 26-29) on the design branch of the design in the
+    kernel's parameters P, by the algorithm of :func:`cablestation.equilibrium.solve` (see its
+    module): the axial pre-stretch from the unstretched coordinates, globalised Newton with the
+    analytic ∇ (eqs 30-67), the slack set of tension-only cables, the design-branch check, and
+    continuation by homotopy from the symmetric relative and along the spin rate.
+
+    Returns a status EQ_*; fills p (9,) = (φ, R, θ) (eq 28) with y = 0, tensions (n,) [N] (0 for
+    slack cables), active (n,) 1.0 for cables that carry load, and info (INFO_SIZE,): the
+    message's values info[0:3] (EQ_MESSAGES) and the counters EQ_I_*. Beyond the centrifugal
+    limit sqrt(Σk / m) info[0] = the limit; when not converged info[0] = the best scaled
+    residual at the design's own spin rate and info[1] = the spin rate where continuation stopped."""
+    n = int(P[P_NC])
+    for j in range(info.shape[0]):
+        info[j] = 0.0
+    if not (0 < tol <= 1e-3):
+        info[0] = tol
+        return EQ_BAD_TOL
+    if max_iter < 1:
+        info[0] = max_iter
+        return EQ_BAD_MAX_ITER
+    limit = math.sqrt(stiffness_sum(P) / P[P_M])
+    if abs(P[P_OM]) >= limit:
+        info[0], info[1] = limit, abs(P[P_OM])
+        return EQ_NO_EQUILIBRIUM
+    lg = np.zeros(LOG_SIZE)
+    lg[LG_BEST] = lg[LG_BEST_OWN] = math.inf
+    pd, pc = np.zeros(9), np.zeros(9)
+    ad, ac = np.ones(n), np.ones(n)
+    pd[3] = unstretched_x(P)
+    stretch = stretch_x(P, pd, lg, tol)
+    direct = solve_active(P, pd, ad, tol, max_iter, lg, True)
+    if direct and on_design_branch(P, pd, ad):
+        return finish(P, pd, ad, lg, stretch, 0, 0, p, tensions, active, info)
+    steps = continuation(P, tol, max_iter, lg, pc, ac, info)
+    if steps < 0:
+        if direct:
+            return finish(P, pd, ad, lg, stretch, 0, EQ_FLAG_NOT_DESIGN, p, tensions, active, info)
+        info[0], info[2] = lg[LG_BEST_OWN], tol
+        info[EQ_I_ITERATIONS] = lg[LG_NEWTON]
+        return EQ_NOT_CONVERGED
+    flags = EQ_FLAG_OTHER_FIRST if direct and not same_point(pd, pc) else 0
+    return finish(P, pc, ac, lg, stretch, steps, flags, p, tensions, active, info)
+
+
+def finish(P, ps, act, lg, stretch, steps, flags, p, tensions, active, info):
+    """The outputs of :func:`equilibrium` at the solution ps, act; returns its status."""
+    n = int(P[P_NC])
+    A, B, l, L, t = np.empty((3, 3)), np.empty((3, 3)), np.empty((n, 3)), np.empty(n), np.empty(n)
+    f, ref, floor = np.empty(9), np.empty(9), np.empty(9)
+    residual(P, ps, act, f, A, B, l, L, t)
+    tolerances(P, ps, L, t, ref, floor)
+    norm = 0.0
+    for j in range(9):
+        norm = max(norm, abs(f[j]) / ref[j])
+    for j in range(9):
+        p[j] = ps[j]
+    for i in range(n):
+        active[i] = act[i]
+        tensions[i] = t[i] if act[i] != 0.0 else 0.0
+        if act[i] != 0.0 and t[i] < 0:
+            flags |= EQ_FLAG_COMPRESSED
+    if max(abs(ps[0]), abs(ps[1]), abs(ps[2])) > math.pi / 2 or max(abs(ps[6]), abs(ps[7]), abs(ps[8])) > math.pi / 2:
+        flags |= EQ_FLAG_TURNED
+    info[0] = info[1] = info[2] = 0.0
+    info[EQ_I_ITERATIONS], info[EQ_I_STRETCH], info[EQ_I_STEPS] = lg[LG_NEWTON], stretch, steps
+    info[EQ_I_RESIDUAL], info[EQ_I_FLAGS] = norm, flags
+    return EQ_OK_NOT_DESIGN_BRANCH if flags & EQ_FLAG_NOT_DESIGN else EQ_OK
+
+
+PYTHON_ONLY = ("design_from_case", "field_names", "problem_text", "_number", "eq_text")
 """The module's plain-Python helpers (strings, Case objects): not part of the compiled core."""
