@@ -15,7 +15,7 @@ from design_corpus import corpus
 from hypothesis import HealthCheck, given, settings
 from numpy.testing import assert_allclose
 
-from cablestation import coords, propagator
+from cablestation import cables, coords, propagator
 from cablestation import equilibrium as eqm
 from cablestation.case import Body, validate
 from cablestation.core import design as D
@@ -287,3 +287,173 @@ def test_initial_state_and_tolerance_scale_equal_the_librarys(core, fig3):
 @given(cases())
 def test_valid_cases_drawn_by_hypothesis_pass_the_checks(case):
     assert D.validate(D.design_from_case(case), case.N, np.zeros((4, D.PROBLEM_SIZE))) == 0
+
+
+# ---------------------------------------------------------------- equilibrium
+NOTE_FLAGS = (("may not be the design branch", D.EQ_FLAG_NOT_DESIGN),
+              ("reached another equilibrium", D.EQ_FLAG_OTHER_FIRST),
+              ("in compression at equilibrium", D.EQ_FLAG_COMPRESSED),
+              ("turned by more than 90 degrees", D.EQ_FLAG_TURNED))
+
+
+def params_of(case):
+    P = np.zeros(kernel.P_CAB + kernel.CAB * case.N)
+    assert D.to_params(D.design_from_case(case), case.N, P) == 0
+    return P
+
+
+def core_equilibrium(core, case, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_ITER):
+    p, t, active, info = (np.full(k, np.nan) for k in (9, case.N, case.N, D.INFO_SIZE))
+    status = core.equilibrium(params_of(case), tol, max_iter, p, t, active, info)
+    return status, p, t, active, info
+
+
+def floor_effect(case, e):
+    """The first-order change of p and of the tensions that residuals of the size of the
+    solver's rounding floor make (floor of equilibrium.tolerances: FLOOR_FACTOR eps k_i (|R| +
+    |a_i| + |b_i| + L_i) per cable), |∇⁺| floor with ∇ of eq 30 at the solution, y held.
+
+    A solve that ends on the floor (stiff cables at a tiny strain) fixes p only to these digits,
+    whichever implementation runs it: two that round differently agree to them, not to 1e-12.
+    Tensions k (L - l0) carry, beside, the floor itself."""
+    p = np.array(e.p)
+    _, floor = eqm.tolerances(case, p, e.active)
+    pinv = np.linalg.pinv(eqm.jacobian(case, p, e.active)[:, eqm.FREE])
+    dp = np.zeros(9)
+    dp[eqm.FREE] = np.abs(pinv) @ floor
+    A, B = eqm.euler123(p[0:3]), eqm.euler123(p[6:9])
+    l, L = cables.geometry(case.a, case.b, A, B, p[3:6])
+    dL = cables.length_partials(case.a, case.b, eqm.euler123_partials(p[0:3]), eqm.euler123_partials(p[6:9]), l, L)
+    rounding = eqm.FLOOR_FACTOR * np.finfo(float).eps * case.k * (
+        e.separation + np.linalg.norm(case.a, axis=1) + np.linalg.norm(case.b, axis=1) + L)
+    return dp, rounding + case.k * (np.abs(dL) @ dp) * e.active
+
+
+def assert_equals_solve(core, case):
+    """The core's equilibrium is solve's: the same p (to 1e-12 rad and 1e-12 |R|, or the effect
+    of the rounding floor where larger: :func:`floor_effect`), tensions (1e-12 relative beside
+    the floor's effect), slack set, counters and notes. Returns (e, p, active, used): used says
+    whether the floor's effect was needed."""
+    e = eqm.solve(case)
+    status, p, t, active, info = core_equilibrium(core, case)
+    flags = sum(flag for words, flag in NOTE_FLAGS if any(words in note for note in e.notes))
+    assert status == (D.EQ_OK_NOT_DESIGN_BRANCH if flags & D.EQ_FLAG_NOT_DESIGN else D.EQ_OK), (case.name, status)
+    assert info[D.EQ_I_FLAGS] == flags, (case.name, e.notes)
+    assert (info[D.EQ_I_ITERATIONS], info[D.EQ_I_STRETCH], info[D.EQ_I_STEPS]) == (
+        e.iterations, e.stretch_iterations, e.continuation_steps), case.name
+    assert p[eqm.Y_INDEX] == 0.0 and np.array_equal(active == 1.0, e.active)
+    scale = np.r_[np.ones(3), np.full(3, e.separation), np.ones(3)] * 1e-12
+    dp, dt = floor_effect(case, e)
+    assert np.all(np.abs(p - e.p) <= np.maximum(scale, dp)), (case.name, p - e.p, scale, dp)
+    assert np.all(np.abs(t - e.tensions) <= 1e-12 * np.abs(e.tensions) + dt), (case.name, t - e.tensions, dt)
+    assert info[D.EQ_I_RESIDUAL] <= 1.0 and abs(info[D.EQ_I_RESIDUAL] - e.residual_norm) <= 1e-3
+    return e, p, active, bool(np.any(np.abs(p - e.p) > scale))
+
+
+def assert_rhs_vanishes(case, p, active):
+    """The nonlinear model's RHS (nonlinear.Model.rhs, eqs 1-15) at the steady spin built from p:
+    the bodies' I ω̇ and m R̈ are within the solver's tolerance of the balances (|f_j| <= tol
+    ref_j + floor_j, equilibrium.tolerances, the library's own yardstick) and the kinematics at rest."""
+    point = eqm.EquilibriumPoint(p=p, A=eqm.euler123(p[0:3]), B=eqm.euler123(p[6:9]), tensions=None)
+    y = coords.state_from_q(point, case.Omega, np.zeros(9), np.zeros(9))
+    dy = Model(case).rhs(0.0, y)
+    ref, floor = eqm.tolerances(case, p, active == 1.0)
+    bound = 2 * (eqm.DEFAULT_TOL * ref + floor)         # 2: the model sums the same forces in another order
+    assert np.all(np.abs(case.body1.inertia @ dy[SLICES.omega1]) <= bound[0:3]), case.name
+    assert np.all(np.abs(case.m * dy[SLICES.Rdot]) <= bound[3:6]), case.name
+    assert np.all(np.abs(case.body2.inertia @ dy[SLICES.omega2]) <= bound[6:9]), case.name
+    assert np.abs(dy[SLICES.R]).max() == 0.0
+    assert np.abs(np.r_[dy[SLICES.quat1], dy[SLICES.quat2]]).max() <= 1e-14 * abs(case.Omega)
+
+
+def test_fig3_equilibrium_is_solves_and_the_rhs_vanishes(core, fig3):
+    e, p, active, used = assert_equals_solve(core, fig3)
+    assert not used
+    assert_rhs_vanishes(fig3, p, active)
+
+
+@pytest.mark.parametrize("tension_only", [False, True])
+def test_a_general_case_is_solves_and_the_rhs_vanishes(core, tension_only):
+    case = general_case(tension_only)
+    e, p, active, used = assert_equals_solve(core, case)
+    assert not used
+    assert np.abs(p[eqm.ANGLES]).max() > 1e-3            # the bodies really tilt
+    assert_rhs_vanishes(case, p, active)
+
+
+def test_bundled_cases_are_solves():
+    from cablestation.caseio import bundled_cases, load_case
+
+    for name in bundled_cases():
+        case = load_case(name)
+        assert_equals_solve(D, case)
+
+
+@pytest.mark.parametrize("which, size", [("python", 12), ("numba", 60)])
+def test_generated_designs_are_solves_and_the_rhs_vanishes(which, size, request):
+    core = D if which == "python" else request.getfixturevalue("jit")
+    seen, floor_limited = set(), 0
+    for case in designs(size, seed=7):
+        e, p, active, used = assert_equals_solve(core, case)
+        assert_rhs_vanishes(case, p, active)
+        seen.add((case.tension_only, e.continuation_steps > 0, bool(e.slack)))
+        floor_limited += used
+    assert len(seen) >= 3, seen                             # direct and continued, slack or not
+    assert floor_limited <= size // 20                      # 1e-12 holds but for a few designs on the floor
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases())
+def test_random_cases_drawn_by_hypothesis_are_solves(case):
+    assert_equals_solve(D, case)
+
+
+def test_beyond_the_centrifugal_limit_there_is_no_equilibrium(core):
+    for case in corpus(6, seed=3, beyond=True):
+        status, p, t, active, info = core_equilibrium(core, case)
+        assert status == D.EQ_NO_EQUILIBRIUM
+        with pytest.raises(eqm.NoEquilibriumError) as err:
+            eqm.solve(case)
+        assert info[0] == pytest.approx(eqm.centrifugal_limit(case), rel=1e-15) and info[1] == abs(case.Omega)
+        mine, theirs = D.eq_text(status, info), str(err.value).split(": ", 1)[1]     # without the case's name
+        assert NUMBER.sub("#", mine) == NUMBER.sub("#", theirs)
+        assert_allclose([float(x) for x in NUMBER.findall(mine)], [float(x) for x in NUMBER.findall(theirs)],
+                        rtol=1e-5)                                                 # solve prints 6 digits
+
+
+def test_a_solve_that_cannot_converge_reports_where_it_stopped(core):
+    # max_iter = 1 (one Newton step per run): solve gives up on most designs and the core must
+    # too, naming the best residual and the spin rate where continuation stopped; where solve
+    # still succeeds, the core finds the same point.
+    failed = 0
+    for case in [general_case(), *designs(8)]:
+        status, p, t, active, info = core_equilibrium(core, case, max_iter=1)
+        try:
+            e = eqm.solve(case, max_iter=1)
+        except eqm.ConvergenceError as err:
+            failed += 1
+            assert status == D.EQ_NOT_CONVERGED, case.name
+            assert eqm.DEFAULT_TOL < info[0] < np.inf           # max_j |f_j| / ref_j: tol would be converged
+            strain_spin = np.sqrt(D.CONTINUATION_STRAIN * case.k.sum() / case.m)
+            assert info[1] * np.sign(case.Omega) > 0 and abs(case.Omega) * (1 - 1e-12) <= abs(info[1]) <= max(
+                abs(case.Omega), strain_spin) * (1 + 1e-12)
+            assert info[2] == eqm.DEFAULT_TOL
+            text = D.eq_text(status, info)
+            assert text.split(" (best")[0] == str(err).split(": ", 1)[1].split(" (best")[0]
+            assert "try a larger max_iter, a looser tol" in text
+        else:
+            assert status == D.EQ_OK and np.array_equal(active == 1.0, e.active), case.name
+            assert_allclose(p, e.p, rtol=0, atol=1e-12 * e.separation)
+    assert failed >= 5
+
+
+@pytest.mark.parametrize("tol, max_iter, status, words", [
+    (0.0, 50, D.EQ_BAD_TOL, "tol: must be a number in (0, 1e-3], got 0"),
+    (1e-2, 50, D.EQ_BAD_TOL, "tol: must be a number in (0, 1e-3], got 0.01"),
+    (np.nan, 50, D.EQ_BAD_TOL, "tol: must be a number in (0, 1e-3], got nan"),
+    (1e-10, 0, D.EQ_BAD_MAX_ITER, "max_iter: must be an integer >= 1, got 0")])
+def test_bad_solver_settings_are_named(core, fig3, tol, max_iter, status, words):
+    got, p, t, active, info = core_equilibrium(core, fig3, tol, max_iter)
+    assert got == status and D.eq_text(got, info) == words
+    with pytest.raises(eqm.InputError, match=re.escape(words.split(", got")[0])):
+        eqm.solve(fig3, tol=tol, max_iter=max_iter)

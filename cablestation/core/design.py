@@ -575,7 +575,7 @@ design branch; Newton from the design orientation reached another equilibrium fi
 cables in compression; a body turned by more than 90 degrees."""
 LG_ENTRIES, LG_NEWTON, LG_BEST, LG_BEST_OWN, LOG_SIZE = 0, 1, 2, 3, 4
 """The solver's log: iterates seen, Newton iterations, best scaled residual, best at the design's
-own spin rate."""
+own spin rate (Newton's iterates on the design itself, not the pre-stretch's f_x alone)."""
 
 
 def eq_text(status, info):
@@ -1160,7 +1160,7 @@ def stretch_x(P, p, lg, tol):
     for it in range(1, 51):
         residual(P, p, ones, f, A, B, l, L, t)
         tolerances(P, p, L, t, ref, floor)
-        log_add(lg, abs(f[3]) / ref[3], True, False)
+        log_add(lg, abs(f[3]) / ref[3], False, False)     # f_x alone: not a best residual of f
         if abs(f[3]) <= tol * ref[3] + floor[3]:
             return it - 1
         dfdx = 0.0
