@@ -1,0 +1,126 @@
+"""The invariant outputs of one nonlinear state, for the compiled core: energy, inertial angular
+momentum, the winches' power and the unstretched lengths now, as
+:meth:`cablestation.nonlinear.Model.energy`, ``.angular_momentum``, ``.winch_power`` and
+``.cables_at`` give them (docs/winches.md); plain functions on numpy arrays and math, compiled
+by numba or run as plain Python (tests/test_core_linear.py holds them equal to the library).
+"""
+
+import math
+
+from cablestation.core.kernel import (
+    C_AE,
+    C_ALIVE,
+    C_L0,
+    C_L0DOT,
+    CAB,
+    P_CAB,
+    P_I1,
+    P_I2,
+    P_M,
+    P_NC,
+    P_OM,
+    P_TO,
+    P_TREF,
+    cable_sums,
+    cable_vector,
+    quat_A,
+)
+
+# layout of invariants()' output
+INV_ENERGY = 0              # kinetic (inertial velocities) + strain energy [J]
+INV_H = 1                   # angular momentum about the system's centre of mass, inertial axes (3) [kg m²/s]
+INV_WINCH_POWER = 4         # the power the winches put in [W]
+INV_L0 = 5                  # the cables' unstretched lengths now (N) [m]
+
+# status codes
+INV_OK, INV_BAD_LENGTH = 0, 1
+"""OK; a cable not cut has l0(t) <= 0 (reeled in to nothing) or zero length (outputs NaN)."""
+
+
+def inv_size(n):
+    """The size of invariants()' output for n cables."""
+    return INV_L0 + n
+
+
+def body_momentum(P, oI, M, y, w):
+    """(ωᵀ I ω, Mᵀ I ω) of one body: I = P[oI:oI+9] row-major, ω = y[w:w+3] (body axes), M its
+    attitude matrix (spin -> body); the second is the body's angular momentum in the spin frame."""
+    ke = h0 = h1 = h2 = 0.0
+    for r in range(3):
+        Iw = P[oI + 3 * r] * y[w] + P[oI + 3 * r + 1] * y[w + 1] + P[oI + 3 * r + 2] * y[w + 2]
+        ke += y[w + r] * Iw
+        h0 += M[r, 0] * Iw
+        h1 += M[r, 1] * Iw
+        h2 += M[r, 2] * Iw
+    return ke, h0, h1, h2
+
+
+def invariants(t, y, P, out):
+    """out = the invariants of state y (20,) at time t [s] (layout INV_*), with the winch and cut
+    inputs of P (l0_i(t) = l0_i + l0dot_i (t - t_ref)).
+
+    - energy: ½ (ω1ᵀ I1 ω1 + ω2ᵀ I2 ω2 + m |v|²) + U, v = Ṙ + Ω ẑ × R the inertial relative
+      velocity (eq 8's frame), U = Σ AE_i (L_i - l0_i)² / (2 l0_i) over the cables not cut and
+      stretched (every one if two-sided);
+    - H = Aᵀ I1 ω1 + Bᵀ I2 ω2 + m R × v in the spin frame, turned by Ω t about z into the
+      inertial frame (which the spin frame matches at t = 0);
+    - the winches' power -Σ (t_i + t_e,i ε_i / 2) l0dot_i, t_i the cable tension (eq 13 with the
+      winch and damping), t_e,i = AE_i (L_i - l0_i) / l0_i, ε_i = L_i / l0_i - 1, t_e ε / 2 only
+      where the cable holds strain energy (docs/winches.md);
+    - l0_i(t).
+
+    Returns INV_OK, or INV_BAD_LENGTH (out then NaN).
+    """
+    Om, m, n = P[P_OM], P[P_M], int(P[P_NC])
+    tension_only = P[P_TO] != 0.0
+    tau = t - P[P_TREF]
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    for i in range(n):
+        o = P_CAB + CAB * i
+        if P[o + C_ALIVE] != 0.0 and not (P[o + C_L0] + P[o + C_L0DOT] * tau > 0.0
+                                          and cable_vector(P, i, A, B, y)[3] > 0.0):
+            for j in range(inv_size(n)):
+                out[j] = math.nan
+            return INV_BAD_LENGTH
+    # the tensions, by the kernel's one statement of the cable law, into the l0 slots first
+    for i in range(n):
+        out[INV_L0 + i] = 0.0
+    p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
+    r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
+    cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, out, INV_L0)
+    U = 0.0
+    power = 0.0
+    for i in range(n):
+        o = P_CAB + CAB * i
+        l0dot = P[o + C_L0DOT]
+        l0 = P[o + C_L0] + l0dot * tau
+        if P[o + C_ALIVE] != 0.0:
+            L = cable_vector(P, i, A, B, y)[3]
+            stretch = L - l0
+            stored = L > l0 or not tension_only
+            te = P[o + C_AE] / l0 * stretch
+            if stored:
+                U += te * stretch
+                power -= (out[INV_L0 + i] + 0.5 * te * (L / l0 - 1.0)) * l0dot
+            else:
+                power -= out[INV_L0 + i] * l0dot
+        out[INV_L0 + i] = l0
+    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]            # Ṙ + Ω ẑ × R
+    ke = m * (vx * vx + vy * vy + vz * vz)
+    H0 = m * (y[8] * vz - y[9] * vy)
+    H1 = m * (y[9] * vx - y[7] * vz)
+    H2 = m * (y[7] * vy - y[8] * vx)
+    k1, a0, a1, a2 = body_momentum(P, P_I1, A, y, 4)
+    k2, b0, b1, b2 = body_momentum(P, P_I2, B, y, 17)
+    ke += k1 + k2
+    H0 += a0 + b0
+    H1 += a1 + b1
+    H2 += a2 + b2
+    out[INV_ENERGY] = 0.5 * ke + 0.5 * U
+    c, s = math.cos(Om * t), math.sin(Om * t)
+    out[INV_H] = c * H0 - s * H1
+    out[INV_H + 1] = s * H0 + c * H1
+    out[INV_H + 2] = H2
+    out[INV_WINCH_POWER] = power
+    return INV_OK
