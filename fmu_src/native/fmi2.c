@@ -20,6 +20,10 @@
  * - A tolerance <= 0 in fmi2SetupExperiment (OMSimulator writes 0 into the SSP files it
  *   exports) is logged as a warning and taken as "not defined".
  * - A step of size 0 is accepted and does nothing.
+ * - In continuousTimeMode a discrete input may be set; the core takes it at the next event
+ *   (CS_OP_EVENT_UPDATE), as a cut does. fmpy sets every input, discrete ones too, at each
+ *   evaluation of the event indicators, and at an event's time with the value before it.
+ *   A tunable parameter may be set there only to the value it has.
  *
  * Every message reaches the host's logger with a category (a NULL category aborts
  * OMSimulator), '%' escaped, since hosts format the message; fmi2OK messages only while
@@ -71,7 +75,7 @@ enum {
 #define MASK_fmi2GetString ANY_STATE
 #define MASK_fmi2SetReal (Instantiated | InitializationMode | RUNNING)
 #define MASK_fmi2SetInteger (Instantiated | InitializationMode | EventMode | StepComplete)
-#define MASK_fmi2SetBoolean MASK_fmi2SetInteger
+#define MASK_fmi2SetBoolean MASK_fmi2SetReal   /* discrete inputs in continuousTimeMode: see above */
 #define MASK_fmi2SetString MASK_fmi2SetInteger
 #define MASK_fmi2GetFMUstate (ANY_STATE & ~Error)
 #define MASK_fmi2SetFMUstate ANY_STATE
@@ -562,9 +566,10 @@ static const char *refusal(const Instance *c, const cs_variable *v, double value
         *write = 0;
         return value == c->mem[v->offset] ? NULL : "a fixed parameter cannot be changed after initialisation";
     }
-    if (c->state == ContinuousTimeMode && (v->causality == 'p' || v->variability != 'c'))
-        return v->causality == 'p' ? "a tunable parameter can only be changed in event mode"
-                                   : "a discrete input can only be changed in event mode";
+    if (c->state == ContinuousTimeMode && v->causality == 'p') {
+        *write = 0;
+        return value == c->mem[v->offset] ? NULL : "a tunable parameter can only be changed in event mode";
+    }
     return NULL;
 }
 

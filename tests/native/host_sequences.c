@@ -608,13 +608,7 @@ static int me_illegal_sequences(void) {
     release(h);
     h = me_ready();
     fmu.EnterContinuousTimeMode(h->c);
-    fmi2ValueReference vr = VR_CUT;
-    fmi2Boolean cut = fmi2True;
-    EXPECT(h, fmu.SetBoolean(h->c, &vr, 1, &cut), fmi2Error, "fmi2SetBoolean: Illegal call sequence");
-    release(h);
-    h = me_ready();
-    fmu.EnterContinuousTimeMode(h->c);
-    vr = VR_C2;
+    fmi2ValueReference vr = VR_C2;
     double v = 0.3;
     EXPECT(h, fmu.SetReal(h->c, &vr, 1, &v), fmi2Error, "c2 = 0.29999999999999999: a tunable parameter can only be changed in event mode");
     release(h);
@@ -663,11 +657,14 @@ static int me_flow(void) {
     fmi2Boolean enter = fmi2True, terminate = fmi2True;
     EXPECT(h, fmu.CompletedIntegratorStep(h->c, fmi2True, &enter, &terminate), fmi2OK, NULL);
     CHECK(!enter && !terminate, "CompletedIntegratorStep asks for an event or the end");
-    /* a cut: set in event mode, in effect after the event iteration, which says so */
-    EXPECT(h, fmu.EnterEventMode(h->c), fmi2OK, NULL);
+    /* a cut set in continuous time (fmpy does) changes nothing until the event iteration,
+     * which says so */
     fmi2ValueReference vr = VR_CUT;
     fmi2Boolean cut = fmi2True;
     EXPECT(h, fmu.SetBoolean(h->c, &vr, 1, &cut), fmi2OK, NULL);
+    EXPECT(h, fmu.GetDerivatives(h->c, dx, 4), fmi2OK, NULL);
+    CHECK(dx[3] == expected[3], "the cut acted before the event: dv2 %.17g, coupled %.17g", dx[3], expected[3]);
+    EXPECT(h, fmu.EnterEventMode(h->c), fmi2OK, NULL);
     EXPECT(h, fmu.NewDiscreteStates(h->c, &info), fmi2OK, NULL);
     CHECK(info.valuesOfContinuousStatesChanged && !info.newDiscreteStatesNeeded, "event info of the cut");
     EXPECT(h, fmu.NewDiscreteStates(h->c, &info), fmi2OK, NULL);
