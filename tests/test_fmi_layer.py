@@ -269,6 +269,52 @@ def test_omsimulator(build, oms, mode, tol):
     assert abs(r[name][-1] - exact([10.0])[0, 0]) < tol
 
 
+LUA_SYSTEM = """oms_setCommandLineOption("--suppressPath=true")
+oms_newModel("m")
+oms_addSystem("m.root", {system})
+oms_addSubModel("m.root.a", "{fmu}")
+oms_addSubModel("m.root.b", "{fmu}")
+oms_addConnection("m.root.a.x1", "m.root.b.force")
+oms_setReal("m.root.a.k1", 5.0)
+oms_setStopTime("m", 5)
+{step}
+oms_setResultFile("m", "")
+oms_instantiate("m")
+oms_initialize("m")
+print("initialised", oms_getReal("m.root.b.x1"), oms_getReal("m.root.a.omega1"))
+oms_simulate("m")
+print("simulated", oms_getReal("m.root.a.x1"), oms_getReal("m.root.b.x2"))
+oms_terminate("m")
+oms_delete("m")
+"""
+
+
+@pytest.mark.parametrize("system, step", [
+    ("oms_system_wc", 'oms_setFixedStepSize("m.root", 0.01)'),
+    ("oms_system_sc", 'oms_setVariableStepSize("m.root", 1e-6, 1e-12, 0.01)\noms_setTolerance("m.root", 1e-10)')])
+def test_omsimulator_system_reads_outputs_in_initialisation(build, oms, system, step):
+    """Two instances, a's output x1 wired to b's input force, in a weakly coupled system (CS)
+    and a strongly coupled one (ME, CVODE): OMSimulator reads a.x1 during initialisation
+    (issue 16: NaN there failed every such system). a alone (k1 = 5) is exact to 1e-6 m (seen
+    3e-12 and 2e-8). OMSimulator passes b its input once per step in both systems (seen: one
+    fmi2SetReal per integrator step in sc), so b.x2 carries a coupling error of order the step
+    (seen 3.4e-3 m of 0.86 m); 1e-2 m still fails for an input never applied (b.x2 = 0.19)."""
+    workdir = build["dir"] / f"oms_{system}"
+    workdir.mkdir()
+    proc = hosts.omsimulator_lua(oms, workdir, LUA_SYSTEM.format(system=system, fmu=build["fmu"], step=step))
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0 and "error" not in out.lower() and "warning" not in out.lower(), hosts.describe(proc)
+    values = {ln.split()[0]: [float(v) for v in ln.split()[1:3]] for ln in proc.stdout.splitlines()
+              if ln.startswith(("initialised", "simulated"))}
+    assert values["initialised"] == [1.0, pytest.approx(np.sqrt(5.0), rel=1e-13)]
+    A = np.zeros((8, 8))
+    A[:4, :4], A[4:, 4:], A[7, 0] = system_matrix(True), system_matrix(True), 1.0 / M2
+    A[2, 0] = -(5.0 + K2) / M1
+    y = expm(A * 5.0) @ np.r_[X0, X0]
+    a_x1, b_x2 = values["simulated"]
+    assert abs(a_x1 - y[0]) < 1e-6 and abs(b_x2 - y[5]) < 1e-2, (a_x1 - y[0], b_x2 - y[5])
+
+
 @pytest.fixture(scope="module")
 def wine(build):
     if not build["dll"]:

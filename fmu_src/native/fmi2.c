@@ -25,6 +25,9 @@
  *   evaluation of the event indicators, and at an event's time with the value before it.
  *   A tunable parameter may be set there only to the value it has.
  *
+ * The states' nominal values are 1.0 unless the header defines the macro CS_NOMINALS as the
+ * name of an array of CS_N_STATES doubles.
+ *
  * Every message reaches the host's logger with a category (a NULL category aborts
  * OMSimulator), '%' escaped, since hosts format the message; fmi2OK messages only while
  * logging is on. Instances share no mutable data, so each may live on its own thread.
@@ -771,7 +774,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
         return fail(c, "%s: a state of a %s instance, this one is %s", FN,
                     type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation",
                     c->type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation");
-    if (!(saved_state & MASK_fmi2GetFMUstate) || (saved_state & (saved_state - 1)))
+    uint32_t modes = Instantiated | InitializationMode | Terminated |
+                     (c->type == fmi2ModelExchange ? EventMode | ContinuousTimeMode : StepComplete);
+    if (!(saved_state & modes) || (saved_state & (saved_state - 1)))
         return fail(c, "%s: the state's mode %u is not one a state is saved in", FN, saved_state);
     SavedState *s = state_for(c, state);
     if (!s) return fail(c, "%s: out of memory for a state of %zu bytes", FN, sizeof *s);

@@ -107,6 +107,10 @@ static const double CS_MEM_START[CS_MEM_SIZE] = {
     [MOCK_X1_0] = 1.0, [MOCK_X2_0] = -0.5, [MOCK_MAX_STEP] = 100.0,
 };
 
+/* the states' nominal values, as the generator may give them (without CS_NOMINALS: 1.0 each) */
+static const double MOCK_NOMINALS[CS_N_STATES] = {1.0, 1.0, 2.0, 2.0};
+#define CS_NOMINALS MOCK_NOMINALS
+
 static const char *const CS_MESSAGES[] = {
     [MSG_POSITIVE] = "%s: must be > 0, got %g",
     [MSG_NONNEGATIVE] = "%s: must be >= 0, got %g",

@@ -279,6 +279,10 @@ static int deserialise_bad_bytes(void) {
     reseal(copy, n);
     if (!refuse_bytes(copy, n, "a model of 357 values, this one has 356")) return 0;
     memcpy(copy, b, n);
+    copy[12] = 4;   /* the layer's eventMode, in the bytes of a Co-Simulation instance */
+    reseal(copy, n);
+    if (!refuse_bytes(copy, n, "the state's mode 4 is not one a state is saved in")) return 0;
+    memcpy(copy, b, n);
     copy[8] = 9;
     reseal(copy, n);
     if (!refuse_bytes(copy, n, "version 9")) return 0;
@@ -651,7 +655,8 @@ static int me_flow(void) {
     CHECK(z[0] == 0.3, "event indicator %.17g, expected x1 = 0.3", z[0]);
     CHECK(get(h, VR_X1) == 0.3, "output x1 %.17g after SetContinuousStates", get(h, VR_X1));
     EXPECT(h, fmu.GetNominalsOfContinuousStates(h->c, nominal, 4), fmi2OK, NULL);
-    CHECK(nominal[0] == 1.0 && nominal[3] == 1.0, "nominals");
+    CHECK(nominal[0] == 1.0 && nominal[1] == 1.0 && nominal[2] == 2.0 && nominal[3] == 2.0,
+          "nominals %g %g %g %g, cs_model.h's CS_NOMINALS 1 1 2 2", nominal[0], nominal[1], nominal[2], nominal[3]);
     fmi2FMUstate saved = NULL;
     EXPECT(h, fmu.GetFMUstate(h->c, &saved), fmi2OK, NULL);
     fmi2Boolean enter = fmi2True, terminate = fmi2True;

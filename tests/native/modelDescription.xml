@@ -43,8 +43,8 @@
     <ScalarVariable name="omega1" valueReference="11" causality="calculatedParameter" variability="fixed" initial="calculated"><Real unit="rad/s"/></ScalarVariable>
     <ScalarVariable name="x1" valueReference="12" causality="output" variability="continuous" initial="calculated"><Real unit="m"/></ScalarVariable>
     <ScalarVariable name="x2" valueReference="13" causality="output" variability="continuous" initial="calculated"><Real unit="m"/></ScalarVariable>
-    <ScalarVariable name="v1" valueReference="14" causality="output" variability="continuous" initial="calculated"><Real unit="m/s"/></ScalarVariable>
-    <ScalarVariable name="v2" valueReference="15" causality="output" variability="continuous" initial="calculated"><Real unit="m/s"/></ScalarVariable>
+    <ScalarVariable name="v1" valueReference="14" causality="output" variability="continuous" initial="calculated"><Real unit="m/s" nominal="2.0"/></ScalarVariable>
+    <ScalarVariable name="v2" valueReference="15" causality="output" variability="continuous" initial="calculated"><Real unit="m/s" nominal="2.0"/></ScalarVariable>
     <ScalarVariable name="der(x1)" valueReference="16" causality="local" variability="continuous" initial="calculated"><Real derivative="13"/></ScalarVariable>
     <ScalarVariable name="der(x2)" valueReference="17" causality="local" variability="continuous" initial="calculated"><Real derivative="14"/></ScalarVariable>
     <ScalarVariable name="der(v1)" valueReference="18" causality="local" variability="continuous" initial="calculated"><Real derivative="15"/></ScalarVariable>
