@@ -35,11 +35,28 @@ FLAGS = ["-std=c11", "-Wall", "-Wextra", "-Werror", "-O2"]
 # The mock's start values (tests/native/cs_model.h, CS_MEM_START)
 M1, M2, K1, K2, C1, C2 = 1.0, 0.5, 4.0, 2.0, 0.1, 0.05
 X0 = np.array([1.0, -0.5, 0.0, 0.0])
-CHECKS = ["dostep_before_initialisation", "initialisation_out_of_order", "setup_experiment_after_initialisation",
-          "tolerance_zero", "deserialise_bad_bytes", "fmu_states", "unknown_value_reference", "bad_steps",
-          "terminate_once", "after_error_only_allowed", "setting_variables", "initialisation_problems",
-          "outputs_before_initialisation", "failed_step_rolls_back", "core_fault", "reset_gives_a_fresh_instance",
-          "logging", "me_illegal_sequences", "me_flow"]
+CHECKS = [
+    "dostep_before_initialisation",
+    "initialisation_out_of_order",
+    "setup_experiment_after_initialisation",
+    "tolerance_zero",
+    "deserialise_bad_bytes",
+    "fmu_states",
+    "unknown_value_reference",
+    "bad_steps",
+    "terminate_once",
+    "after_error_only_allowed",
+    "setting_variables",
+    "initialisation_problems",
+    "outputs_before_initialisation",
+    "failed_step_rolls_back",
+    "core_warning_names_a_field",
+    "core_fault",
+    "reset_gives_a_fresh_instance",
+    "logging",
+    "me_illegal_sequences",
+    "me_flow",
+]
 
 
 def system_matrix(coupled):

@@ -198,11 +198,11 @@ static const char *field_name(double offset) {
     return name ? name : "?";
 }
 
-/* Formats one of the core's messages: each conversion takes the next of args; %s takes it as
- * an offset in mem and prints the name of the field there (CS_FIELD_NAMES), %d and %i as an
+/* Formats one of the core's messages: each %s prints the name of the field at offset `field`
+ * in mem (CS_FIELD_NAMES), and each other conversion takes the next of nums: %d and %i as an
  * integer, %e %f %g %a (with flags, width and precision) as a double. Anything else, and a
- * conversion beyond the arguments, is copied as it stands, so no format can misread memory. */
-static void format_message(char *out, size_t size, const char *fmt, const double *args, int nargs) {
+ * conversion beyond the numbers, is copied as it stands, so no format can misread memory. */
+static void format_message(char *out, size_t size, const char *fmt, double field, const double *nums, int nnums) {
     size_t j = 0;
     int k = 0;
     out[0] = '\0';
@@ -225,12 +225,12 @@ static void format_message(char *out, size_t size, const char *fmt, const double
         size_t len = (size_t)(q - p) + 1;
         char spec[32];
         int n = -1;
-        if (conv && len + 2 < sizeof spec && k < nargs && strchr("sdieEfFgGaA", conv)) {
-            double v = args[k++];
+        if (conv && len + 2 < sizeof spec && strchr("sdieEfFgGaA", conv) && (conv == 's' || k < nnums)) {
             memcpy(spec, p, len - 1);
+            double v = conv == 's' ? 0.0 : nums[k++];
             if (conv == 's') {
                 spec[len - 1] = 's', spec[len] = '\0';
-                n = snprintf(out + j, size - j, spec, field_name(v));
+                n = snprintf(out + j, size - j, spec, field_name(field));
             } else if ((conv == 'd' || conv == 'i') && isfinite(v) && fabs(v) < 9e18) {
                 spec[len - 1] = 'l', spec[len] = 'l', spec[len + 1] = conv, spec[len + 2] = '\0';
                 n = snprintf(out + j, size - j, spec, (long long)v);
@@ -249,6 +249,20 @@ static void format_message(char *out, size_t size, const char *fmt, const double
     out[j] = '\0';
 }
 
+/* 1 if fmt names a field (has a %s conversion). */
+static int names_field(const char *fmt) {
+    for (const char *p = strchr(fmt, '%'); p; p = strchr(p, '%')) {
+        if (p[1] == '%') {
+            p += 2;
+            continue;
+        }
+        const char *q = p + 1 + strspn(p + 1, "-+ #0123456789.");
+        if (*q == 's') return 1;
+        p = *q ? q + 1 : q;
+    }
+    return 0;
+}
+
 /* Logs the message the core left in mem (CS_MEM_MSG, CS_MEM_MSG_ARGS) under `status`, if any;
  * 1 if there was one. */
 static int log_core_message(Instance *c, const char *fn, fmi2Status status) {
@@ -260,8 +274,12 @@ static int log_core_message(Instance *c, const char *fn, fmi2Status status) {
               N_MESSAGES);
         return 1;
     }
+    /* a message that names a field has its offset first among the arguments */
+    const char *fmt = CS_MESSAGES[(int)code];
+    const double *args = &c->mem[CS_MEM_MSG_ARGS];
+    int field = names_field(fmt);
     char text[1024];
-    format_message(text, sizeof text, CS_MESSAGES[(int)code], &c->mem[CS_MEM_MSG_ARGS], 6);
+    format_message(text, sizeof text, fmt, field ? args[0] : -1.0, args + field, 6 - field);
     logf_(c, status, "%s: %s", fn, text);
     return 1;
 }
@@ -457,7 +475,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
             const double *row = &c->mem[CS_MEM_PROBLEMS + 5 * i];
             char text[1024];
             if (row[0] >= 0.0 && row[0] < (double)N_MESSAGES)
-                format_message(text, sizeof text, CS_MESSAGES[(int)row[0]], row + 1, 4);
+                format_message(text, sizeof text, CS_MESSAGES[(int)row[0]], row[1], row + 2, 3);
             else
                 snprintf(text, sizeof text, "%s: problem %g (no such message)", field_name(row[1]), row[0]);
             logf_(c, fmi2Error, "%s: initialisation failed: %s: %s", FN, CS_MODEL_NAME, text);

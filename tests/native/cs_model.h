@@ -56,7 +56,7 @@ enum { CS_REAL = 0, CS_BOOLEAN = 1 };
 enum { CS_OP_INITIALIZE = 1, CS_OP_OUTPUTS = 2, CS_OP_DO_STEP = 3, CS_OP_DERIVATIVES = 4, CS_OP_EVENT_INDICATORS = 5,
        CS_OP_EVENT_UPDATE = 6, CS_OP_ENTER_CONTINUOUS = 7 };
 enum { CS_OK = 0, CS_WARNING = 1, CS_DISCARD = 2, CS_ERROR = 3, CS_STATES_CHANGED = 16 };
-enum { MSG_POSITIVE = 0, MSG_NONNEGATIVE = 1, MSG_STEP_TOO_LONG = 2, MSG_CUT = 3 };
+enum { MSG_POSITIVE = 0, MSG_NONNEGATIVE = 1, MSG_STEP_TOO_LONG = 2, MSG_CUT = 3, MSG_LARGE_FORCE = 4 };
 
 int64_t cs_core(int64_t op, double *mem, double arg);
 
@@ -116,6 +116,7 @@ static const char *const CS_MESSAGES[] = {
     [MSG_NONNEGATIVE] = "%s: must be >= 0, got %g",
     [MSG_STEP_TOO_LONG] = "a step of %g s is longer than max_step = %g s",
     [MSG_CUT] = "the coupling is cut at t = %.17g s",
+    [MSG_LARGE_FORCE] = "%s = %g N is beyond the %d N the mock is meant for",
 };
 
 static const char *const CS_FIELD_NAMES[CS_MEM_SIZE] = {

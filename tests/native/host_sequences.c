@@ -513,6 +513,21 @@ static int failed_step_rolls_back(void) {
     return 1;
 }
 
+static int core_warning_names_a_field(void) {
+    Host *h = ready(fmi2CoSimulation);
+    fmi2ValueReference vr = VR_FORCE;
+    double v = 2e6;
+    fmu.SetReal(h->c, &vr, 1, &v);
+    EXPECT(h, fmu.DoStep(h->c, 0.0, 0.01, fmi2True), fmi2Warning,
+           "1 logStatusWarning: fmi2DoStep: force = 2e+06 N is beyond the 1000000 N the mock is meant for\n");
+    double t;
+    fmu.GetRealStatus(h->c, fmi2LastSuccessfulTime, &t);
+    CHECK(t == 0.01, "a step with a warning ends at %.17g, not 0.01", t);
+    EXPECT(h, fmu.DoStep(h->c, 0.01, 0.01, fmi2True), fmi2Warning, NULL);   /* a warning is no error state */
+    release(h);
+    return 1;
+}
+
 static int core_fault(void) {
     Host *h = instantiate(fmi2CoSimulation, fmi2False);
     fmi2ValueReference vr = VR_FAULT;
@@ -784,6 +799,7 @@ static const struct {
     {"initialisation_problems", initialisation_problems},
     {"outputs_before_initialisation", outputs_before_initialisation},
     {"failed_step_rolls_back", failed_step_rolls_back},
+    {"core_warning_names_a_field", core_warning_names_a_field},
     {"core_fault", core_fault},
     {"reset_gives_a_fresh_instance", reset_gives_a_fresh_instance},
     {"logging", logging},

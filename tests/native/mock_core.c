@@ -90,6 +90,12 @@ static int64_t do_step(double *mem, double t1) {
         return CS_DISCARD;
     }
     apply_cut(mem);
+    int64_t status = CS_OK;
+    if (fabs(mem[MOCK_FORCE]) > 1e6) {   /* a warning naming a field: its offset first, then the numbers */
+        mem[CS_MEM_MSG] = MSG_LARGE_FORCE;
+        mem[CS_MEM_MSG_ARGS] = MOCK_FORCE, mem[CS_MEM_MSG_ARGS + 1] = mem[MOCK_FORCE], mem[CS_MEM_MSG_ARGS + 2] = 1e6;
+        status = CS_WARNING;
+    }
     long n = (long)ceil(h / SUBSTEP);
     double dt = h / (double)n, *y = &mem[CS_MEM_X];
     for (long s = 0; s < n; s++) {
@@ -105,7 +111,7 @@ static int64_t do_step(double *mem, double t1) {
     }
     mem[CS_MEM_T] = t1;
     outputs(mem);
-    return CS_OK;
+    return status;
 }
 
 int64_t cs_core(int64_t op, double *mem, double arg) {
