@@ -232,12 +232,16 @@ def test_fmpy_states_round_trip(build):
         s.freeInstance()
 
 
-def fmucheck(build, kind, step, workdir):
+def fmucheck(build, kind, step, workdir, inputs=None):
     if not hosts.FMUCHECK.is_file():
         pytest.skip(f"fmuCheck not found at {hosts.FMUCHECK}")
     workdir.mkdir(exist_ok=True)
     out, log = workdir / "out.csv", workdir / "log.txt"
-    proc = run([hosts.FMUCHECK, "-k", kind, "-s", "10", "-h", repr(step), "-l", "3", "-o", out, "-e", log,
+    given = []
+    if inputs:   # Booleans as 0 and 1: fmuCheck reads "0.0" in a Boolean column as an error
+        (workdir / "in.csv").write_text(inputs)
+        given = ["-i", workdir / "in.csv"]
+    proc = run([hosts.FMUCHECK, "-k", kind, "-s", "10", "-h", repr(step), "-l", "3", *given, "-o", out, "-e", log,
                 build["fmu"]], env=hosts.clean_env(), cwd=workdir)
     text = log.read_text()
     assert proc.returncode == 0, hosts.describe(proc)
@@ -249,6 +253,20 @@ def test_fmucheck_co_simulation(build):
     r = fmucheck(build, "cs", 0.01, build["dir"] / "fmucheck_cs")
     y = exact(r["time"][-1:])
     assert np.max(np.abs([r["x1"][-1] - y[0, 0], r["x2"][-1] - y[0, 1]])) < 1e-9   # as for fmpy above
+
+
+FMUCHECK_CUT = '"time","force","cut"\n0.0,0.0,0\n4.9505,0.0,1\n10.0,0.0,1\n'
+
+
+def test_fmucheck_replays_a_cut_from_an_input_file(build):
+    """The cut from fmuCheck's input file, changed at 4.9505 s between its 1 ms steps, takes
+    effect at the next step, 4.951 s (exact to 1e-9 m as above; a step early or late is off by
+    3e-7 m); in ME (forward Euler) it reaches the event iteration."""
+    r = fmucheck(build, "cs", 1e-3, build["dir"] / "fmucheck_cs_cut", FMUCHECK_CUT)
+    assert abs(r["x2"][-1] - exact([10.0], t_cut=4.951)[0, 1]) < 1e-9
+    assert r["is_cut"][r["time"] < 4.9505].max() == 0 and r["is_cut"][-1] == 1
+    r = fmucheck(build, "me", 1e-3, build["dir"] / "fmucheck_me_cut", FMUCHECK_CUT)
+    assert r["is_cut"][r["time"] < 4.9505].max() == 0 and r["is_cut"][-1] == 1
 
 
 def test_fmucheck_model_exchange_converges_at_first_order(build):
