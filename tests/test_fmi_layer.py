@@ -149,6 +149,24 @@ def test_threads_give_the_bits_of_one_instance(build):
     assert proc.returncode == 0 and proc.stdout.startswith("ok threads"), hosts.describe(proc)
 
 
+def test_call_sequences_under_address_and_undefined_behaviour_sanitizers(build):
+    """The host's checks and threads again with the layer, the mock and the host built with
+    -fsanitize=address,undefined: any out-of-bounds access, use after free or undefined
+    behaviour on those paths aborts the host."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    d, san = build["dir"], ["-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+    probe = subprocess.run([cc, *san, "-x", "c", "-", "-o", str(d / "probe")], input="int main(void){return 0;}",
+                           capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip(f"{cc} cannot build with the sanitizers: {probe.stderr[-300:]}")
+    so = compile_c(cc, d / "asan.so", [LAYER, NATIVE / "mock_core.c"], [*san, "-fPIC", "-shared", "-lm"])
+    host = compile_c(cc, d / "asan_host", [NATIVE / "host_sequences.c"], [*san, "-ldl", "-lpthread", "-lm"])
+    for what in ("checks", "threads"):
+        proc = run([host, so, what], env={**hosts.clean_env(), "ASAN_OPTIONS": "detect_leaks=0"})
+        assert proc.returncode == 0 and "runtime error" not in proc.stderr, hosts.describe(proc)
+        assert all(ln.startswith("ok ") for ln in proc.stdout.splitlines()), proc.stdout
+
+
 def test_binary_exports_fmi2_only_and_needs_glibc_2_17(build):
     if not shutil.which("objdump") or not shutil.which("nm"):
         pytest.skip("objdump and nm (binutils) are needed")

@@ -25,8 +25,19 @@
  *   evaluation of the event indicators, and at an event's time with the value before it.
  *   A tunable parameter may be set there only to the value it has.
  *
- * The states' nominal values are 1.0 unless the header defines the macro CS_NOMINALS as the
- * name of an array of CS_N_STATES doubles.
+ * What the layer takes from the core, beyond the header's names:
+ * - It sets mem[CS_MEM_MSG] = -1 before each call and, after it, logs CS_MESSAGES[code] if the
+ *   core left a code there, under the category of the call's status. A message with a %s
+ *   names a field: CS_MEM_MSG_ARGS[0] is that field's offset in mem, the numbers follow; one
+ *   without takes its numbers from CS_MEM_MSG_ARGS[0]. A problem row (code, offset, v0, v1,
+ *   v2) gives the field to %s and v0..v2 to the numbers. Conversions: %s, %d/%i, %e %f %g %a.
+ * - It clears CS_MEM_FRESH when the host changes a value, the time or the states, and calls
+ *   CS_OP_OUTPUTS before reading an output or a local while CS_MEM_FRESH is 0 (and before
+ *   reading states or event indicators in initialisation mode), but never in the error state.
+ * - After an fmi2DoStep the core accepts (CS_OK or CS_WARNING) it sets mem[CS_MEM_T] to the
+ *   step's end, whatever the core left there.
+ * - The states' nominal values are 1.0 unless the header defines the macro CS_NOMINALS as the
+ *   name of an array of CS_N_STATES doubles.
  *
  * Every message reaches the host's logger with a category (a NULL category aborts
  * OMSimulator), '%' escaped, since hosts format the message; fmi2OK messages only while
