@@ -3,7 +3,8 @@
  * It maps each FMI call onto one compiled core, `cs_core(op, mem, arg)`, and knows nothing of
  * physics: the model's data live in one flat block of doubles per instance (`mem`), laid out
  * by the generated header cs_model.h (offsets CS_MEM_*, the variable tables CS_REALS and
- * CS_BOOLEANS, the start block CS_MEM_START, the messages CS_MESSAGES). No Python, no dlopen,
+ * CS_BOOLEANS, the start block CS_MEM_START, the messages CS_MESSAGES and their number
+ * CS_N_MESSAGES, the fields' names CS_FIELD_NAMES). No Python, no dlopen,
  * no threads: only libc and libm.
  *
  * The state machine is the one of FMI 2.0 (sections 3.2.3 and 4.2.4), written as the
@@ -157,7 +158,6 @@ static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
 static const char *const STATUS_CATEGORY[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
                                               "logStatusFatal"};
 
-#define N_MESSAGES ((int)(sizeof CS_MESSAGES / sizeof CS_MESSAGES[0]))
 
 static int category_index(const char *name) {
     for (size_t i = 0; i < NCATEGORIES; i++)
@@ -280,9 +280,9 @@ static int log_core_message(Instance *c, const char *fn, fmi2Status status) {
     double code = c->mem[CS_MEM_MSG];
     c->mem[CS_MEM_MSG] = -1.0;
     if (!(code >= 0.0)) return 0;
-    if (code >= (double)N_MESSAGES) {
+    if (code >= (double)CS_N_MESSAGES) {
         logf_(c, status, "%s: the core left message %g, which the model's %d messages do not have", fn, code,
-              N_MESSAGES);
+              CS_N_MESSAGES);
         return 1;
     }
     /* a message that names a field has its offset first among the arguments */
@@ -485,7 +485,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
         for (int i = 0; i < count; i++) {
             const double *row = &c->mem[CS_MEM_PROBLEMS + 5 * i];
             char text[1024];
-            if (row[0] >= 0.0 && row[0] < (double)N_MESSAGES)
+            if (row[0] >= 0.0 && row[0] < (double)CS_N_MESSAGES)
                 format_message(text, sizeof text, CS_MESSAGES[(int)row[0]], row[1], row + 2, 3);
             else
                 snprintf(text, sizeof text, "%s: problem %g (no such message)", field_name(row[1]), row[0]);

@@ -119,6 +119,8 @@ static const char *const CS_MESSAGES[] = {
     [MSG_LARGE_FORCE] = "%s = %g N is beyond the %d N the mock is meant for",
 };
 
+static const int CS_N_MESSAGES = sizeof CS_MESSAGES / sizeof CS_MESSAGES[0];
+
 static const char *const CS_FIELD_NAMES[CS_MEM_SIZE] = {
     [MOCK_M1] = "m1", [MOCK_M2] = "m2", [MOCK_K1] = "k1", [MOCK_K2] = "k2", [MOCK_C1] = "c1", [MOCK_C2] = "c2",
     [MOCK_X1_0] = "x1_0", [MOCK_X2_0] = "x2_0", [MOCK_MAX_STEP] = "max_step", [MOCK_FAULT] = "mock_fault",
