@@ -29,6 +29,7 @@ NATIVE = Path(__file__).with_name("native")
 LAYER = hosts.ROOT / "fmu_src" / "native" / "fmi2.c"
 MINGW = "x86_64-w64-mingw32-gcc"
 WINE = shutil.which("wine64") or next((p for p in ["/usr/lib/wine/wine64"] if Path(p).is_file()), None)
+fmpy = pytest.importorskip("fmpy")   # its c-code folder holds the FMI 2.0 headers the builds use
 pytestmark = pytest.mark.fmu
 FLAGS = ["-std=c11", "-Wall", "-Wextra", "-Werror", "-O2"]
 
@@ -89,7 +90,6 @@ def exact_on_grid(n, dt, t_cut):
 
 
 def fmi_headers():
-    import fmpy
     return Path(fmpy.__file__).parent / "c-code"
 
 
