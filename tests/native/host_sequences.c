@@ -279,6 +279,10 @@ static int deserialise_bad_bytes(void) {
     reseal(copy, n);
     if (!refuse_bytes(copy, n, "a model of 357 values, this one has 356")) return 0;
     memcpy(copy, b, n);
+    copy[12] = 4;   /* the layer's eventMode, in the bytes of a Co-Simulation instance */
+    reseal(copy, n);
+    if (!refuse_bytes(copy, n, "the state's mode 4 is not one a state is saved in")) return 0;
+    memcpy(copy, b, n);
     copy[8] = 9;
     reseal(copy, n);
     if (!refuse_bytes(copy, n, "version 9")) return 0;
@@ -509,6 +513,21 @@ static int failed_step_rolls_back(void) {
     return 1;
 }
 
+static int core_warning_names_a_field(void) {
+    Host *h = ready(fmi2CoSimulation);
+    fmi2ValueReference vr = VR_FORCE;
+    double v = 2e6;
+    fmu.SetReal(h->c, &vr, 1, &v);
+    EXPECT(h, fmu.DoStep(h->c, 0.0, 0.01, fmi2True), fmi2Warning,
+           "1 logStatusWarning: fmi2DoStep: force = 2e+06 N is beyond the 1000000 N the mock is meant for\n");
+    double t;
+    fmu.GetRealStatus(h->c, fmi2LastSuccessfulTime, &t);
+    CHECK(t == 0.01, "a step with a warning ends at %.17g, not 0.01", t);
+    EXPECT(h, fmu.DoStep(h->c, 0.01, 0.01, fmi2True), fmi2Warning, NULL);   /* a warning is no error state */
+    release(h);
+    return 1;
+}
+
 static int core_fault(void) {
     Host *h = instantiate(fmi2CoSimulation, fmi2False);
     fmi2ValueReference vr = VR_FAULT;
@@ -608,13 +627,7 @@ static int me_illegal_sequences(void) {
     release(h);
     h = me_ready();
     fmu.EnterContinuousTimeMode(h->c);
-    fmi2ValueReference vr = VR_CUT;
-    fmi2Boolean cut = fmi2True;
-    EXPECT(h, fmu.SetBoolean(h->c, &vr, 1, &cut), fmi2Error, "fmi2SetBoolean: Illegal call sequence");
-    release(h);
-    h = me_ready();
-    fmu.EnterContinuousTimeMode(h->c);
-    vr = VR_C2;
+    fmi2ValueReference vr = VR_C2;
     double v = 0.3;
     EXPECT(h, fmu.SetReal(h->c, &vr, 1, &v), fmi2Error, "c2 = 0.29999999999999999: a tunable parameter can only be changed in event mode");
     release(h);
@@ -657,17 +670,21 @@ static int me_flow(void) {
     CHECK(z[0] == 0.3, "event indicator %.17g, expected x1 = 0.3", z[0]);
     CHECK(get(h, VR_X1) == 0.3, "output x1 %.17g after SetContinuousStates", get(h, VR_X1));
     EXPECT(h, fmu.GetNominalsOfContinuousStates(h->c, nominal, 4), fmi2OK, NULL);
-    CHECK(nominal[0] == 1.0 && nominal[3] == 1.0, "nominals");
+    CHECK(nominal[0] == 1.0 && nominal[1] == 1.0 && nominal[2] == 2.0 && nominal[3] == 2.0,
+          "nominals %g %g %g %g, cs_model.h's CS_NOMINALS 1 1 2 2", nominal[0], nominal[1], nominal[2], nominal[3]);
     fmi2FMUstate saved = NULL;
     EXPECT(h, fmu.GetFMUstate(h->c, &saved), fmi2OK, NULL);
     fmi2Boolean enter = fmi2True, terminate = fmi2True;
     EXPECT(h, fmu.CompletedIntegratorStep(h->c, fmi2True, &enter, &terminate), fmi2OK, NULL);
     CHECK(!enter && !terminate, "CompletedIntegratorStep asks for an event or the end");
-    /* a cut: set in event mode, in effect after the event iteration, which says so */
-    EXPECT(h, fmu.EnterEventMode(h->c), fmi2OK, NULL);
+    /* a cut set in continuous time (fmpy does) changes nothing until the event iteration,
+     * which says so */
     fmi2ValueReference vr = VR_CUT;
     fmi2Boolean cut = fmi2True;
     EXPECT(h, fmu.SetBoolean(h->c, &vr, 1, &cut), fmi2OK, NULL);
+    EXPECT(h, fmu.GetDerivatives(h->c, dx, 4), fmi2OK, NULL);
+    CHECK(dx[3] == expected[3], "the cut acted before the event: dv2 %.17g, coupled %.17g", dx[3], expected[3]);
+    EXPECT(h, fmu.EnterEventMode(h->c), fmi2OK, NULL);
     EXPECT(h, fmu.NewDiscreteStates(h->c, &info), fmi2OK, NULL);
     CHECK(info.valuesOfContinuousStatesChanged && !info.newDiscreteStatesNeeded, "event info of the cut");
     EXPECT(h, fmu.NewDiscreteStates(h->c, &info), fmi2OK, NULL);
@@ -782,6 +799,7 @@ static const struct {
     {"initialisation_problems", initialisation_problems},
     {"outputs_before_initialisation", outputs_before_initialisation},
     {"failed_step_rolls_back", failed_step_rolls_back},
+    {"core_warning_names_a_field", core_warning_names_a_field},
     {"core_fault", core_fault},
     {"reset_gives_a_fresh_instance", reset_gives_a_fresh_instance},
     {"logging", logging},
