@@ -17,13 +17,19 @@ import math
 
 import numpy as np
 
+from . import design as D
 from .design import (
     EQ_NO_EQUILIBRIUM,
-    EQ_NOT_CONVERGED,
+    EQ_OK,
     EQ_OK_NOT_DESIGN_BRANCH,
+    INFO_SIZE,
+    MESSAGE_SCOPE,
+    SCOPE_ARRAY,
+    SCOPE_CABLE,
+    SCOPE_CABLES,
     design_size,
     equilibrium,
-    euler123_fill,
+    euler123,
     initial_state,
     to_params,
     tolerance_scale,
@@ -61,7 +67,7 @@ from .kernel import (
     sample,
     state_outputs,
 )
-from .linear import linear_map, linear_model, linear_outputs
+from .linear import MAP_WORK, NA, linear_map, linear_model, linear_outputs, tension_rows
 
 # ---------------------------------------------------------------- statuses and operations
 STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATES_CHANGED = 0, 1, 2, 3, 16
@@ -70,7 +76,6 @@ OP_INITIALIZE, OP_OUTPUTS, OP_DO_STEP, OP_DERIVATIVES, OP_EVENT_INDICATORS, OP_E
 
 NSTATE = 20                      # the nonlinear state (cablestation.nonlinear.SLICES)
 MAX_PROBLEMS = 64
-LIN_WORK = 8 * 24 * 24              # room for linear_map's matrix exponential
 EQ_TOL, EQ_MAX_ITER = 1e-10, 50  # cablestation.defaults.EQ_TOL, EQ_MAX_ITER
 RTOL_MIN, RTOL_MAX = 1e-14, 1e-2  # cablestation.checks.RTOL_RANGE
 
@@ -81,8 +86,8 @@ MSG_NONE = -1
 (MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
  MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME) = range(13)
 MESSAGES = (
-    "{field}: must be a number between 1e-14 and 0.01, got {v1}",
-    "{field}: must be finite, got {v1}",
+    "{field}: must be a number between 1e-14 and 0.01, got {v0}",
+    "{field}: must be finite, got {v0}",
     "no equilibrium: spin_rate {v0} rad/s is at or beyond the centrifugal limit {v1} rad/s = sqrt(sum k_i / m): "
     "the centripetal force m Omega^2 |R| grows faster with the stretch than the cable tensions can",
     "equilibrium not found: globalised Newton from the design orientation and continuation from the symmetric "
@@ -103,6 +108,19 @@ MESSAGES = (
 N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
 
+
+def arg_order(template):
+    """The indices k of {vk} in ``template``, in the order they appear, padded to 3 (plain Python)."""
+    import re
+
+    order = [int(k) for k in re.findall(r"\{v(\d)\}", template)]
+    return tuple(order + [k for k in range(3) if k not in order])[:3]
+
+
+PROBLEM_ARGS = tuple(arg_order(t) for t in D.MESSAGES)
+"""For each of design's problems, which value each printf conversion takes (the host passes
+them in order)."""
+
 # ---------------------------------------------------------------- the block's layout
 # header: [0] the block's size, [1] N, [2] initialised, [3] outputs fresh, [4] message, [5:11] its
 # arguments, [11] number of problems, then (offset, size) for each region.
@@ -110,23 +128,28 @@ H_SIZE, H_N, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_REGIONS = 0, 
 REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applied", "eq_p", "eq_separation",
            "eq_tension", "active", "eq_info", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
            "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
-           "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work")
+           "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work", "lin_G",
+           "lin_te", "names")
 (R_DESIGN, R_LINEAR, R_DQ0, R_DQDOT0, R_RTOL, R_TOL, R_INPUTS, R_APPLIED, R_EQ_P, R_EQ_SEPARATION, R_EQ_TENSION,
  R_ACTIVE, R_EQ_INFO, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
  R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB, R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H,
- R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK) = range(len(REGIONS))
+ R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES) = range(len(REGIONS))
+"""``names`` holds no data: its offsets stand for fields named as a whole in problems (each
+body's inertia tensor, each cable, the cables), for the host's table of field names."""
 
 
 def region_sizes(n):
     """The size of each region of :data:`REGIONS` for n cables."""
     s = NSTATE
     sizes = dict(design=design_size(n), linear=1, dq0=9, dqdot0=9, rtol=1, tol=1, inputs=6 + 2 * n,
-                 applied=6 + 2 * n, eq_p=9, eq_separation=1, eq_tension=n, active=n, eq_info=2, M=81, C=81, K=81,
+                 applied=6 + 2 * n, eq_p=9, eq_separation=1, eq_tension=n, active=n, eq_info=INFO_SIZE, M=81,
+                 C=81, K=81,
                  Bu=54, Bl=9 * n, out=OUT_TENSION + n, inv=inv_size(n), y=s, P=params_size(n), E=E_SIZE,
                  st=ST_SIZE, sol=SOL_SIZE, sub=SOL_SIZE, sv=3 * s, subv=3 * s, K_stages=N_STAGES_EXTENDED * s,
                  K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * n, work=2 * s, AB=18, kink_tol=n,
                  atol=s, scale=s, t_eval=1, row=s, x=18, Phi=18 * 18, Gam=18 * 6, map_h=1, dx=s, z=n,
-                 problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=LIN_WORK)
+                 problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=MAP_WORK * NA * NA, lin_G=9 * n,
+                 lin_te=n, names=3 + n)
     return [sizes[r] for r in REGIONS]
 
 
@@ -183,15 +206,19 @@ def core(op, m, arg):
     if op == OP_OUTPUTS:
         return outputs(m)
     if m[H_INITIALIZED] == 0.0:
-        say(m, MSG_NOT_INITIALIZED, 0.0, 0.0, 0.0)
-        return STATUS_ERROR
+        if op == OP_DO_STEP:
+            say(m, MSG_NOT_INITIALIZED, 0.0, 0.0, 0.0)
+            return STATUS_ERROR
+        status = outputs(m)              # the start values' state, as initialisation would make it
+        if status >= STATUS_DISCARD:
+            return status
     if op == OP_DO_STEP:
         return do_step(m, arg)
     if op == OP_DERIVATIVES:
         if reg(m, R_LINEAR)[0] != 0.0:
             say(m, MSG_LINEAR_ME, 0.0, 0.0, 0.0)
             return STATUS_ERROR
-        apply_inputs(m)
+        apply_inputs(m, False)          # a cut waits for the next event (OP_EVENT_UPDATE)
         st = reg(m, R_ST)
         reg(m, R_DX)[:] = rhs_numba(st[ST_T], reg(m, R_Y), reg(m, R_P))
         return STATUS_OK
@@ -199,7 +226,7 @@ def core(op, m, arg):
         event_indicators(m)
         return STATUS_OK
     if op == OP_EVENT_UPDATE:
-        apply_inputs(m)
+        apply_inputs(m, True)
         m[H_FRESH] = 0.0
         return STATUS_OK
     return STATUS_OK            # OP_ENTER_CONTINUOUS: nothing to prepare
@@ -213,14 +240,29 @@ def initialize(m):
     d = reg(m, R_DESIGN)
     problems = reg2(m, R_PROBLEMS, 5)
     count = validate(d, n, problems)
-    o_design = int(m[H_REGIONS + 2 * R_DESIGN])
+    o_design, o_names = int(m[H_REGIONS + 2 * R_DESIGN]), int(m[H_REGIONS + 2 * R_NAMES])
     for i in range(min(count, MAX_PROBLEMS)):      # design's codes and offsets into the block's
-        problems[i, 0] += N_MESSAGES
-        problems[i, 1] += o_design
+        code, offset = int(problems[i, 0]), int(problems[i, 1])
+        v0, v1, v2 = problems[i, 2], problems[i, 3], problems[i, 4]
+        for j in range(3):
+            k = PROBLEM_ARGS[code][j]
+            problems[i, 2 + j] = v0 if k == 0 else (v1 if k == 1 else v2)
+        problems[i, 0] = N_MESSAGES + code
+        problems[i, 1] = o_design + offset
+        scope = MESSAGE_SCOPE[code]
+        if scope == SCOPE_ARRAY:
+            problems[i, 1] = o_names + (1 if offset >= D.D_I2 else 0)
+        elif scope == SCOPE_CABLE:
+            problems[i, 1] = o_names + 2 + (offset - D.D_CAB) // D.DCAB
+        elif scope == SCOPE_CABLES:
+            problems[i, 1] = o_names + 2 + n
     rtol = reg(m, R_RTOL)[0]
     o_rtol = int(m[H_REGIONS + 2 * R_RTOL])
     if not (RTOL_MIN <= rtol <= RTOL_MAX):
         count = add_problem(problems, count, MSG_RTOL, o_rtol, rtol)
+    tol = reg(m, R_TOL)[0]
+    if tol > 0.0 and not (RTOL_MIN <= tol <= RTOL_MAX):          # the host's, which the integrator takes
+        count = add_problem(problems, count, MSG_RTOL, int(m[H_REGIONS + 2 * R_TOL]), tol)
     for r in (R_DQ0, R_DQDOT0):
         v, o = reg(m, r), int(m[H_REGIONS + 2 * r])
         for i in range(v.size):
@@ -234,9 +276,9 @@ def initialize(m):
     p, tensions, active, info = reg(m, R_EQ_P), reg(m, R_EQ_TENSION), reg(m, R_ACTIVE), reg(m, R_EQ_INFO)
     status = equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, tensions, active, info)
     if status == EQ_NO_EQUILIBRIUM:
-        say(m, MSG_NO_EQUILIBRIUM, abs(P[0]), info[0], 0.0)
+        say(m, MSG_NO_EQUILIBRIUM, info[1], info[0], 0.0)
         return STATUS_ERROR
-    if status == EQ_NOT_CONVERGED:
+    if status != EQ_OK and status != EQ_OK_NOT_DESIGN_BRANCH:       # EQ_NOT_CONVERGED
         say(m, MSG_NOT_CONVERGED, info[0], info[1], EQ_TOL)
         return STATUS_ERROR
     result = STATUS_OK
@@ -254,11 +296,12 @@ def initialize(m):
             result = STATUS_WARNING
     linear_model(P, p, active, reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6),
                  reg2(m, R_BL, max(n, 1)))
+    tension_rows(P, p, active, reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE))
     reg(m, R_EQ_SEPARATION)[0] = math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5])
     E = reg(m, R_E)
     AB = reg2(m, R_AB, 3)
-    euler123_fill(p[0], p[1], p[2], AB[0:3])
-    euler123_fill(p[6], p[7], p[8], AB[3:6])
+    euler123(p[0], p[1], p[2], AB[0:3])
+    euler123(p[6], p[7], p[8], AB[3:6])
     for i in range(3):
         for j in range(3):
             E[E_A + 3 * i + j], E[E_B + 3 * i + j] = AB[i, j], AB[3 + i, j]
@@ -267,12 +310,11 @@ def initialize(m):
     initial_state(P, p, dq0, dqdot0, y)
     scale = reg(m, R_SCALE)
     tolerance_scale(P, p, y, scale)
-    tol = reg(m, R_TOL)[0]
     if tol > 0.0:
         if tol != rtol and result == STATUS_OK:
             say(m, MSG_TOLERANCE, rtol, tol, 0.0)
             result = STATUS_WARNING
-        rtol = min(max(tol, RTOL_MIN), RTOL_MAX)
+        rtol = tol
     # DOP853's error norm is an RMS over the 20 components (see propagator.Propagator)
     rtol_eff = max(rtol / math.sqrt(NSTATE), 100 * 2.220446049250313e-16)
     reg(m, R_ATOL)[:] = rtol_eff * scale
@@ -284,7 +326,7 @@ def initialize(m):
     P[P_TREF] = t0
     applied = reg(m, R_APPLIED)
     applied[:] = np.nan                  # every input counts as changed: apply_inputs takes them all
-    apply_inputs(m)
+    apply_inputs(m, True)
     x = reg(m, R_X)
     x[:9], x[9:] = dq0, dqdot0
     reg(m, R_MAP_H)[0] = 0.0
@@ -306,11 +348,11 @@ def restart(st):
     st[ST_ALIVE] = st[ST_SPAN] = st[ST_GVALID] = 0.0
 
 
-def apply_inputs(m):
-    """The inputs in the block (T1, T2, winch rates, cuts) from the current time on, as
-    Propagator.set_input takes them: a changed rate rebases l0 at the current time (so l0 stays
-    continuous), a cut cable stays cut; the integrator restarts if anything changed. Returns
-    whether it did."""
+def apply_inputs(m, cuts):
+    """The inputs in the block (T1, T2, winch rates and, if ``cuts``, the cuts) from the current
+    time on, as Propagator.set_input takes them: a changed rate rebases l0 at the current time
+    (so l0 stays continuous), a cut cable stays cut; the integrator restarts if anything changed.
+    Returns whether it did."""
     n = int(m[H_N])
     u, applied, P, st = reg(m, R_INPUTS), reg(m, R_APPLIED), reg(m, R_P), reg(m, R_ST)
     t = st[ST_T]
@@ -323,24 +365,24 @@ def apply_inputs(m):
     for k in range(n):
         if u[6 + k] != applied[6 + k]:
             rates = True
-    cuts = False
+    cut = False
     for k in range(n):
-        if u[6 + n + k] != 0.0 and P[P_CAB + CAB * k + C_ALIVE] != 0.0:
-            cuts = True
+        if cuts and u[6 + n + k] != 0.0 and P[P_CAB + CAB * k + C_ALIVE] != 0.0:
+            cut = True
     if rates:
         for k in range(n):
             o = P_CAB + CAB * k
             P[o + C_L0] = P[o + C_L0] + P[o + C_L0DOT] * (t - P[P_TREF])
             P[o + C_L0DOT] = u[6 + k]
         P[P_TREF] = t
-    if cuts:
+    if cut:
         for k in range(n):
             if u[6 + n + k] != 0.0:
                 P[P_CAB + CAB * k + C_ALIVE] = 0.0
-    if rates or cuts:
+    if rates or cut:
         rtol = reg(m, R_RTOL)[0]
         tol = reg(m, R_TOL)[0]
-        kt = max(min(max(tol, RTOL_MIN), RTOL_MAX) if tol > 0.0 else rtol, 1e-13)
+        kt = max(tol if tol > 0.0 else rtol, 1e-13)
         kink_tol = reg(m, R_KINK_TOL)
         for k in range(n):
             o = P_CAB + CAB * k
@@ -371,7 +413,7 @@ def do_step(m, t1):
     st = reg(m, R_ST)
     if reg(m, R_LINEAR)[0] != 0.0:
         return linear_step(m, t1)
-    apply_inputs(m)
+    apply_inputs(m, True)
     k, t_zero = reeled_in(m, t1)
     if k > 0:
         P = reg(m, R_P)
@@ -407,7 +449,7 @@ def linear_step(m, t1):
     Phi, Gam = reg2(m, R_PHI, 18), reg2(m, R_GAM, 6)
     if reg(m, R_MAP_H)[0] != h:
         linear_map(reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6), h, Phi, Gam,
-                   reg(m, R_LIN_WORK))
+                   reg(m, R_LIN_WORK).reshape((MAP_WORK, NA, NA)))
         reg(m, R_MAP_H)[0] = h
     x_new = reg(m, R_DX)                 # room for the new x (dx is Model Exchange's only)
     for i in range(18):
@@ -439,7 +481,7 @@ def fill_outputs(m):
     t = st[ST_T]
     if reg(m, R_LINEAR)[0] != 0.0:
         x, p, y = reg(m, R_X), reg(m, R_EQ_P), reg(m, R_Y_LINEAR)
-        linear_outputs(P, p, reg(m, R_E), reg(m, R_EQ_TENSION), reg2(m, R_M, 9), reg2(m, R_K, 9), x, out)
+        linear_outputs(t, x, P, reg(m, R_E), reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE), out)
         initial_state(P, p, x[:9], x[9:], y)
         invariants(t, y, P, inv)
     else:

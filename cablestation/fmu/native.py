@@ -185,19 +185,21 @@ def _c_string(s):
     return json.dumps(s)          # a C string literal for ASCII text (names, formats)
 
 
-def printf_format(template):
-    """A :data:`cablestation.core.instance.MESSAGES` template as a printf format: {field} -> %s,
-    {v0}.. -> %.10g, which must appear in order (the layer passes them in order)."""
+def printf_format(template, in_order=True):
+    """A message template as a printf format: {field} -> %s, {v0}.. -> %.10g. The layer passes the
+    values in order, so ``in_order`` templates (the instance's messages) must name v0, v1 ... in
+    that order; the problems' values are put in their templates' order by the core
+    (instance.PROBLEM_ARGS)."""
     import re
 
-    out, last = template.replace("%", "%%"), -1
-    for match in re.finditer(r"\{(field|v\d)\}", out):
-        if match.group(1) != "field":
-            k = int(match.group(1)[1:])
-            if k != last + 1:
-                raise FmuBuildError(f"message template {template!r}: arguments must be v0, v1, ... in order")
-            last = k
-    return re.sub(r"\{v\d\}", "%.10g", out.replace("{field}", "%s"))
+    from ..core.instance import arg_order
+
+    order = [int(k) for k in re.findall(r"\{v(\d)\}", template)]
+    if in_order and order != list(range(len(order))):
+        raise FmuBuildError(f"message template {template!r}: arguments must be v0, v1, ... in order")
+    if not in_order and arg_order(template)[:len(order)] != tuple(order):
+        raise FmuBuildError(f"message template {template!r}: arguments beyond v0..v2")
+    return re.sub(r"\{v\d\}", "%.10g", template.replace("%", "%%").replace("{field}", "%s"))
 
 
 def messages():
@@ -209,13 +211,18 @@ def messages():
 
 def field_names(table, n):
     """The name of the field at each block offset that a problem can name (None elsewhere): the
-    variable's name, or for an inertia entry its tensor's (as case.validate names it)."""
+    parameter's or input's name, and the fields named as a whole (an inertia tensor, a cable, the
+    cables) at the offsets of the block's ``names`` region, as case.validate names them."""
     from ..core import instance
 
-    names = [None] * instance.layout(n)[1]
+    regions, size = instance.layout(n)
+    names = [None] * size
     for var, offset in zip(table, variables.offsets(table, n), strict=True):
         if var.causality in ("parameter", "input"):
-            names[offset] = var.name.split("[")[0] if ".inertia[" in var.name else var.name
+            names[offset] = var.name
+    names[regions["tol"][0]] = "fmi2SetupExperiment: tolerance"
+    o = regions["names"][0]                         # fields named as a whole (instance.REGIONS)
+    names[o:o + 3 + n] = ["body1.inertia", "body2.inertia", *(f"cable[{k + 1}]" for k in range(n)), "cable"]
     return names
 
 
@@ -254,7 +261,10 @@ def header(case, data, guid):
     lines += ["    " + ", ".join(repr(float(x)) for x in block[i:i + 8]) + "," for i in range(0, size, 8)]
     lines.append("};")
     lines.append("static const char *const CS_MESSAGES[] = {")
-    lines += [f"    {_c_string(printf_format(t))}," for t in messages()]
+    from ..core import design
+
+    lines += [f"    {_c_string(printf_format(t))}," for t in instance.MESSAGES]
+    lines += [f"    {_c_string(printf_format(t, in_order=False))}," for t in design.MESSAGES]
     lines += ["};", f"static const int CS_N_MESSAGES = {len(messages())};"]
     names = field_names(table, n)
     lines.append("static const char *const CS_FIELD_NAMES[CS_MEM_SIZE] = {")
