@@ -6,6 +6,7 @@ C and B_l against central differences of the kernel's RHS, Φ and Γ by the semi
 the energy balance along a damped run with a winch)."""
 
 import dataclasses
+import functools
 import importlib.util
 import inspect
 from pathlib import Path
@@ -16,7 +17,7 @@ from design_corpus import corpus
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cablestation import coords, linear, propagator
+from cablestation import coords, linear, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.caseio import load_case
 from cablestation.core import invariants as core_invariants
@@ -383,3 +384,185 @@ def test_energy_balance_along_a_damped_run_with_winches():
     balance = En[-1] - E0 - (W - Dint)
     # measured 1.6e-13 (rtol 1e-12, quadrature error below that)
     assert abs(balance) <= 1e-11 * (abs(W) + Dint), f"E(end) - E(0) - (W - D) = {balance:.3g} J"
+
+
+# ---------------------------------------------------------------- 2. the exact zero-order-hold map
+STEPS = 10.0 ** np.arange(-4, 2.01, 1)          # 1e-4 s ... 100 s
+MAP_CASES = {**{n: NAMED[n] for n in ("fig3", "general-damped", "general-slack")},
+             **{c.name: (lambda c=c: damped(c, 1e-3 * float(np.mean(c.AE))) if c.N % 2 else c) for c in DESIGNS}}
+
+
+PLAIN_MAP_CASES = ("fig3", "general-damped", DESIGNS[10].name)
+"""The plain-Python map costs ~0.2 s a call (loops over 24 x 24 matrices): the plain path runs
+these, the compiled path every case (the two are bit-equal, test_compiled_linear_map_...)."""
+
+
+def map_params(names, plain=PLAIN_MAP_CASES):
+    return ([pytest.param("compiled", n, id=f"compiled-{n}") for n in names]
+            + [pytest.param("plain", n, id=f"plain-{n}") for n in names if n in plain])
+
+
+def core_of(path, request):
+    return core_linear if path == "plain" else request.getfixturevalue("jitted")[0]
+
+
+@functools.cache
+def solved_named(name):
+    """(case, equilibrium, linearize's model) of MAP_CASES[name], solved once per session."""
+    case = MAP_CASES[name]()
+    return (case, *solved(case))
+
+
+def map_of(lin, M, C, K, Bu, h):
+    Phi, Gam = np.empty((18, 18)), np.empty((18, 6))
+    assert lin.linear_map(M, C, K, Bu, h, Phi, Gam, np.empty((lin.MAP_WORK, lin.NA, lin.NA))) == lin.LIN_OK
+    return Phi, Gam
+
+
+def augmented(lm, h):
+    """h [[F, G], [0, 0]] of the library's first-order form."""
+    F, G = lm.state_space()
+    Z = np.zeros((24, 24))
+    Z[:18, :18], Z[:18, 18:] = h * F, h * G
+    return Z
+
+
+def norm1(Z):
+    return float(np.abs(Z).sum(axis=0).max())
+
+
+@pytest.mark.parametrize("path, name", map_params(list(MAP_CASES)))
+def test_expm_equals_scipys(path, name, request):
+    # Higham's Padé(13) here, Al-Mohy and Higham's choice of degree and scaling in scipy: both
+    # accurate to about eps |Z|_1, the relative condition number of exp at Z being at least |Z|
+    # (Van Loan 1977); on the same Z they agree to that (measured up to 2.8 eps |Z|_1).
+    from scipy.linalg import expm
+    lin = core_of(path, request)
+    case, _, lm = solved_named(name)
+    W = np.empty((lin.MAP_WORK, lin.NA, lin.NA))
+    for h in STEPS:
+        Z = augmented(lm, h)
+        W[0] = Z
+        assert lin.expm(W, lin.NA) == lin.LIN_OK
+        assert rel(W[6], expm(Z)) <= max(1e-12, 8 * EPS * norm1(Z)), f"h = {h:g} s"
+
+
+@pytest.mark.parametrize("path, name", map_params(list(MAP_CASES)))
+def test_linear_map_equals_the_library_propagator(path, name, request):
+    # The map's input F = [[0, E], [-M⁻¹K, -M⁻¹C]] is formed here by a solve, in the library by
+    # np.linalg.inv(M) @ K: the two differ by rounding δF, which exp turns into up to |h δF|_1 of
+    # relative difference (the condition number again); so the tolerance is 1e-12 or
+    # 16 (|h δF|_1 + eps |hF|_1), the larger (measured up to 7 of the 16). On fig3 it is 1e-12.
+    lin = core_of(path, request)
+    case, e, lm = solved_named(name)
+    M, C, K, Bu, Bl = core_model(lin, case, e)
+    X = np.linalg.solve(M, np.c_[K, C, Bu])
+    F, G = lm.state_space()
+    dF = np.zeros((24, 24))
+    dF[9:18, :18], dF[9:18, 18:] = F[9:] + X[:, :18], G[9:] - X[:, 18:]
+    for h in STEPS:
+        Phi, Gam = map_of(lin, M, C, K, Bu, h)
+        ref_Phi, ref_Gam = responses.linear_propagator(lm, h)
+        tol = max(1e-12, 16 * (norm1(h * dF) + EPS * norm1(augmented(lm, h))))
+        if name == "fig3":
+            assert tol == 1e-12
+        assert rel(Phi, ref_Phi) <= tol and rel(Gam, ref_Gam) <= tol, f"h = {h:g} s"
+
+
+def test_linear_map_is_accurate_against_extended_precision():
+    # The same functions run as plain Python on numpy's extended precision (x87, 64-bit
+    # mantissa) give the map of the same M, C, K, B_u about 2000 times more accurately; the
+    # double precision map is within 16 eps |hF|_1 of it (measured up to 5 eps |hF|_1).
+    if np.finfo(np.longdouble).eps > 1e-18:
+        pytest.skip("numpy's longdouble is not extended precision on this machine")
+    lo = np.longdouble
+    for name in PLAIN_MAP_CASES:
+        case, e, lm = solved_named(name)
+        M, C, K, Bu, Bl = core_model(core_linear, case, e)
+        Phi_x, Gam_x = np.empty((18, 18), lo), np.empty((18, 6), lo)
+        W = np.empty((core_linear.MAP_WORK, core_linear.NA, core_linear.NA), lo)
+        for h in STEPS:
+            Phi, Gam = map_of(core_linear, M, C, K, Bu, h)
+            args = [x.astype(lo) for x in (M, C, K, Bu)]
+            assert core_linear.linear_map(*args, lo(h), Phi_x, Gam_x, W) == core_linear.LIN_OK
+            tol = 16 * EPS * max(norm1(augmented(lm, h)), 1.0)
+            assert rel(Phi, Phi_x.astype(float)) <= tol and rel(Gam, Gam_x.astype(float)) <= tol, f"{name}, h = {h:g}"
+
+
+@pytest.mark.parametrize("path, name", map_params(["fig3", "general-damped", DESIGNS[10].name, DESIGNS[23].name],
+                                                 plain=("fig3",)))
+def test_linear_map_obeys_the_semigroup_law(path, name, request):
+    # exp(2hZ) = exp(hZ)²: Φ(2h) = Φ(h)², Γ(2h) = Φ(h) Γ(h) + Γ(h); and h = 0 is the identity
+    lin = core_of(path, request)
+    case, e, lm = solved_named(name)
+    M, C, K, Bu, Bl = core_model(lin, case, e)
+    Phi0, Gam0 = map_of(lin, M, C, K, Bu, 0.0)
+    np.testing.assert_array_equal(Phi0, np.eye(18))
+    np.testing.assert_array_equal(Gam0, np.zeros((18, 6)))
+    for h in STEPS:
+        Phi, Gam = map_of(lin, M, C, K, Bu, h)
+        Phi2, Gam2 = map_of(lin, M, C, K, Bu, 2 * h)
+        tol = 16 * EPS * max(norm1(augmented(lm, 2 * h)), 1.0)
+        assert rel(Phi @ Phi, Phi2) <= tol and rel(Phi @ Gam + Gam, Gam2) <= tol, f"h = {h:g} s"
+
+
+def test_compiled_linear_map_equals_the_plain_one_to_the_bit(jitted):
+    for name in PLAIN_MAP_CASES:
+        case, e, _ = solved_named(name)
+        M, C, K, Bu, Bl = core_model(core_linear, case, e)
+        for h in STEPS[::2]:
+            for a, b in zip(map_of(core_linear, M, C, K, Bu, h), map_of(jitted[0], M, C, K, Bu, h), strict=True):
+                np.testing.assert_array_equal(b, a)
+
+
+def test_linear_map_reports_bad_input_by_status(lin, fig3):
+    e = eqm.solve(fig3)
+    M, C, K, Bu, Bl = core_model(lin, fig3, e)
+    Phi, Gam, W = np.empty((18, 18)), np.empty((18, 6)), np.empty((lin.MAP_WORK, lin.NA, lin.NA))
+    for h in (np.nan, np.inf, -np.inf):
+        assert lin.linear_map(M, C, K, Bu, h, Phi, Gam, W) == lin.LIN_NONFINITE
+    with np.errstate(over="ignore", invalid="ignore"):                          # the plain path's numpy scalars
+        assert lin.linear_map(M, C, K, Bu, 1e300, Phi, Gam, W) == lin.LIN_NONFINITE     # exp overflows
+    singular = M.copy()
+    singular[4, 4] = 0.0
+    assert lin.linear_map(singular, C, K, Bu, 0.1, Phi, Gam, W) == lin.LIN_SINGULAR
+    nan_M = M.copy()
+    nan_M[0, 1] = np.nan
+    assert lin.linear_map(nan_M, C, K, Bu, 0.1, Phi, Gam, W) != lin.LIN_OK
+
+
+# ---------------------------------------------------------------- 3. the outputs of a linear state
+@pytest.mark.parametrize("name", ["fig3", "general-damped", "general-slack", *[c.name for c in DESIGNS[:8]]])
+def test_linear_outputs_equal_the_library(lin, name):
+    case, e, lm = solved_named(name)
+    P = params_of(Model(case))
+    E = kernel.equilibrium_params(e.A, e.B, e.R)
+    G, te = np.empty((case.N, 9)), np.empty(case.N)
+    assert lin.tension_rows(P, np.array(e.p), e.active.astype(float), G, te) == lin.LIN_OK
+    rng = np.random.default_rng(23)
+    X = rng.normal(size=(20, 18)) * np.r_[np.full(3, 0.01), np.full(3, 0.1), np.full(3, 0.01), np.full(9, 1e-3)]
+    t = np.arange(20.0)
+    ref = responses.linear_outputs(lm, t, X[:, :9], X[:, 9:])
+    out = np.empty(kernel.OUT_TENSION + case.N)
+    # the equilibrium tension te = AE (L - l0) / l0 is taken between nearly equal lengths, here
+    # and in the solver, each rounded by ~eps (|R| + |a_i| + |b_i|)
+    floor = 2 * EPS * case.k * (e.separation + np.linalg.norm(case.a, axis=1) + np.linalg.norm(case.b, axis=1))
+    for j in range(len(t)):
+        lin.linear_outputs(t[j], X[j], P, E, G, te, out)
+        np.testing.assert_array_equal(out[kernel.OUT_Q:kernel.OUT_Q + 9], X[j, :9])
+        np.testing.assert_array_equal(out[kernel.OUT_QDOT:kernel.OUT_QDOT + 9], X[j, 9:])
+        assert abs(out[kernel.OUT_SEP] - ref.separation[j]) <= 4 * EPS * ref.separation[j]
+        for k, w in ((kernel.OUT_OMEGA1, ref.omega1[j]), (kernel.OUT_OMEGA2, ref.omega2[j])):
+            np.testing.assert_allclose(out[k:k + 3], w, rtol=0, atol=4 * EPS * np.abs(w).max())
+        tn = out[kernel.OUT_TENSION:kernel.OUT_TENSION + case.N]
+        assert np.all(np.abs(tn - ref.tensions[j]) <= 1e-13 * np.abs(ref.tensions[j]) + floor)
+        assert np.all(tn[~e.active] == 0.0)
+
+
+def test_tension_rows_report_a_cable_of_zero_length(lin, fig3):
+    e = eqm.solve(fig3)
+    p = np.array(e.p)
+    p[0:3] = p[6:9] = 0.0
+    P = params_of(Model(fig3))
+    P[kernel.P_CAB + 3:kernel.P_CAB + 6] = P[kernel.P_CAB:kernel.P_CAB + 3] - p[3:6]
+    assert lin.tension_rows(P, p, np.ones(4), np.empty((4, 9)), np.empty(4)) == lin.LIN_ZERO_LENGTH

@@ -23,6 +23,15 @@ from cablestation.core.kernel import (
     C_C,
     C_L0,
     CAB,
+    E_A,
+    E_B,
+    E_R,
+    OUT_OMEGA1,
+    OUT_OMEGA2,
+    OUT_Q,
+    OUT_QDOT,
+    OUT_SEP,
+    OUT_TENSION,
     P_CAB,
     P_I1,
     P_I2,
@@ -268,3 +277,234 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
     K[3, 3] -= m * Om * Om                                                       # eq 83
     K[4, 4] -= m * Om * Om
     return LIN_OK
+
+
+# ---------------------------------------------------------------- the exact zero-order-hold map
+def gauss_solve(A, B, n, m):
+    """B[:n, :m] = A⁻¹ B by Gaussian elimination with partial pivoting (A[:n, :n] is destroyed).
+    Returns LIN_OK, or LIN_SINGULAR where a pivot is 0 (or not finite)."""
+    for k in range(n):
+        piv, big = k, abs(A[k, k])
+        for r in range(k + 1, n):
+            if abs(A[r, k]) > big:
+                piv, big = r, abs(A[r, k])
+        if not (big > 0.0 and big < math.inf):
+            return LIN_SINGULAR
+        if piv != k:
+            for c in range(n):
+                A[k, c], A[piv, c] = A[piv, c], A[k, c]
+            for c in range(m):
+                B[k, c], B[piv, c] = B[piv, c], B[k, c]
+        for r in range(k + 1, n):
+            f = A[r, k] / A[k, k]
+            if f != 0.0:
+                for c in range(k + 1, n):
+                    A[r, c] -= f * A[k, c]
+                for c in range(m):
+                    B[r, c] -= f * B[k, c]
+    for k in range(n - 1, -1, -1):
+        for c in range(m):
+            acc = B[k, c]
+            for j in range(k + 1, n):
+                acc -= A[k, j] * B[j, c]
+            B[k, c] = acc / A[k, k]
+    return LIN_OK
+
+
+def matmul(X, Y, out, n):
+    """out[:n, :n] = X Y (out must not be X or Y)."""
+    for r in range(n):
+        for c in range(n):
+            out[r, c] = 0.0
+        for k in range(n):
+            x = X[r, k]
+            if x != 0.0:
+                for c in range(n):
+                    out[r, c] += x * Y[k, c]
+
+
+def expm(W, n):
+    """W[6][:n, :n] = exp(W[0][:n, :n]) by scaling and squaring with the Padé(13) approximant
+    (Higham 2005, "The scaling and squaring method for the matrix exponential revisited",
+    SIAM J. Matrix Anal. Appl. 26, 1179-1193, Algorithm 2.3 at m = 13): Z = W[0] / 2^s with
+    |Z|_1 <= θ13, r13(Z) = (V - U)⁻¹ (V + U), then squared s times. W (>= 7, n, n) is work;
+    W[0] is overwritten. The work is bounded: s <= 1100 for any finite W[0]. Returns LIN_OK,
+    LIN_NONFINITE or LIN_SINGULAR."""
+    Z, Z2, Z4, Z6, U, T, V = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    b = PADE13
+    norm = 0.0
+    for c in range(n):
+        col = 0.0
+        for r in range(n):
+            col += abs(Z[r, c])
+        norm = max(norm, col)
+    if not norm < math.inf:
+        return LIN_NONFINITE
+    s = 0
+    while norm > THETA13:
+        norm *= 0.5
+        s += 1
+    scale = 0.5 ** s
+    for r in range(n):
+        for c in range(n):
+            Z[r, c] *= scale
+    matmul(Z, Z, Z2, n)
+    matmul(Z2, Z2, Z4, n)
+    matmul(Z4, Z2, Z6, n)
+    for r in range(n):
+        for c in range(n):
+            U[r, c] = b[13] * Z6[r, c] + b[11] * Z4[r, c] + b[9] * Z2[r, c]
+    matmul(Z6, U, T, n)
+    for r in range(n):
+        for c in range(n):
+            T[r, c] += b[7] * Z6[r, c] + b[5] * Z4[r, c] + b[3] * Z2[r, c]
+        T[r, r] += b[1]
+    matmul(Z, T, U, n)                                              # U = Z (Z6 (...) + ... + b1 E)
+    for r in range(n):
+        for c in range(n):
+            T[r, c] = b[12] * Z6[r, c] + b[10] * Z4[r, c] + b[8] * Z2[r, c]
+    matmul(Z6, T, V, n)
+    for r in range(n):
+        for c in range(n):
+            V[r, c] += b[6] * Z6[r, c] + b[4] * Z4[r, c] + b[2] * Z2[r, c]
+        V[r, r] += b[0]                                             # V = Z6 (...) + ... + b0 E
+    for r in range(n):
+        for c in range(n):
+            u, v = U[r, c], V[r, c]
+            T[r, c] = v - u
+            V[r, c] = v + u
+    status = gauss_solve(T, V, n, n)
+    if status != LIN_OK:
+        return status
+    for _ in range(s):
+        matmul(V, V, Z, n)
+        for r in range(n):
+            for c in range(n):
+                if not abs(Z[r, c]) < math.inf:         # overflowed: no need to square on
+                    return LIN_NONFINITE
+                V[r, c] = Z[r, c]
+    return LIN_OK
+
+
+def linear_map(M, C, K, Bu, h, Phi, Gam, W):
+    """The exact map of the linear model over a step h with the input u held:
+    x(t + h) = Φ x(t) + Γ u, x = (q, q'), as :func:`cablestation.responses.linear_propagator`.
+
+    x' = F x + G u with F = [[0, E], [-M⁻¹ K, -M⁻¹ C]], G = [[0], [M⁻¹ B_u]] (eq 87 in first-order
+    form); exp(h [[F, G], [0, 0]]) = [[Φ, Γ], [0, E]] (:func:`expm`).
+
+    Parameters
+    ----------
+    M, C, K : ndarray, shape (9, 9)
+    Bu : ndarray, shape (9, 6)
+    h : float
+        The step [s], finite.
+    Phi, Gam : ndarray, shapes (18, 18), (18, 6)
+        Filled.
+    W : ndarray, shape (MAP_WORK, NA, NA)
+        Work.
+
+    Returns
+    -------
+    int
+        LIN_OK, LIN_SINGULAR (M) or LIN_NONFINITE (h or the result).
+    """
+    if not abs(h) < math.inf:
+        return LIN_NONFINITE
+    A, X = W[0], W[1]
+    for r in range(NQ):
+        for c in range(NQ):
+            A[r, c] = M[r, c]
+            X[r, c] = K[r, c]
+            X[r, NQ + c] = C[r, c]
+        for c in range(NU):
+            X[r, NX + c] = Bu[r, c]
+    status = gauss_solve(A, X, NQ, NA)                             # X = M⁻¹ [K, C, B_u]
+    if status != LIN_OK:
+        return status
+    Z = W[0]
+    for r in range(NA):
+        for c in range(NA):
+            Z[r, c] = 0.0
+    for r in range(NQ):
+        Z[r, NQ + r] = h
+        for c in range(NX):
+            Z[NQ + r, c] = -h * X[r, c]
+        for c in range(NU):
+            Z[NQ + r, NX + c] = h * X[r, NX + c]
+    status = expm(W, NA)
+    if status != LIN_OK:
+        return status
+    E = W[6]
+    for r in range(NX):
+        for c in range(NX):
+            Phi[r, c] = E[r, c]
+        for c in range(NU):
+            Gam[r, c] = E[r, NX + c]
+        for c in range(NA):
+            if not abs(E[r, c]) < math.inf:
+                return LIN_NONFINITE
+    return LIN_OK
+
+
+# ---------------------------------------------------------------- the outputs of a linear state
+def tension_rows(P, p, active, G, te):
+    """What the linear tensions need of the equilibrium p: G[i] = g_i = G_iᵀ u_i (:func:`cable_row`)
+    and te[i] = AE_i (L_i - l0_i) / l0_i (eq 13) for a cable that carries load, zeros for one
+    that does not (so that its tension is 0 whatever q). Returns LIN_OK or LIN_ZERO_LENGTH."""
+    A, B = np.empty((3, 3)), np.empty((3, 3))
+    D = np.empty((3, 3, 3))
+    euler123_fill(p[0], p[1], p[2], A, D)
+    euler123_fill(p[6], p[7], p[8], B, D)
+    y = np.zeros(10)                      # R where kernel.cable_vector reads it, y[7:10]
+    y[7], y[8], y[9] = p[3], p[4], p[5]
+    for i in range(int(P[P_NC])):
+        for r in range(NQ):
+            G[i, r] = 0.0
+        te[i] = 0.0
+        if not carries(P, i, active):
+            continue
+        o = P_CAB + CAB * i
+        lx, ly, lz, L = cable_vector(P, i, A, B, y)
+        if L == 0.0:
+            return LIN_ZERO_LENGTH
+        cable_row(P, i, A, B, lx / L, ly / L, lz / L, G[i])
+        te[i] = P[o + C_AE] / P[o + C_L0] * (L - P[o + C_L0])
+    return LIN_OK
+
+
+def separation(E, x):
+    """|R| of the linear state x: |R_e + r|."""
+    return math.sqrt((E[E_R] + x[3]) ** 2 + (E[E_R + 1] + x[4]) ** 2 + (E[E_R + 2] + x[5]) ** 2)
+
+
+def linear_outputs(t, x, P, E, G, te, out):
+    """out = the response quantities of the linear state x = (q, q') (18,) in the layout of
+    :func:`cablestation.core.kernel.state_outputs` (OUT_*), as
+    :func:`cablestation.responses.linear_outputs` gives them for one state: q, q', the
+    separation (:func:`separation`), ω1 = Ω_1e + φ̇' + Ω_1e × φ' (eq 74, Ω_1e = A_e Ω ẑ, eq 73),
+    ω2 likewise, and the tensions to first order, te_i + k_i g_i·q + c_i g_i·q'.
+
+    t [s] is not used (the linear model is time-invariant): the call has the shape of
+    state_outputs'. E is the kernel's equilibrium array (:func:`cablestation.core.kernel.
+    equilibrium_params`: A_e, B_e, R_e), G and te those of :func:`tension_rows`.
+    """
+    Om = P[P_OM]
+    for r in range(NQ):
+        out[OUT_Q + r] = x[r]
+        out[OUT_QDOT + r] = x[NQ + r]
+    out[OUT_SEP] = separation(E, x)
+    for oE, oq, oo in ((E_A, 0, OUT_OMEGA1), (E_B, 6, OUT_OMEGA2)):
+        w0, w1, w2 = Om * E[oE + 2], Om * E[oE + 5], Om * E[oE + 8]
+        q0, q1, q2 = x[oq], x[oq + 1], x[oq + 2]
+        out[oo] = w0 + x[NQ + oq] + (w1 * q2 - w2 * q1)
+        out[oo + 1] = w1 + x[NQ + oq + 1] + (w2 * q0 - w0 * q2)
+        out[oo + 2] = w2 + x[NQ + oq + 2] + (w0 * q1 - w1 * q0)
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        dL = 0.0
+        dLdot = 0.0
+        for r in range(NQ):
+            dL += G[i, r] * x[r]
+            dLdot += G[i, r] * x[NQ + r]
+        out[OUT_TENSION + i] = te[i] + P[o + C_AE] / P[o + C_L0] * dL + P[o + C_C] * dLdot
