@@ -250,6 +250,23 @@ def test_stiffness_has_the_rigid_turn_about_the_spin_axis_as_null_vector(case):
     assert np.abs(K @ v).max() <= 1e-9 * scale * np.abs(v).max()
 
 
+def test_a_cut_cable_counts_as_one_not_active(lin):
+    # The library's linear model knows no cuts; here a cable cut in P carries nothing, exactly as
+    # one that is not active at p.
+    case = damped(general_case())
+    e = eqm.solve(case)
+    model = Model(case)
+    model.set_cables(0.0, case.l0, np.zeros(4), np.array([True, False, True, True]))
+    P, p = params_of(model), np.array(e.p)
+    cut = [np.empty(s) for s in ((9, 9), (9, 9), (9, 9), (9, 6), (9, 4))]
+    slack = [np.empty(s) for s in ((9, 9), (9, 9), (9, 9), (9, 6), (9, 4))]
+    assert lin.linear_model(P, p, np.ones(4), *cut) == lin.LIN_OK
+    assert lin.linear_model(params_of(Model(case)), p, np.array([1.0, 0.0, 1.0, 1.0]), *slack) == lin.LIN_OK
+    for a, b in zip(cut, slack, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.all(cut[4][:, 1] == 0.0) and np.abs(cut[2] - core_model(lin, case, e)[2]).max() > 0
+
+
 def test_linear_model_reports_a_cable_of_zero_length_by_status(lin, fig3):
     # cable 1's ends at one point (b_1 = a_1 - R with the bodies untilted): u_1 = l_1 / L_1 is undefined
     e = eqm.solve(fig3)
@@ -262,6 +279,8 @@ def test_linear_model_reports_a_cable_of_zero_length_by_status(lin, fig3):
     assert lin.linear_model(P, p, np.ones(4), M, C, K, Bu, Bl) == lin.LIN_ZERO_LENGTH
     P[o + 3] += 1.0
     assert lin.linear_model(P, p, np.ones(4), M, C, K, Bu, Bl) == lin.LIN_OK
+    P[o + kernel.C_L0] = 0.0
+    assert lin.linear_model(P, p, np.ones(4), M, C, K, Bu, Bl) == lin.LIN_ZERO_LENGTH
 
 
 # ---------------------------------------------------------------- 4. invariants

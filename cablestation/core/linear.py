@@ -53,8 +53,8 @@ THETA13 = 5.371920351148152  # the 1-norm up to which Padé(13) is exact to doub
 
 # status codes
 LIN_OK, LIN_GIMBAL, LIN_ZERO_LENGTH, LIN_SINGULAR, LIN_NONFINITE = 0, 1, 2, 3, 4
-"""OK; cos φ2 or cos θ2 = 0 (S of eq 69 singular); a cable of zero length at p; M (or the Padé
-denominator) singular; a non-finite step h or result."""
+"""OK; cos φ2 or cos θ2 = 0 (S of eq 69 singular); a cable that carries load of zero length at p
+or zero unstretched length; M (or the Padé denominator) singular; a non-finite step h or result."""
 
 
 # ---------------------------------------------------------------- rotations
@@ -181,7 +181,7 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
     Returns
     -------
     int
-        LIN_OK, LIN_GIMBAL or LIN_ZERO_LENGTH.
+        LIN_OK, LIN_GIMBAL or LIN_ZERO_LENGTH (M, C, K, B_u, B_l then incomplete).
     """
     Om, m, n = P[P_OM], P[P_M], int(P[P_NC])
     A, B = np.empty((3, 3)), np.empty((3, 3))
@@ -206,10 +206,10 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
         o = P_CAB + CAB * i
         ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
         AE, l0, c = P[o + C_AE], P[o + C_L0], P[o + C_C]
-        k = AE / l0
         lx, ly, lz, L = cable_vector(P, i, A, B, y)
-        if L == 0.0:
+        if not (L > 0.0 and l0 > 0.0):
             return LIN_ZERO_LENGTH
+        k = AE / l0
         ux, uy, uz = lx / L, ly / L, lz / L
         ratio, s = 1.0 - l0 / L, l0 / L
         Fx, Fy, Fz = k * ratio * lx, k * ratio * ly, k * ratio * lz            # eq 45
@@ -466,7 +466,7 @@ def tension_rows(P, p, active, G, te):
             continue
         o = P_CAB + CAB * i
         lx, ly, lz, L = cable_vector(P, i, A, B, y)
-        if L == 0.0:
+        if not (L > 0.0 and P[o + C_L0] > 0.0):
             return LIN_ZERO_LENGTH
         cable_row(P, i, A, B, lx / L, ly / L, lz / L, G[i])
         te[i] = P[o + C_AE] / P[o + C_L0] * (L - P[o + C_L0])
@@ -507,4 +507,7 @@ def linear_outputs(t, x, P, E, G, te, out):
         for r in range(NQ):
             dL += G[i, r] * x[r]
             dLdot += G[i, r] * x[NQ + r]
-        out[OUT_TENSION + i] = te[i] + P[o + C_AE] / P[o + C_L0] * dL + P[o + C_C] * dLdot
+        # l0 > 0 for every cable tension_rows accepted; the others' rows are 0, and the guard
+        # keeps a zero l0 there from raising ZeroDivisionError in compiled code
+        k = P[o + C_AE] / P[o + C_L0] if P[o + C_L0] > 0.0 else 0.0
+        out[OUT_TENSION + i] = te[i] + k * dL + P[o + C_C] * dLdot
