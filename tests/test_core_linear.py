@@ -41,29 +41,27 @@ def _fresh(name, path):
 
 def compile_core():
     """Fresh copies of core/linear.py and core/invariants.py with every function of theirs
-    numba.njit-compiled, the kernel functions they import bound to a fresh compiled copy of
-    kernel.py (its primitives bound as cablestation.compiled._load binds them); returns
-    (linear copy, invariants copy)."""
+    numba.njit-compiled (lazily, on first call), the kernel functions they import bound to a
+    fresh compiled copy of kernel.py whose primitives are the compiled path's (rhs = rhs_numba
+    ..., as cablestation.compiled binds them); returns (linear copy, invariants copy)."""
     numba = pytest.importorskip("numba", reason="the compiled core needs numba")
     jit = numba.njit(cache=False)
     k = _fresh("cs_test_core_kernel", kernel.__file__)
-    k.rhs, k.gaps = jit(k.rhs_numba), jit(k.gaps_numba)
-    k.combo, k.sumsq, k.dense_fill = jit(k.combo_loop), jit(k.sumsq_loop), jit(k.dense_fill_loop)
-    for f in k.ALGORITHM:
-        setattr(k, f, jit(getattr(k, f)))
-    out = []
-    for src in (core_linear, core_invariants):
-        m = _fresh(f"cs_test_core_{src.__name__.rsplit('.', 1)[1]}", src.__file__)
+    k.rhs, k.gaps = k.rhs_numba, k.gaps_numba
+    k.combo, k.sumsq, k.dense_fill = k.combo_loop, k.sumsq_loop, k.dense_fill_loop
+    mods = [k] + [_fresh(f"cs_test_core_{src.__name__.rsplit('.', 1)[1]}", src.__file__)
+                  for src in (core_linear, core_invariants)]
+    compiled = {}
+    for m in mods:
         for name, f in list(vars(m).items()):
             if inspect.isfunction(f):
                 if f.__module__ == m.__name__:
-                    setattr(m, name, jit(f))
+                    setattr(m, name, compiled.setdefault(f, jit(f)))
                 elif f.__module__ == kernel.__name__:
                     setattr(m, name, getattr(k, name))
                 else:
-                    raise AssertionError(f"{src.__name__} imports {name} from {f.__module__}: not the core's")
-        out.append(m)
-    return tuple(out)
+                    raise AssertionError(f"{m.__name__} imports {name} from {f.__module__}: not the core's")
+    return tuple(mods[1:])
 
 
 @pytest.fixture(scope="module")
