@@ -353,7 +353,7 @@ def test_compiled_invariants_equal_the_plain_ones_to_the_bit(jitted):
             np.testing.assert_array_equal(b, a)
 
 
-def test_invariants_report_a_cable_reeled_to_nothing(inv, fig3):
+def test_invariants_report_a_cable_reeled_to_nothing_and_a_zero_quaternion(inv, fig3):
     e = eqm.solve(fig3)
     model = Model(fig3)
     model.set_cables(0.0, fig3.l0, np.array([0.0, -1.0, 0.0, 0.0]), np.ones(4, bool))
@@ -365,6 +365,8 @@ def test_invariants_report_a_cable_reeled_to_nothing(inv, fig3):
     assert inv.invariants(t_zero, y, P, out) == inv.INV_BAD_LENGTH and np.all(np.isnan(out))
     model.set_cables(0.0, fig3.l0, np.array([0.0, -1.0, 0.0, 0.0]), np.array([True, False, True, True]))
     assert inv.invariants(2 * t_zero, y, params_of(model), out) == inv.INV_OK     # cut: it no longer matters
+    y[13:17] = 0.0                                                                # no attitude of body 2
+    assert inv.invariants(0.0, y, P, out) == inv.INV_BAD_STATE and np.all(np.isnan(out))
 
 
 def test_energy_balance_along_a_damped_run_with_winches():

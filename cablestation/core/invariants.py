@@ -33,13 +33,21 @@ INV_WINCH_POWER = 4         # the power the winches put in [W]
 INV_L0 = 5                  # the cables' unstretched lengths now (N) [m]
 
 # status codes
-INV_OK, INV_BAD_LENGTH = 0, 1
-"""OK; a cable not cut has l0(t) <= 0 (reeled in to nothing) or zero length (outputs NaN)."""
+INV_OK, INV_BAD_LENGTH, INV_BAD_STATE = 0, 1, 2
+"""OK; a cable not cut has l0(t) <= 0 (reeled in to nothing) or zero length; a quaternion of y
+is zero (no attitude). out is NaN but for INV_OK."""
 
 
 def inv_size(n):
     """The size of invariants()' output for n cables."""
     return INV_L0 + n
+
+
+def nan_fill(out, n, status):
+    """out[:inv_size(n)] = NaN; returns status."""
+    for j in range(inv_size(n)):
+        out[j] = math.nan
+    return status
 
 
 def body_momentum(P, oI, M, y, w):
@@ -69,20 +77,21 @@ def invariants(t, y, P, out):
       where the cable holds strain energy (docs/winches.md);
     - l0_i(t).
 
-    Returns INV_OK, or INV_BAD_LENGTH (out then NaN).
+    Returns INV_OK, INV_BAD_LENGTH or INV_BAD_STATE (out then NaN).
     """
     Om, m, n = P[P_OM], P[P_M], int(P[P_NC])
     tension_only = P[P_TO] != 0.0
     tau = t - P[P_TREF]
+    if not (y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3] > 0.0
+            and y[13] * y[13] + y[14] * y[14] + y[15] * y[15] + y[16] * y[16] > 0.0):
+        return nan_fill(out, n, INV_BAD_STATE)
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
     for i in range(n):
         o = P_CAB + CAB * i
         if P[o + C_ALIVE] != 0.0 and not (P[o + C_L0] + P[o + C_L0DOT] * tau > 0.0
                                           and cable_vector(P, i, A, B, y)[3] > 0.0):
-            for j in range(inv_size(n)):
-                out[j] = math.nan
-            return INV_BAD_LENGTH
+            return nan_fill(out, n, INV_BAD_LENGTH)
     # the tensions, by the kernel's one statement of the cable law, into the l0 slots first
     for i in range(n):
         out[INV_L0 + i] = 0.0
