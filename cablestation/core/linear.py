@@ -49,7 +49,7 @@ MAP_WORK = 7                # linear_map's work: MAP_WORK matrices of NA x NA
 PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0, 129060195264000.0,
           10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0,
           1.0)
-THETA13 = 5.371920351148152  # the 1-norm up to which Padé(13) is exact to double precision (Higham 2005)
+THETA13 = 5.371920351148152  # the largest |Z|_1 at which r13(Z) has backward error <= 2^-53 (Higham 2005)
 
 # status codes
 LIN_OK, LIN_GIMBAL, LIN_ZERO_LENGTH, LIN_SINGULAR, LIN_NONFINITE = 0, 1, 2, 3, 4
