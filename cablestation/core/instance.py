@@ -67,7 +67,7 @@ from .kernel import (
     sample,
     state_outputs,
 )
-from .linear import MAP_WORK, NA, linear_map, linear_model, linear_outputs, tension_rows
+from .linear import LIN_GIMBAL, LIN_OK, MAP_WORK, NA, linear_map, linear_model, linear_outputs, tension_rows
 
 # ---------------------------------------------------------------- statuses and operations
 STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATES_CHANGED = 0, 1, 2, 3, 16
@@ -84,7 +84,8 @@ RTOL_MIN, RTOL_MAX = 1e-14, 1e-2  # cablestation.checks.RTOL_RANGE
 # {v0}..{v5}; the build turns them into printf formats for the FMI layer.
 MSG_NONE = -1
 (MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
- MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME) = range(13)
+ MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME,
+ MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP) = range(16)
 MESSAGES = (
     "{field}: must be a number between 1e-14 and 0.01, got {v0}",
     "{field}: must be finite, got {v0}",
@@ -104,6 +105,11 @@ MESSAGES = (
     "the instance has not been initialised",
     "rtol = {v0} is overridden by the tolerance {v1} the host gave fmi2SetupExperiment",
     "linear: Model Exchange integrates the nonlinear model only; use Co-Simulation for the linear mode",
+    "the linear model cannot be built: an equilibrium Euler angle phi2 or theta2 is at +-90 degrees, where the "
+    "coordinates q are singular (eq 69)",
+    "the linear model cannot be built: a cable has zero length at equilibrium",
+    "linear mode: the step map over h = {v0} s is not finite (M singular, or the step too long for the model's "
+    "fastest mode)",
 )
 N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
@@ -294,9 +300,13 @@ def initialize(m):
         if slack > 0:
             say(m, MSG_SLACK, slack, first, 0.0)
             result = STATUS_WARNING
-    linear_model(P, p, active, reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6),
-                 reg2(m, R_BL, max(n, 1)))
-    tension_rows(P, p, active, reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE))
+    status = linear_model(P, p, active, reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6),
+                          reg2(m, R_BL, max(n, 1)))
+    if status == LIN_OK:
+        status = tension_rows(P, p, active, reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE))
+    if status != LIN_OK:
+        say(m, MSG_GIMBAL if status == LIN_GIMBAL else MSG_ZERO_LENGTH, 0.0, 0.0, 0.0)
+        return STATUS_ERROR
     reg(m, R_EQ_SEPARATION)[0] = math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5])
     E = reg(m, R_E)
     AB = reg2(m, R_AB, 3)
@@ -448,8 +458,12 @@ def linear_step(m, t1):
     h = t1 - st[ST_T]
     Phi, Gam = reg2(m, R_PHI, 18), reg2(m, R_GAM, 6)
     if reg(m, R_MAP_H)[0] != h:
-        linear_map(reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6), h, Phi, Gam,
-                   reg(m, R_LIN_WORK).reshape((MAP_WORK, NA, NA)))
+        status = linear_map(reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6), h, Phi, Gam,
+                            reg(m, R_LIN_WORK).reshape((MAP_WORK, NA, NA)))
+        if status != LIN_OK:
+            reg(m, R_MAP_H)[0] = 0.0
+            say(m, MSG_LINEAR_MAP, h, 0.0, 0.0)
+            return STATUS_DISCARD
         reg(m, R_MAP_H)[0] = h
     x_new = reg(m, R_DX)                 # room for the new x (dx is Model Exchange's only)
     for i in range(18):
