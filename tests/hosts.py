@@ -30,11 +30,13 @@ def clean_env():
     return {"PATH": f"{Path(sys.executable).parent}:/usr/bin:/bin"}
 
 
-def fmucheck(fmu, workdir, stop=5.0, step=0.1, inputs=None, log_level=4):
-    """Run fmuCheck on ``fmu``; returns (completed process, log text, result CSV path)."""
+def fmucheck(fmu, workdir, stop=5.0, step=0.1, inputs=None, log_level=4, kind="cs"):
+    """Run fmuCheck on ``fmu`` as ``kind`` ("cs" or "me": without -k it runs both, and its CSV
+    holds the last); returns (completed process, log text, result CSV path)."""
     workdir = Path(workdir)
     out, log = workdir / "out.csv", workdir / "log.txt"
-    cmd = [str(FMUCHECK), "-s", repr(stop), "-h", repr(step), "-l", str(log_level), "-o", str(out), "-e", str(log)]
+    cmd = [str(FMUCHECK), "-k", kind, "-s", repr(stop), "-h", repr(step), "-l", str(log_level), "-o", str(out),
+           "-e", str(log)]
     if inputs is not None:
         cmd += ["-i", str(inputs)]
     proc = subprocess.run([*cmd, str(fmu)], capture_output=True, text=True, timeout=600, env=clean_env(),

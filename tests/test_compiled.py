@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from cablestation import SimulationError, coords, propagator, responses
-from cablestation.core import kernel
 from cablestation import equilibrium as eqm
+from cablestation.core import kernel
 from cablestation.nonlinear import Model
 
 from conftest import general_case

@@ -1,9 +1,11 @@
 """The FMU in real C/C++ hosts, each process started with nothing but the venv on PATH and
 required to end normally: FMUComplianceChecker, OMSimulator (command line and Lua), and a
-threaded C host of our own. tests/stress_hosts.py runs the same hosts 100 times each."""
+threaded C host of our own, for both engines (the native FMU and the Python-slave fallback).
+tests/stress_hosts.py runs the same hosts 100 times each."""
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -43,10 +45,13 @@ def no_failed_ahead_of_time_build():
     assert not failed.is_file(), failed.read_text()
 
 
-@pytest.fixture(scope="session")
-def fmu_path(tmp_path_factory):
-    from cablestation.fmu import build
-    path = build("fig3", tmp_path_factory.mktemp("hostfmu") / "CableStation.fmu")
+@pytest.fixture(scope="session", params=["native", "python"])
+def fmu_path(request, tmp_path_factory):
+    from cablestation.fmu import build, native
+    if request.param == "native" and native.missing():
+        pytest.skip(f"the native FMU cannot be built here: {native.missing()}")
+    path = build("fig3", tmp_path_factory.mktemp(f"hostfmu-{request.param}") / "CableStation.fmu",
+                 engine=request.param)
     binary = zipfile.ZipFile(path).read("binaries/linux64/CableStation.so")
     pythonfmu_binary = next((Path(sys.modules["pythonfmu"].__file__).parent / "resources" / "binaries"
                              / "linux64").glob("*.so")).read_bytes()
@@ -56,6 +61,11 @@ def fmu_path(tmp_path_factory):
                         "libpython preloaded")
         pytest.fail("the FMU carries pythonfmu's binary, not the native layer")
     return path
+
+
+def engine_of(path):
+    from cablestation.fmu import engine
+    return engine(path)
 
 
 @pytest.fixture(scope="session")
@@ -109,16 +119,18 @@ def test_fmpy_in_fresh_processes_exits_normally_and_reproduces_itself(fmu_path, 
 
 
 @pytest.mark.parametrize("name, value, message", [
-    ("cable[2].AE", -5.0, "cable[2].AE: must be > 0, got -5.0"),
-    ("cable[1].AE", float("nan"), "cable[1].AE: must be finite, got nan"),
+    ("cable[2].AE", -5.0, r"fmi2ExitInitializationMode: initialisation failed: fig3: cable\[2\]\.AE: must be > 0, "
+                          r"got -5(\.0)?\b"),
+    # the native layer refuses a non-finite value when it is set, the Python slave at initialisation
+    ("cable[1].AE", float("nan"), r"cable\[1\]\.AE(: must be finite, got nan| = nan: must be finite)"),
 ])
 def test_fmucheck_reports_a_bad_parameter_by_name(fmu_path, fmucheck, tmp_path, name, value, message):
     inputs = hosts.write_inputs(tmp_path / "in.csv", {"time": [0.0, STOP], name: [value, value]})
     proc, log, _ = hosts.fmucheck(fmu_path, tmp_path, stop=STOP, inputs=inputs)
     # The checker's own verdict (exit 1: "Failed to initialize"), not a crash.
     assert proc.returncode == 1, hosts.describe(proc)
-    assert "[logStatusError][FMU status:Error] fmi2ExitInitializationMode: initialisation failed" in log, log
-    assert message in log and "Failed to initialize FMU" in log, log
+    assert "[logStatusError][FMU status:Error] fmi2" in log, log
+    assert re.search(message, log) and "Failed to initialize FMU" in log, log
 
 
 def test_fmucheck_gets_fmi2error_for_a_fixed_parameter_changed_after_initialisation(fmu_path, fmucheck,
@@ -132,16 +144,16 @@ def test_fmucheck_gets_fmi2error_for_a_fixed_parameter_changed_after_initialisat
                                                       "cable[2].AE": [AE2, AE2, 1000.0, 1000.0]})
     proc, log, out = hosts.fmucheck(fmu_path, tmp_path, stop=STOP, inputs=inputs)
     assert proc.returncode == 1, hosts.describe(proc)
-    assert ("[FMU status:Error] fmi2SetReal: cable[2].AE = 1000.0: a fixed parameter cannot be changed after "
-            "initialisation") in log, log
+    assert re.search(r"\[FMU status:Error\] fmi2SetReal: cable\[2\]\.AE = 1000(\.0)?: a fixed parameter cannot be "
+                     r"changed after initialisation", log), log
     assert "FMU returned status: Error" in log, log
     assert 1.0 <= hosts.read_csv(out)["time"][-1] < STOP     # it ran until the change
 
 
 def test_omsimulator_runs_consecutively_and_matches_fmpy(fmu_path, oms, reference, tmp_path):
     for k in range(RUNS):
-        proc = hosts.omsimulator(oms, [fmu_path, f"--stopTime={STOP}", "--stepSize=0.1", "--resultFile=out.mat"],
-                                 tmp_path)
+        proc = hosts.omsimulator(oms, [fmu_path, "--mode=cs", f"--stopTime={STOP}", "--stepSize=0.1",
+                                       "--resultFile=out.mat"], tmp_path)
         assert proc.returncode == 0, f"run {k}: {hosts.describe(proc)}"
         assert "error" not in proc.stdout + proc.stderr, hosts.describe(proc)
         cols = hosts.read_oms_mat(tmp_path / "out.mat")
@@ -177,8 +189,8 @@ def test_omsimulator_reports_a_bad_parameter_by_name_and_survives(fmu_path, oms,
     assert proc.returncode == 0, hosts.describe(proc)
     text = proc.stdout + proc.stderr
     assert "initialize\t3" in proc.stdout and "host still running" in proc.stdout, text
-    assert ("[fmi2Error] cs/logStatusError: fmi2ExitInitializationMode: initialisation failed: fig3: "
-            "cable[2].AE: must be > 0, got -5.0") in text, text
+    assert re.search(r"\[fmi2Error\] cs/logStatusError: fmi2ExitInitializationMode: initialisation failed: fig3: "
+                     r"cable\[2\]\.AE: must be > 0, got -5(\.0)?\b", text), text
 
 
 def test_omsimulator_gets_fmi2error_for_a_fixed_parameter_set_after_initialisation(fmu_path, oms, reference,
@@ -193,16 +205,26 @@ print(string.format("separation %.17g", oms_getReal("m.root.cs.separation")))
     assert proc.returncode == 0, hosts.describe(proc)
     text = proc.stdout + proc.stderr
     assert "initialize\t0" in proc.stdout and "setReal\t3" in proc.stdout, text
-    assert "fmi2SetReal: cable[2].AE = 123.0: a fixed parameter cannot be changed after initialisation" in text
-    # The instance goes on with the value it had.
+    assert re.search(r"fmi2SetReal: cable\[2\]\.AE = 123(\.0)?: a fixed parameter cannot be changed after "
+                     "initialisation", text), text
     sep = float(next(ln for ln in proc.stdout.splitlines() if ln.startswith("separation")).split()[1])
-    assert sep == pytest.approx(reference["separation"][-1], rel=1e-12)
+    if engine_of(fmu_path) == "python":
+        # The Python slave goes on with the value it had.
+        assert sep == pytest.approx(reference["separation"][-1], rel=1e-12)
+    else:
+        # After fmi2Error the native FMU takes no step (FMI 2.0: the instance cannot go on; the
+        # Reference FMUs' state machine) and says so; the host survives, and the outputs are
+        # those of the last good point.
+        assert "Illegal call sequence" in text, text
+        assert sep == pytest.approx(reference["separation"][0], rel=1e-12)
 
 
 @pytest.mark.parametrize("preload", [False, True], ids=["plain", "libpython-preloaded"])
 def test_threaded_c_host_runs_instances_at_once(fmu_path, tmp_path, preload):
     # Three instances on three threads (different dq0[4]), each as fmpy runs it alone; with
     # libpython already loaded by the host (not initialised) the layer uses that copy.
+    if preload and engine_of(fmu_path) == "native":
+        pytest.skip("the native FMU loads no libpython: preloading one is the Python slave's case")
     host = hosts.compile_c_host(tmp_path / "host")
     if host is None:
         pytest.skip("no C compiler to build tests/c_host/host.c")
@@ -230,6 +252,8 @@ def test_threaded_c_host_runs_instances_at_once(fmu_path, tmp_path, preload):
 
 def test_cablestation_python_names_the_interpreter(fmu_path, tmp_path):
     # With the recorded Python gone, the FMU says so; CABLESTATION_PYTHON points it at another.
+    if engine_of(fmu_path) == "native":
+        pytest.skip("the native FMU needs no Python")
     host = hosts.compile_c_host(tmp_path / "host")
     if host is None:
         pytest.skip("no C compiler to build tests/c_host/host.c")

@@ -11,11 +11,10 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-import numpy as np
-import pytest
-
 import hosts
 import nopython
+import numpy as np
+import pytest
 
 fmpy = pytest.importorskip("fmpy")
 pytestmark = pytest.mark.fmu
