@@ -50,7 +50,8 @@ def main(runs=100, stop=5.0):
 
         def omsimulator():
             (tmp / "out.mat").unlink(missing_ok=True)
-            proc = hosts.omsimulator(oms, [fmu, "--mode=cs", f"--stopTime={stop}", "--stepSize=0.1", "--resultFile=out.mat"], tmp)
+            proc = hosts.omsimulator(oms, [fmu, "--mode=cs", f"--stopTime={stop}", "--stepSize=0.1",
+                                           "--resultFile=out.mat"], tmp)
             ok = proc.returncode == 0 and (tmp / "out.mat").exists()
             return proc, deviation(hosts.read_oms_mat(tmp / "out.mat"), reference) if ok else np.inf
 
