@@ -200,10 +200,17 @@ def fixed_after_init(path, args):
     except FMICallException as exc:
         status = exc.status
     after = fmu.getReal([vr[args["name"]]])[0]
-    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)   # the instance goes on
+    try:
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
+        step = "ok"
+    except FMICallException as exc:
+        step = str(exc)
+    fmu.reset()
+    _init(fmu, vr, {})
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
     q = fmu.getReal([vr["q[1]"]])
     _close(fmu, unzipdir)
-    return {"status": int(status), "before": before, "after": after, "q1": q, "log": log}
+    return {"status": int(status), "before": before, "after": after, "step": step, "q1_after_reset": q, "log": log}
 
 
 def step_failure(path, args):

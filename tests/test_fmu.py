@@ -1,5 +1,6 @@
-"""The CableStation FMU, built once per session, driven by fmpy in fresh processes (tests/fmu_runner.py),
-each of which must exit normally."""
+"""The CableStation FMU (the native engine, the default build), built once per session, driven by
+fmpy in fresh processes (tests/fmu_runner.py), each of which must exit normally; and what only
+the Python-slave fallback has."""
 
 import importlib
 import json
@@ -27,8 +28,20 @@ Q_OUT = [f"q[{i}]" for i in range(1, 10)]
 
 @pytest.fixture(scope="session")
 def fmu_path(tmp_path_factory):
-    from cablestation.fmu import build
-    return build("fig3", tmp_path_factory.mktemp("fmu") / "CableStation.fmu")
+    from cablestation.fmu import build, engine, native
+    if native.missing():
+        pytest.skip(f"the native FMU cannot be built here: {native.missing()}")
+    path = build("fig3", tmp_path_factory.mktemp("fmu") / "CableStation.fmu")
+    assert engine(path) == "native"
+    return path
+
+
+@pytest.fixture(scope="session")
+def python_fmu(tmp_path_factory):
+    from cablestation.fmu import build, engine
+    path = build("fig3", tmp_path_factory.mktemp("pyfmu") / "CableStation.fmu", engine="python")
+    assert engine(path) == "python"
+    return path
 
 
 def run(scenario, path, args=None, python=sys.executable, cwd=None):
@@ -100,12 +113,17 @@ def test_model_description_is_complete(fmu_path, fig3):
     assert variables["T1[1]"].get("causality") == "input"
     assert variables["H[3]"].get("causality") == "output"
     assert float(variables["spin_rate"].find("Real").get("start")) == pytest.approx(fig3.Omega, rel=1e-15)
-    # Every output and calculated parameter is an initial unknown.
+    # Every output, calculated parameter, state and derivative is an initial unknown (FMI 2.0,
+    # 2.2.8), and the states' derivatives are Model Exchange's.
     idx = {int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")}
     names = list(variables)
     expected = {i + 1 for i, n in enumerate(names)
-                if variables[n].get("causality") in ("output", "calculatedParameter")}
+                if variables[n].get("causality") in ("output", "calculatedParameter", "local")}
     assert idx == expected
+    ders = [int(u.get("index")) for u in root.find("ModelStructure/Derivatives")]
+    assert len(ders) == 20 and all(names[i - 1].startswith("der(state.") for i in ders)
+    assert root.find("ModelExchange") is not None and root.find("CoSimulation") is not None
+    assert root.get("modelName") == "fig3" and int(root.get("numberOfEventIndicators")) == fig3.N
 
 
 def test_fmu_matches_library_nonlinear_simulation(fmu_path, fig3, fig3_model):
@@ -205,11 +223,7 @@ def test_two_instances_stay_independent(fmu_path, fig3, fig3_model):
     ({"cable[3].l0": -3.0}, r"cable[3].l0: must be > 0"),
     ({"body2.inertia[1,2]": 5.0e4}, "body2.inertia: must be symmetric"),
     ({"body1.inertia[1,1]": 1.0e7}, "triangle inequality"),
-    ({"spin_rate": float("nan")}, "spin_rate: must be finite, got nan"),
-    ({"cable[1].AE": float("nan")}, "cable[1].AE: must be finite, got nan"),
-    ({"body2.inertia[2,3]": float("-inf")}, "body2.inertia[2,3]: must be finite, got -inf"),
     ({"rtol": 0.5}, "rtol: must be a number between"),
-    ({"dq0[2]": float("inf")}, "dq0[2]: must be finite"),
 ])
 def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start, message):
     out = run("bad", fmu_path, {"start_values": start})
@@ -217,9 +231,27 @@ def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start,
     assert any(message in m and "initialisation failed" in m for m in out["log"]), out["log"]
 
 
-def test_messages_logged_before_a_failure_come_first_and_the_failure_keeps_its_reason(fmu_path):
+@pytest.mark.parametrize("name, value", [("spin_rate", float("nan")), ("cable[1].AE", float("nan")),
+                                         ("body2.inertia[2,3]", float("-inf")), ("dq0[2]", float("inf"))])
+def test_a_non_finite_parameter_is_refused_when_set(fmu_path, name, value):
+    out = run("bad", fmu_path, {"start_values": {name: value}})
+    assert "fmi2SetReal failed with status 3 (error)" in out["status"]
+    assert any(f"fmi2SetReal: {name} = {'%.17g' % value}: must be finite" in m for m in out["log"]), out["log"]
+
+
+def test_a_failed_initialisation_keeps_its_reason(fmu_path):
+    # the spin rate past the cables' centrifugal limit (0.8826 rad/s) ends initialisation
+    out = run("simulate", fmu_path, dict(stop_time=1.0, outputs=["q[1]"], start_values={"spin_rate": 2.0},
+                                         expect_error=True))
+    assert "fmi2ExitInitializationMode failed with status 3 (error)" in out["error"]
+    assert any(m.startswith("fmi2ExitInitializationMode: no equilibrium: spin_rate 2 rad/s is at or beyond the "
+                            "centrifugal limit 0.8826") for m in out["log"]), out["log"]
+
+
+def test_messages_logged_before_a_failure_come_first_and_the_failure_keeps_its_reason(python_fmu):
     # rtol set beside the host's tolerance logs a warning; the spin rate, past the cables'
     # centrifugal limit (0.885 rad/s), then ends initialisation.
+    fmu_path = python_fmu
     out = run("simulate", fmu_path, dict(stop_time=1.0, outputs=["q[1]"], start_values={"rtol": 1e-6, "spin_rate": 2.0},
                                          expect_error=True))
     assert "fmi2ExitInitializationMode failed with status 3 (error)" in out["error"]
@@ -234,9 +266,13 @@ def test_fixed_parameter_changed_after_initialisation_is_an_error(fmu_path, name
     out = run("fixed_after_init", fmu_path, {"name": name, "value": value})
     assert out["status"] == 3                        # fmi2Error
     assert out["after"] == out["before"] != value
-    assert any(f"fmi2SetReal: {name} = {value}: a fixed parameter cannot be changed after initialisation" in m
+    assert any(f"fmi2SetReal: {name} = {value:.17g}: a fixed parameter cannot be changed after initialisation" in m
                for m in out["log"]), out["log"]
-    assert np.isfinite(out["q1"]).all()              # the instance goes on as it was
+    # FMI 2.0: after fmi2Error the instance cannot go on (the Reference FMUs' state machine);
+    # fmi2Reset starts it again
+    assert "fmi2DoStep failed with status 3" in out["step"]
+    assert any("fmi2DoStep: Illegal call sequence" in m for m in out["log"]), out["log"]
+    assert np.isfinite(out["q1_after_reset"]).all()
 
 
 def test_the_hosts_tolerance_is_the_integrators(fmu_path):
@@ -253,14 +289,15 @@ def test_the_hosts_tolerance_is_the_integrators(fmu_path):
     _, log = simulate_fmu(fmu_path, 1.0, outputs, {"rtol": 1e-6})
     assert any("rtol = 1e-06 is overridden by the tolerance 1e-10" in m for m in log), log
     out = run("simulate", fmu_path, dict(stop_time=1.0, outputs=outputs, relative_tolerance=0.5, expect_error=True))
-    assert "fmi2SetupExperiment failed with status 3" in out["error"], out
-    assert any("fmi2SetupExperiment: tolerance = 0.5 cannot be the integrator's rtol" in m for m in out["log"])
+    assert "fmi2ExitInitializationMode failed with status 3" in out["error"], out
+    assert any("fmi2SetupExperiment: tolerance: must be a number between 1e-14 and 0.01, got 0.5" in m
+               for m in out["log"]), out["log"]
 
 
 def test_integrator_failure_in_a_step_leaves_the_last_good_point(fmu_path):
     out = run("step_failure", fmu_path, {"torque": 1e300})
     assert out["status"] == 2                        # fmi2Discard
-    assert any("step from t = 1.0 s failed" in m for m in out["log"]), out["log"]
+    assert any("fmi2DoStep: integration failed at t = 1 s" in m for m in out["log"]), out["log"]
     assert out["after"] == out["before"] and out["last_time"] == 1.0
     # Once the torque is back, the run continues as if nothing had happened, to the
     # integrator's tolerance (a restart at t = 1 changes its steps, not its accuracy).
@@ -268,8 +305,9 @@ def test_integrator_failure_in_a_step_leaves_the_last_good_point(fmu_path):
     assert np.allclose(resumed, plain, rtol=1e-8, atol=1e-12 * np.abs(plain).max())
 
 
-def test_fmu_runs_in_a_fresh_venv_without_cablestation(fmu_path, tmp_path):
+def test_the_python_slave_runs_in_a_fresh_venv_without_cablestation(python_fmu, tmp_path):
     import scipy
+    fmu_path = python_fmu
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True).create(env_dir)
     py = env_dir / "bin" / "python"
@@ -316,16 +354,22 @@ def test_second_checker_fmutool_finds_no_problem(fmu_path):
 def test_without_a_c_compiler_the_build_warns_and_falls_back(tmp_path, monkeypatch):
     from pythonfmu import builder
 
-    from cablestation.fmu import FmuBuildWarning, build
+    from cablestation.fmu import FmuBuildWarning, build, engine
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.warns(FmuBuildWarning, match=r"no C compiler .* falls back to pythonfmu 0\.7\.0's binary.*LD_PRELOAD"):
+    with pytest.warns(FmuBuildWarning) as caught:
         path = build("fig3", tmp_path / "CableStation.fmu")
+    texts = [str(w.message) for w in caught]
+    assert any("the native FMU cannot be built here (no C compiler for linux64" in t and "Python-slave FMU" in t
+               for t in texts), texts
+    assert any("falls back to pythonfmu 0.7.0's binary" in t and "LD_PRELOAD" in t for t in texts), texts
+    assert engine(path) == "python"
     pythonfmu_binary = next((Path(builder.__file__).parent / "resources" / "binaries" / "linux64").glob("*.so"))
     assert zipfile.ZipFile(path).read("binaries/linux64/CableStation.so") == pythonfmu_binary.read_bytes()
 
 
-def test_the_native_layer_replaces_pythonfmus_binary_and_links_no_python(fmu_path, tmp_path):
+def test_the_python_slaves_layer_replaces_pythonfmus_binary_and_links_no_python(python_fmu, tmp_path):
     from pythonfmu import builder
+    fmu_path = python_fmu
     pythonfmu_binary = next((Path(builder.__file__).parent / "resources" / "binaries" / "linux64").glob("*.so"))
     native = zipfile.ZipFile(fmu_path).read("binaries/linux64/CableStation.so")
     assert native != pythonfmu_binary.read_bytes()
@@ -438,7 +482,7 @@ def test_winch_inputs_the_fmu_cannot_follow_are_refused_with_a_reason(fmu_path, 
     assert any("cable 1: its winch reels it in to zero unstretched length" in m for m in out["log"]), out["log"]
 
 
-def test_an_fmu_core_left_in_sys_modules_keeps_its_compiled_path(tmp_path, fig3):
+def test_a_python_slaves_core_left_in_sys_modules_keeps_its_compiled_path(tmp_path, fig3):
     # A Python host keeps the modules of an FMU it loaded, and fmpy deletes the extraction
     # folder they came from. A later instance in the same process reuses those modules: its
     # compiled path must not look for their deleted files (it did, and quietly ran the numpy
@@ -449,7 +493,7 @@ def test_an_fmu_core_left_in_sys_modules_keeps_its_compiled_path(tmp_path, fig3)
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    path = fmu.build(fig3, tmp_path / "Own.fmu", scenario=None, rtol=3e-10)
+    path = fmu.build(fig3, tmp_path / "Own.fmu", scenario=None, rtol=3e-10, engine="python")
     md = read_model_description(str(path))
     unzipdir = extract(str(path))
     slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
