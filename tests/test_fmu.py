@@ -236,7 +236,7 @@ def test_bad_parameters_end_initialisation_with_a_clear_message(fmu_path, start,
 def test_a_non_finite_parameter_is_refused_when_set(fmu_path, name, value):
     out = run("bad", fmu_path, {"start_values": {name: value}})
     assert "fmi2SetReal failed with status 3 (error)" in out["status"]
-    assert any(f"fmi2SetReal: {name} = {'%.17g' % value}: must be finite" in m for m in out["log"]), out["log"]
+    assert any(f"fmi2SetReal: {name} = {value:.17g}: must be finite" in m for m in out["log"]), out["log"]
 
 
 def test_a_failed_initialisation_keeps_its_reason(fmu_path):
