@@ -109,13 +109,17 @@ def crosscheck(path, args):
     reference = read_csv(str(fmu.parent / f"{fmu.stem}_ref.csv"))
     inputs = read_csv(str(fmu.parent / f"{fmu.stem}_in.csv"))
     stop = float(opt["StopTime"])
-    result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop, step_size=float(opt["StepSize"]),
-                          output_interval=float(opt["StepSize"]), input=inputs, output=list(reference.dtype.names[1:]))
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop,
+                              step_size=float(opt["StepSize"]), output_interval=float(opt["StepSize"]), input=inputs,
+                              output=list(reference.dtype.names[1:]))
     deviation = {}
     for name in reference.dtype.names[1:]:
         deviation[name] = float(np.abs(result[name] - reference[name]).max() / np.abs(reference[name]).max())
     return {"rel_out": float(validate_result(result, reference, stop_time=stop)), "end": float(result["time"][-1]),
-            "stop": stop, "deviation": deviation}
+            "stop": stop, "deviation": deviation, "warnings": [str(w.message) for w in caught]}
 
 
 def state(path, args):

@@ -332,6 +332,7 @@ def test_reference_files_validate_with_fmpy(tmp_path):
     header = files[0].read_text().splitlines()[0].split(",")
     assert header[0] == '"time"' and len(header) <= 11
     out = run("crosscheck", path)
+    assert not [w for w in out["warnings"] if "missing input" in w], out["warnings"]     # every input is in the file
     assert out["end"] == pytest.approx(out["stop"])
     assert out["rel_out"] == 0.0
     # and beyond fmpy's band check: the FMU reproduces the library's run with a torque input

@@ -115,15 +115,20 @@ def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, st
     columns.update({f"q[{i + 1}]": r.q[:, i] for i in range(9)})
     folder = fmu_path.parent
     _write_csv(folder / f"{model_name}_ref.csv", t, {k: columns[k] for k in REFERENCE_OUTPUTS})
-    _write_csv(folder / f"{model_name}_in.csv", t,
-               {f"T{b}[{i}]": u[:, 3 * (b - 1) + i - 1] for b in (1, 2) for i in (1, 2, 3)})
+    # every input of the FMU, so that a host replaying the file sets them all (the winches at
+    # rest and no cut: the reference run has neither)
+    inputs = {f"T{b}[{i}]": u[:, 3 * (b - 1) + i - 1] for b in (1, 2) for i in (1, 2, 3)}
+    inputs |= {f"winch[{k + 1}].rate": np.zeros(len(t)) for k in range(station.case.N)}
+    inputs |= {f"cable[{k + 1}].cut": np.zeros(len(t)) for k in range(station.case.N)}
+    _write_csv(folder / f"{model_name}_in.csv", t, inputs)
     (folder / f"{model_name}_ref.opt").write_text(
         f"StartTime,0.0\nStopTime,{stop_time!r}\nStepSize,{step!r}\nRelTol,{rtol!r}\n")
     (folder / "ReadMe.txt").write_text(
         f"{model_name}.fmu: case {station.case.name}, scenario {scenario}, nonlinear mode (FMI 2.0 co-simulation).\n"
         f"{model_name}_ref.csv: reference outputs computed by the cablestation library (not by the FMU)\n"
         f"  with DOP853 at rtol {rtol}, inputs held constant over each communication step.\n"
-        f"{model_name}_in.csv: the torque inputs T1[1..3], T2[1..3] [N m] at each communication point.\n"
+        f"{model_name}_in.csv: the torque inputs T1[1..3], T2[1..3] [N m] at each communication point, and the\n"
+        "  winch rates winch[k].rate [m/s] and cuts cable[k].cut (0: none), which the reference run does not use.\n"
         f"{model_name}_ref.opt: start time, stop time, communication step, relative tolerance.\n"
         "Check: simulate the FMU with these inputs and options, then compare with\n"
         "fmpy.util.validate_result(result, reference) (0 means no outliers).\n")
