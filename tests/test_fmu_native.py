@@ -207,3 +207,27 @@ def test_the_win64_dll_runs_under_wine_with_the_linux_digits(native_fmu, unzippe
     b = np.array([[float(x) for x in ln.split()] for ln in win.stdout.replace("\r", "").splitlines()])
     assert a.shape == b.shape == (301, 5)
     assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+
+
+# ---------------------------------------------------------------- the FMI layer on the real core
+def test_outputs_are_readable_before_initialisation_ends(native_fmu):
+    # OMSimulator reads connected outputs in initialisation mode: they are the start values'
+    # (the values at t = 0 after initialisation), never NaN
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(native_fmu))
+    names = ["separation", "q[1]", "qdot[4]", "tension[1]", "energy", "H[3]", "eq.separation", "K[4,4]"]
+    refs = vrs(native_fmu, *names)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(native_fmu)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="early")
+    fmu.instantiate()
+    instantiated = fmu.getReal(refs)
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    in_init = fmu.getReal(refs)
+    fmu.exitInitializationMode()
+    after = fmu.getReal(refs)
+    fmu.terminate()
+    fmu.freeInstance()
+    assert np.all(np.isfinite(instantiated)) and instantiated == in_init == after
