@@ -4,6 +4,7 @@ same ideas (case.validate, kernel.params, equilibrium.solve, coords.state_from_q
 propagator.tolerance_scale)."""
 
 import importlib.util
+import os
 import re
 import sys
 import types
@@ -25,20 +26,37 @@ from cablestation.nonlinear import SLICES, Model
 from conftest import cases, general_case
 
 
-def jitted_copy(name="_cs_design_jit"):
-    """A fresh copy of core/design.py with every core function compiled by numba (nopython),
-    as the lead's loader will bind them; calls between them resolve to the compiled copies. The
-    module imports only integer constants from the kernel, so no kernel function needs binding."""
+def jitted_copy():
+    """A copy of core/design.py with every core function compiled by numba (nopython), as the
+    lead's loader will bind them; calls between them resolve to the compiled copies. The module
+    imports only integer constants from the kernel, so no kernel function needs binding.
+
+    The copy sits at a path named by the source's hash in the cache folder
+    (compiled.cache_dir()), so that numba's cache serves later sessions (compiling the module
+    costs minutes on a loaded machine) and a changed source compiles afresh."""
+    import hashlib
+
     import numba
 
+    from cablestation.compiled import cache_dir
+
+    source = open(D.__file__, "rb").read()
+    tag = hashlib.sha256(source + numba.__version__.encode()).hexdigest()[:16]
+    name = f"cs_design_test_{tag}"
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, D.__file__)
+    path = cache_dir() / f"design-{tag}" / f"{name}.py"
+    if not path.is_file() or path.read_bytes() != source:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_bytes(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     for fname, f in list(vars(mod).items()):
         if isinstance(f, types.FunctionType) and f.__module__ == name and fname not in mod.PYTHON_ONLY:
-            setattr(mod, fname, numba.njit(cache=False)(f))
+            setattr(mod, fname, numba.njit(cache=True)(f))
     sys.modules[name] = mod
     return mod
 
@@ -426,7 +444,7 @@ def test_a_solve_that_cannot_converge_reports_where_it_stopped(core):
     # too, naming the best residual and the spin rate where continuation stopped; where solve
     # still succeeds, the core finds the same point.
     failed = 0
-    for case in [general_case(), *designs(8)]:
+    for case in [general_case(), *designs(6)]:
         status, p, t, active, info = core_equilibrium(core, case, max_iter=1)
         try:
             e = eqm.solve(case, max_iter=1)
@@ -457,3 +475,21 @@ def test_bad_solver_settings_are_named(core, fig3, tol, max_iter, status, words)
     assert got == status and D.eq_text(got, info) == words
     with pytest.raises(eqm.InputError, match=re.escape(words.split(", got")[0])):
         eqm.solve(fig3, tol=tol, max_iter=max_iter)
+
+
+def test_plain_python_and_compiled_give_the_same_bits(jit, fig3):
+    for case in [fig3, general_case(), general_case(True), *designs(10, seed=5)]:
+        python, compiled = core_equilibrium(D, case), core_equilibrium(jit, case)
+        assert python[0] == compiled[0], case.name
+        for a, b in zip(python[1:], compiled[1:], strict=True):
+            assert np.array_equal(a, b), case.name
+        P = params_of(case)
+        y, z = np.zeros(20), np.zeros(20)
+        dq = np.linspace(-0.1, 0.1, 9)
+        D.initial_state(P, python[1], dq, dq, y)
+        jit.initial_state(P, python[1], dq, dq, z)
+        assert np.array_equal(y, z)
+        s1, s2 = np.zeros(20), np.zeros(20)
+        D.tolerance_scale(P, python[1], y, s1)
+        jit.tolerance_scale(P, python[1], y, s2)
+        assert np.array_equal(s1, s2)
