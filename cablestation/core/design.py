@@ -15,6 +15,10 @@ per cable a (3) [m], b (3) [m], AE [N], l0 [m] and axial damping c [N s/m].
 Problems found by :func:`validate` are rows (code, offset in d, v0, v1, v2); ``MESSAGES[code]``
 words them as :func:`cablestation.case.validate` does. The equilibrium's status codes (EQ_*)
 have their words in ``EQ_MESSAGES``, filled from ``info[0:3]``.
+
+:func:`validate` takes any design; the other functions take the parameters of a design that
+passed it (a mass, l0 or spin rate of 0 would divide by zero, which numba's default error model
+turns into an exception path). ``max_iter`` is an integer; everything else is float64.
 """
 
 import math
@@ -840,7 +844,7 @@ def newton(P, p, active, tol, max_iter, lg, own):
     g, gt, row, col, step = np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size)
     J, Js, gs, x = np.empty((size, size)), np.empty((size, size - 1)), np.empty(size), np.empty(size - 1)
     pt = np.empty(9)
-    hist = np.empty(max_iter + 1)
+    hist = np.empty(CRAWL_SPAN + 1)        # the last residuals, a ring
     residual(P, p, active, f, A, B, l, L, t)
     for jj in range(na):
         tt[jj] = t[idx[jj]]
@@ -856,7 +860,7 @@ def newton(P, p, active, tol, max_iter, lg, own):
         if not finite:
             norm = math.nan
         log_add(lg, norm, own, it > 0)
-        hist[it] = norm
+        hist[it % (CRAWL_SPAN + 1)] = norm
         if not finite:
             return False
         done = True
@@ -865,7 +869,7 @@ def newton(P, p, active, tol, max_iter, lg, own):
                 done = False
         if done:
             return True
-        if it == max_iter or (it >= CRAWL_FIRST and hist[it] > CRAWL_FACTOR * hist[it - CRAWL_SPAN]):
+        if it == max_iter or (it >= CRAWL_FIRST and norm > CRAWL_FACTOR * hist[(it - CRAWL_SPAN) % (CRAWL_SPAN + 1)]):
             return False
         Lc = max(math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5]), 1e-300)
         for j in range(9):
