@@ -3,11 +3,7 @@ the equilibrium, in plain Python and compiled by numba, against the library's st
 same ideas (case.validate, kernel.params, equilibrium.solve, coords.state_from_q,
 propagator.tolerance_scale)."""
 
-import importlib.util
-import os
 import re
-import sys
-import types
 from types import SimpleNamespace
 
 import numpy as np
@@ -27,38 +23,12 @@ from conftest import cases, general_case
 
 
 def jitted_copy():
-    """A copy of core/design.py with every core function compiled by numba (nopython), as the
-    lead's loader will bind them; calls between them resolve to the compiled copies. The module
-    imports only integer constants from the kernel, so no kernel function needs binding.
+    """The compiled core's design module (cablestation.compiled.core: every core function
+    compiled by numba, as the native build compiles them)."""
+    pytest.importorskip("numba", reason="the compiled core needs numba")
+    from cablestation import compiled
 
-    The copy sits at a path named by the source's hash in the cache folder
-    (compiled.cache_dir()), so that numba's cache serves later sessions (compiling the module
-    costs minutes on a loaded machine) and a changed source compiles afresh."""
-    import hashlib
-
-    import numba
-
-    from cablestation.compiled import cache_dir
-
-    source = open(D.__file__, "rb").read()
-    tag = hashlib.sha256(source + numba.__version__.encode()).hexdigest()[:16]
-    name = f"cs_design_test_{tag}"
-    if name in sys.modules:
-        return sys.modules[name]
-    path = cache_dir() / f"design-{tag}" / f"{name}.py"
-    if not path.is_file() or path.read_bytes() != source:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(source)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    for fname, f in list(vars(mod).items()):
-        if isinstance(f, types.FunctionType) and f.__module__ == name and fname not in mod.PYTHON_ONLY:
-            setattr(mod, fname, numba.njit(cache=True)(f))
-    sys.modules[name] = mod
-    return mod
+    return compiled.core().design
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,6 @@ the energy balance along a damped run with a winch)."""
 
 import dataclasses
 import functools
-import importlib.util
-import inspect
 from pathlib import Path
 
 import numpy as np
@@ -32,36 +30,14 @@ BUNDLED = sorted(p.stem for p in (Path(linear.__file__).parent / "cases").glob("
 
 
 # ---------------------------------------------------------------- the two ways to run the core
-def _fresh(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def compile_core():
-    """Fresh copies of core/linear.py and core/invariants.py with every function of theirs
-    numba.njit-compiled (lazily, on first call), the kernel functions they import bound to a
-    fresh compiled copy of kernel.py whose primitives are the compiled path's (rhs = rhs_numba
-    ..., as cablestation.compiled binds them); returns (linear copy, invariants copy)."""
-    numba = pytest.importorskip("numba", reason="the compiled core needs numba")
-    jit = numba.njit(cache=False)
-    k = _fresh("cs_test_core_kernel", kernel.__file__)
-    k.rhs, k.gaps = k.rhs_numba, k.gaps_numba
-    k.combo, k.sumsq, k.dense_fill = k.combo_loop, k.sumsq_loop, k.dense_fill_loop
-    mods = [k] + [_fresh(f"cs_test_core_{src.__name__.rsplit('.', 1)[1]}", src.__file__)
-                  for src in (core_linear, core_invariants)]
-    compiled = {}
-    for m in mods:
-        for name, f in list(vars(m).items()):
-            if inspect.isfunction(f):
-                if f.__module__ == m.__name__:
-                    setattr(m, name, compiled.setdefault(f, jit(f)))
-                elif f.__module__ == kernel.__name__:
-                    setattr(m, name, getattr(k, name))
-                else:
-                    raise AssertionError(f"{m.__name__} imports {name} from {f.__module__}: not the core's")
-    return tuple(mods[1:])
+    """The compiled core's linear and invariants modules (cablestation.compiled.core: every core
+    function compiled by numba, calls between modules bound to the compiled copies)."""
+    pytest.importorskip("numba", reason="the compiled core needs numba")
+    from cablestation import compiled
+
+    core = compiled.core()
+    return core.linear, core.invariants
 
 
 @pytest.fixture(scope="module")

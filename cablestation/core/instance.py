@@ -341,7 +341,7 @@ def initialize(m):
     x[:9], x[9:] = dq0, dqdot0
     reg(m, R_MAP_H)[0] = 0.0
     m[H_INITIALIZED] = 1.0
-    outputs(m)
+    fill_outputs(m)
     return result
 
 

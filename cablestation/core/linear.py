@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from cablestation.core.design import euler123, euler123_partials
 from cablestation.core.kernel import (
     C_AE,
     C_ALIVE,
@@ -58,25 +59,6 @@ or zero unstretched length; M (or the Padé denominator) singular; a non-finite 
 
 
 # ---------------------------------------------------------------- rotations
-def euler123_fill(phi1, phi2, phi3, A, D):
-    """A[:] = A(φ) of the (1,2,3) sequence (eq 9, as rotations.euler123) and D[i, j, k] =
-    ∂A_ij/∂φ_k (eq 42, as rotations.euler123_partials)."""
-    c1, c2, c3 = math.cos(phi1), math.cos(phi2), math.cos(phi3)
-    s1, s2, s3 = math.sin(phi1), math.sin(phi2), math.sin(phi3)
-    A[0, 0], A[0, 1], A[0, 2] = c2 * c3, c1 * s3 + s1 * s2 * c3, s1 * s3 - c1 * s2 * c3
-    A[1, 0], A[1, 1], A[1, 2] = -c2 * s3, c1 * c3 - s1 * s2 * s3, s1 * c3 + c1 * s2 * s3
-    A[2, 0], A[2, 1], A[2, 2] = s2, -s1 * c2, c1 * c2
-    D[0, 0, 0], D[0, 1, 0], D[0, 2, 0] = 0.0, -s1 * s3 + c1 * s2 * c3, c1 * s3 + s1 * s2 * c3
-    D[1, 0, 0], D[1, 1, 0], D[1, 2, 0] = 0.0, -s1 * c3 - c1 * s2 * s3, c1 * c3 - s1 * s2 * s3
-    D[2, 0, 0], D[2, 1, 0], D[2, 2, 0] = 0.0, -c1 * c2, -s1 * c2
-    D[0, 0, 1], D[0, 1, 1], D[0, 2, 1] = -s2 * c3, s1 * c2 * c3, -c1 * c2 * c3
-    D[1, 0, 1], D[1, 1, 1], D[1, 2, 1] = s2 * s3, -s1 * c2 * s3, c1 * c2 * s3
-    D[2, 0, 1], D[2, 1, 1], D[2, 2, 1] = c2, s1 * s2, -c1 * s2
-    D[0, 0, 2], D[0, 1, 2], D[0, 2, 2] = -c2 * s3, c1 * c3 - s1 * s2 * s3, s1 * c3 + c1 * s2 * s3
-    D[1, 0, 2], D[1, 1, 2], D[1, 2, 2] = -c2 * c3, -c1 * s3 - s1 * s2 * c3, -s1 * s3 + c1 * s2 * c3
-    D[2, 0, 2], D[2, 1, 2], D[2, 2, 2] = 0.0, 0.0, 0.0
-
-
 def s_inverse_columns(K, o, phi2, phi3):
     """K[:, o:o+3] = K[:, o:o+3] S⁻¹(φ) (eqs 85, 86), S of eq 69, S⁻¹ = [[c3, -s3, 0],
     [s3 c2, c3 c2, 0], [-s2 c3, s2 s3, c2]] / c2. Returns LIN_GIMBAL where c2 = 0."""
@@ -186,8 +168,10 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
     Om, m, n = P[P_OM], P[P_M], int(P[P_NC])
     A, B = np.empty((3, 3)), np.empty((3, 3))
     dA, dB = np.empty((3, 3, 3)), np.empty((3, 3, 3))
-    euler123_fill(p[0], p[1], p[2], A, dA)
-    euler123_fill(p[6], p[7], p[8], B, dB)
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    euler123_partials(p[0], p[1], p[2], dA)
+    euler123_partials(p[6], p[7], p[8], dB)
     M[:, :] = 0.0
     C[:, :] = 0.0
     K[:, :] = 0.0
@@ -453,9 +437,8 @@ def tension_rows(P, p, active, G, te):
     and te[i] = AE_i (L_i - l0_i) / l0_i (eq 13) for a cable that carries load, zeros for one
     that does not (so that its tension is 0 whatever q). Returns LIN_OK or LIN_ZERO_LENGTH."""
     A, B = np.empty((3, 3)), np.empty((3, 3))
-    D = np.empty((3, 3, 3))
-    euler123_fill(p[0], p[1], p[2], A, D)
-    euler123_fill(p[6], p[7], p[8], B, D)
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
     y = np.zeros(10)                      # R where kernel.cable_vector reads it, y[7:10]
     y[7], y[8], y[9] = p[3], p[4], p[5]
     for i in range(int(P[P_NC])):

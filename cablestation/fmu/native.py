@@ -169,6 +169,9 @@ def emit(ir, triple):
     if len(entries) != 1:
         raise FmuBuildError(f"expected one C entry in the core's IR, found {[f.name for f in entries]}")
     entries[0].name = "cs_core"
+    unresolved = [f.name for f in module.functions if f.is_declaration and f.name.startswith(".numba.unresolved")]
+    if unresolved:      # numba leaves mutual recursion to its JIT's linker: the core must have none
+        raise FmuBuildError(f"the core's IR calls functions numba left unresolved (recursion?): {unresolved}")
     for value in [*module.functions, *module.global_variables]:
         if value.is_declaration:
             continue

@@ -62,6 +62,7 @@ CS_HIDDEN int numba_attempt_nocopy_reshape(intptr_t nd, const intptr_t *dims, co
 static char cs_dummy_object[64];
 CS_HIDDEN void *PyExc_RuntimeError = cs_dummy_object;
 CS_HIDDEN void *PyExc_SystemError = cs_dummy_object;
+CS_HIDDEN void *PyExc_StopIteration = cs_dummy_object;
 CS_HIDDEN void numba_gil_ensure(void *state) { (void)state; fault("an exception was raised"); }
 CS_HIDDEN void numba_gil_release(void *state) { (void)state; }
 CS_HIDDEN void numba_do_raise(void *excinfo) { (void)excinfo; fault("an exception was raised"); }
@@ -84,6 +85,12 @@ CS_HIDDEN void Py_DecRef(void *obj) { (void)obj; }
 CS_HIDDEN void Py_IncRef(void *obj) { (void)obj; }
 CS_HIDDEN void *PyUnicode_FromString(const char *s) { (void)s; return cs_dummy_object; }
 CS_HIDDEN void *PyBytes_FromStringAndSize(const char *s, intptr_t n) { (void)s; (void)n; return cs_dummy_object; }
+CS_HIDDEN void *PyUnicode_FromKindAndData(int kind, const void *data, intptr_t n) {
+    (void)kind; (void)data; (void)n;
+    return cs_dummy_object;
+}
+CS_HIDDEN intptr_t PyObject_Hash(void *obj) { (void)obj; return 0; }
+CS_HIDDEN void *PyTuple_Pack(intptr_t n, ...) { (void)n; fault("an exception was raised"); return cs_dummy_object; }
 CS_HIDDEN int PyGILState_Ensure(void) { fault("an exception was raised"); return 0; }
 CS_HIDDEN void PyGILState_Release(int state) { (void)state; }
 
