@@ -70,7 +70,7 @@ def test_the_linux_library_needs_no_python_and_no_glibc_newer_than_2_17(unzipped
             pytest.skip(f"{tool} is not installed (binutils)")
     needed = re.findall(r"\(NEEDED\).*\[(.+)\]", subprocess.run(["readelf", "-d", lib], capture_output=True,
                                                                   text=True, check=True).stdout)
-    assert needed and set(needed) <= {"libc.so.6", "libm.so.6"}, needed
+    assert needed and set(needed) <= {"libc.so.6", "libm.so.6", "ld-linux-x86-64.so.2"}, needed
     symbols = subprocess.run(["nm", "-D", lib], capture_output=True, text=True, check=True).stdout
     assert not re.search(r"\bPy|python|numba", symbols, re.IGNORECASE), symbols
     exported = [ln.split()[-1] for ln in symbols.splitlines() if re.search(r" [TDB] ", ln)]

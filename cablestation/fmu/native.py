@@ -119,25 +119,40 @@ def _probe_cxx(platform):
 
 # ---------------------------------------------------------------- the core as an object file
 def core_tag():
-    """What the emitted object depends on: the core's sources, numba's and llvmlite's versions."""
+    """What the core's IR depends on: the core's sources, numba's and llvmlite's versions, and
+    the C entry around it (:func:`core_ir`)."""
+    import inspect
+
     import llvmlite
     import numba
 
     return hashlib.sha256(compiled.core_path()[1].encode() + numba.__version__.encode()
-                          + llvmlite.__version__.encode() + _src("shim.c").read_bytes()).hexdigest()[:16]
+                          + llvmlite.__version__.encode() + inspect.getsource(core_ir).encode()).hexdigest()[:16]
 
 
 def core_object(platform):
-    """The compiled core as an object file for ``platform``, emitted once and kept in the cache folder."""
+    """The compiled core as an object file for ``platform``. Its IR (minutes of numba's time) and
+    each object (seconds of llvmlite's) are kept in the cache folder, the objects by the emitter's
+    source too."""
+    import inspect
+
     folder = compiled.cache_dir() / f"native-{core_tag()}"
-    path = folder / f"core-{platform}.o"
+    emitter = hashlib.sha256(inspect.getsource(emit).encode()).hexdigest()[:8]
+    path = folder / f"core-{platform}-{emitter}.o"
     if not path.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        data = emit(core_ir(), TARGETS[platform][0])
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        ir_path = folder / "core.ll"
+        if not ir_path.is_file():
+            _write(ir_path, core_ir().encode())
+        _write(path, emit(ir_path.read_text(), TARGETS[platform][0]))
     return path
+
+
+def _write(path, data):
+    """Write ``data`` to ``path`` atomically (a concurrent build sees the old file or the new)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 def core_ir():
@@ -155,8 +170,8 @@ def core_ir():
 
 
 def emit(ir, triple):
-    """An object file of ``ir`` for ``triple``, for a baseline x86-64 CPU, position independent;
-    only ``cs_core`` visible outside the library."""
+    """An object file of ``ir`` for ``triple``, for a baseline x86-64 CPU, position independent,
+    every symbol hidden from outside the library it is linked into."""
     import llvmlite.binding as llvm
 
     llvm.initialize_all_targets()
@@ -177,8 +192,8 @@ def emit(ir, triple):
             continue
         if value.linkage == llvm.Linkage.linkonce_odr:
             value.linkage = llvm.Linkage.external
-        if value.name != "cs_core" and value.linkage not in (llvm.Linkage.internal, llvm.Linkage.private):
-            value.visibility = llvm.Visibility.hidden
+        if value.linkage not in (llvm.Linkage.internal, llvm.Linkage.private):
+            value.visibility = llvm.Visibility.hidden           # the library exports the fmi2 functions only
     module.verify()
     return machine.emit_object(module)
 
