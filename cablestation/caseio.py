@@ -2,10 +2,10 @@
 
 This is the one place where units are converted. Unit names are parsed by pint, which is
 imported only when a file declares a unit other than SI whose factor is not yet in the unit
-cache (importing pint costs 0.4-0.7 s of start-up, more than the rest of a short command): each
-factor pint gives is kept in ``units-<hash>.json`` in the user's cache folder (that of
-:func:`cablestation.compiled.cache_dir`), keyed by the hash of pint's own definition files, so a
-pint with other definitions starts a new cache. The bundled cases live in
+cache (importing pint takes longer than the rest of a short command): each factor pint gives is
+kept in ``units-<hash>.json`` in the user's cache folder (:func:`cablestation.defaults.cache_dir`),
+keyed by the hash of pint's own definition files, so a pint with other definitions starts a new
+cache. The bundled cases live in
 ``cablestation/cases/*.toml`` and load by name.
 """
 
@@ -24,7 +24,7 @@ import numpy as np
 
 from .case import Body, Case, Cut, Scenario, Winch, input_problems, validate
 from .cases import bundled_cases
-from .defaults import T_END
+from .defaults import T_END, cache_dir
 from .errors import CaseError
 
 # Each unit key, its SI default and the dimensionality it must have.
@@ -51,8 +51,8 @@ def _registry():
     if _ureg is None:
         import pint
         try:
-            # pint's own cache of its parsed definitions (in the user's cache folder) cuts the
-            # registry's set-up from ~0.3 s to ~0.03 s; without a writable cache folder, parse.
+            # pint's own cache of its parsed definitions (in the user's cache folder) spares it
+            # parsing them in every process; without a writable cache folder, parse.
             _ureg = pint.UnitRegistry(cache_folder=":auto:")
         except OSError:
             _ureg = pint.UnitRegistry()
@@ -76,7 +76,6 @@ def _cache():
                     digest.update((folder / name).read_bytes())
                 except OSError:
                     digest.update(name.encode())
-            from .compiled import cache_dir
             path = cache_dir() / f"units-{digest.hexdigest()[:16]}.json"
             try:
                 table = json.loads(path.read_text())
@@ -164,7 +163,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
     problems = []
     typos = set()                       # "where.key" of required keys for which a typo was reported
     _unknown(problems, "", data, TOP_KEYS, typos)
-    factor = _unit_factors(problems, data.get("units", {}))
+    factor = unit_factors(problems, data.get("units", {}))
 
     def number(where, value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -272,7 +271,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         return Case(name=str(name), body1=Body(si(bodies[0][0], "mass"), si(bodies[0][1], "inertia")),
                     body2=Body(si(bodies[1][0], "mass"), si(bodies[1][1], "inertia")),
                     a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
-                    damping=raw.damping * factor["force"] / factor["velocity"], Omega=si(Omega, "rate"),
+                    damping=si(raw.damping, "damping"), Omega=si(Omega, "rate"),
                     tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")),
                     units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS})
     except CaseError as exc:
@@ -327,8 +326,10 @@ def _unknown(problems, where, table, allowed, typos=None):
                 typos.add(where + close[0])
 
 
-def _unit_factors(problems, units):
-    """Exact SI factors of the declared units, plus the derived ones the fields need."""
+def unit_factors(problems, units):
+    """Exact SI factors of the declared ``units`` (the ``[units]`` table), by kind: the keys of
+    UNIT_KEYS and the derived ``rate``, ``velocity`` and ``damping``; each bad entry is appended
+    to ``problems`` (its factor then 1, so that the other fields are still checked)."""
     if not isinstance(units, dict):
         problems.append("units: expected a table [units]")
         units = {}
@@ -364,4 +365,5 @@ def _unit_factors(problems, units):
         _remember(entry, factor[key])
     factor["rate"] = factor["angle"] / factor["time"]
     factor["velocity"] = factor["length"] / factor["time"]
+    factor["damping"] = factor["force"] / factor["velocity"]
     return factor

@@ -469,7 +469,7 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
 """)
     from dask.distributed import Client, LocalCluster
 
-    from cablestation import sweep_fmu
+    from cablestation.sweep import fmu_engine
     s = sweep.load_sweep(path)
     lib = sweep.run(s, tmp_path / "lib.parquet", scheduler=cluster.scheduler_address, quiet=True)
     # The FMU runs on a worker of its own, so that its counters below are this sweep's alone.
@@ -477,7 +477,7 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
         fmu = sweep.run(s, tmp_path / "fmu.parquet", engine="fmu", scheduler=own.scheduler_address, quiet=True)
         with Client(own.scheduler_address) as client:
             counts = client.run(lambda: [(v.extractions, v.instantiations, v.initializations)
-                                         for v in sweep_fmu._INSTANCES.values()])
+                                         for v in fmu_engine._INSTANCES.values()])
     assert lib.failed == fmu.failed == 2
     a, b = rows_of(tmp_path / "lib.parquet"), rows_of(tmp_path / "fmu.parquet")
     for x, y in zip(a, b, strict=True):
