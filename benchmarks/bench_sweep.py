@@ -12,17 +12,31 @@ function. The machine is shared, so its load drifts: the points are split into B
 Monte Carlo sweep each, seeds 1..B) and every block is run in turn in this process and on
 each cluster, so that all are timed under the same conditions; the clusters are started
 once, before (start-up is timed apart and not in the rates). ``--points`` runs fewer points
-(a quick check; the README's figures are the 2,000).
+(a quick check; the docs' figures are the 2,000).
+
+First it prints what a point costs against the nonlinear integration it cannot avoid: for
+``--ratio-points`` points (default 20), the median of each point's time (run_chunk: equilibrium,
+modes, both responses, metrics) over the time of a warm nonlinear run of the same design,
+scenario and t_end (``Station.simulate``, its equilibrium solved before the clock starts);
+target <= 2.5. ``--ratio-only`` stops there.
+
+Like dask's worker processes (distributed's ``pre-spawn-environ``), this process runs numpy
+with one BLAS thread, so that the in-process figures are comparable to the workers'.
 """
 
-import argparse
-import math
 import os
-import tempfile
-import time
-from pathlib import Path
 
-from cablestation import sweep
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from cablestation import Station, sweep  # noqa: E402
 
 SWEEP = """
 case = "fig3"
@@ -38,11 +52,43 @@ seed = {seed}
 """
 
 
+def point_ratio(s, n):
+    """Median over n points of (the point's time) / (a warm nonlinear run of its design), with
+    the medians of both times [s]."""
+    ids, values = s.points()
+    sweep.run_chunk(s, ids[:1], values[:1])              # compiled code and caches loaded
+    point, run, ratio = [], [], []
+    for k in range(min(n, len(ids))):
+        row = sweep.run_chunk(s, ids[k:k + 1], values[k:k + 1])[0]
+        if row["error"] is not None:
+            raise SystemExit(f"point {k} failed: {row['error']}")
+        case, _ = s.design(values[k])
+        st = Station(case)
+        st.simulate(s.scenario, t_end=s.t_end, dt=s.dt, rtol=s.rtol)       # warm: equilibrium and code
+        t0 = time.perf_counter()
+        st.simulate(s.scenario, t_end=s.t_end, dt=s.dt, rtol=s.rtol)
+        run.append(time.perf_counter() - t0)
+        point.append(row["seconds"])
+        ratio.append(point[-1] / run[-1])
+    return statistics.median(ratio), statistics.median(point), statistics.median(run)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=2000, help="number of points (default 2000)")
     ap.add_argument("--blocks", type=int, default=10, help="blocks the runs are interleaved in (default 10)")
+    ap.add_argument("--ratio-points", type=int, default=20, help="points timed for the ratio (default 20)")
+    ap.add_argument("--ratio-only", action="store_true", help="print the point-to-integration ratio only")
     args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
+        path = Path(tmp) / "ratio.toml"
+        path.write_text(SWEEP.format(n=max(1, args.ratio_points), seed=0))
+        ratio, point, run = point_ratio(sweep.load_sweep(path), args.ratio_points)
+    print(f"a point against its nonlinear run (Case I, 300 s, median of {args.ratio_points}): "
+          f"point {point * 1e3:.1f} ms, "
+          f"warm nonlinear run {run * 1e3:.1f} ms, ratio {ratio:.2f}   (target <= 2.5)", flush=True)
+    if args.ratio_only:
+        return
     from dask.distributed import LocalCluster
 
     cores = os.cpu_count() or 1

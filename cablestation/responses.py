@@ -147,7 +147,11 @@ def linear_propagator(lm, dt):
 
 
 def simulate_linear(lm, q0, qdot0, t, torques=None):
-    """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3))."""
+    """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3)).
+
+    x = (q, q') follows x(t + h) = Φ(h) x(t) + Γ(h) u (:func:`linear_propagator`), one map per
+    step size h (t's steps rounded to 1e-12 s).
+    """
     t = checks.times(t)
     q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
     if torques is not None and checks.torques(torques, len(t)).shape != (2, 3):
@@ -155,14 +159,40 @@ def simulate_linear(lm, q0, qdot0, t, torques=None):
     u = np.zeros(6) if torques is None else np.asarray(torques, float).ravel()
     X = np.empty((len(t), 18))
     X[0] = np.r_[q0, qdot0]
+    h = np.round(np.diff(t), 12)
+    ends = np.r_[np.flatnonzero(h[1:] != h[:-1]) + 1, len(h)]       # runs of equal steps: h[i:j]
     maps = {}
-    for i in range(1, len(t)):
-        dt = round(t[i] - t[i - 1], 12)
-        if dt not in maps:
-            maps[dt] = linear_propagator(lm, dt)
-        Phi, Gam = maps[dt]
-        X[i] = Phi @ X[i - 1] + Gam @ u
+    i = 0
+    for j in ends.tolist():
+        if h[i] not in maps:
+            maps[h[i]] = linear_propagator(lm, h[i])
+        Phi, Gam = maps[h[i]]
+        X[i + 1:j + 1] = _uniform_run(Phi, Gam @ u, X[i], j - i)
+        i = j
     return linear_outputs(lm, t, X[:, :9], X[:, 9:])
+
+
+def _uniform_run(Phi, g, x0, n):
+    """x_1 .. x_n of x_{k+1} = Φ x_k + g from x_0, shape (n, len(x0)).
+
+    In blocks of m ≈ √n steps: the powers Φ^1 .. Φ^m, stacked, and the sums c_j = Σ_{i<j} Φ^i g
+    are made once; then each block is x_{b+j} = Φ^j x_b + c_j, one matrix-vector product."""
+    d = len(x0)
+    m = max(1, min(n, int(np.sqrt(n))))
+    P = np.empty((m, d, d))
+    c = np.empty((m, d))
+    P[0], c[0] = Phi, g
+    for j in range(1, m):
+        P[j] = Phi @ P[j - 1]
+        c[j] = Phi @ c[j - 1] + g
+    P = P.reshape(m * d, d)
+    out = np.empty((n, d))
+    x = x0
+    for b in range(0, n, m):
+        k = min(m, n - b)
+        out[b:b + k] = (P[:k * d] @ x).reshape(k, d) + c[:k]
+        x = out[b + k - 1]
+    return out
 
 
 def linear_outputs(lm, t, q, qdot):
