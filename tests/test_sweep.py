@@ -507,3 +507,66 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
     # run), 1 for each of the 2 failures. A worker that crashed and was restarted by its nanny
     # (dask reruns its tasks) would have lost these counts.
     assert list(counts.values()) == [[(1, 1, 4 * 3 + 2 * 1)]]
+
+
+# ----------------------------------------------------------------------------- scenarios with winches and cuts
+SCHEDULED = """
+case = "fig3"
+scenario = "{scenario}"
+t_end = 60.0
+[units]
+angle = "deg"
+force = "lbf"
+[grid]
+spin_rate = {{ values = [5.0, 6.0] }}
+"cable[*].AE" = {{ values = [40000.0, 50000.0] }}
+"""
+
+
+def _simulated(row, scenario):
+    """Station.simulate of a row's design, built here from fig3 (not through the sweep file)."""
+    import dataclasses
+
+    from cablestation import Station
+    design = dataclasses.replace(load_case("fig3"), Omega=row["spin_rate"], AE=np.full(4, row["cable[*].AE"]))
+    st = Station(design)
+    r = st.simulate(scenario, t_end=60.0)
+    E = r.energy
+    return {"max_tension": r.tensions.max(), "energy_drift": np.abs(E - E[0]).max() / abs(E[0]),
+            "slack_fraction": np.mean(((r.tensions <= 0) & ~r.cut).any(axis=1)),
+            "separation": st.equilibrium.separation}
+
+
+@pytest.mark.parametrize("engine", ["library", pytest.param("fmu", marks=[pytest.mark.fmu, pytest.mark.slow])])
+@pytest.mark.parametrize("scenario", ["cut1", "deploy"])
+def test_a_sweep_runs_its_scenarios_winches_and_cuts_as_simulate_does(tmp_path, cluster, engine, scenario):
+    if engine == "fmu":
+        pytest.importorskip("fmpy")
+        pytest.importorskip("pythonfmu")
+    s = sweep.load_sweep(write(tmp_path / "s.toml", SCHEDULED.format(scenario=scenario)))
+    out = tmp_path / "s.parquet"
+    result = sweep.run(s, out, engine=engine, scheduler=cluster.scheduler_address, quiet=True)
+    assert (result.computed, result.failed) == (4, 0)
+    rows = rows_of(out)
+    assert "linear_error" not in rows[0]              # the linear model takes no winch or cut
+    for row in rows:
+        ref = _simulated(row, scenario)
+        # Both integrate at rtol 1e-10 (the FMU with its own steps and atol): far within 1e-6.
+        for k in ("max_tension", "separation"):
+            assert row[k] == pytest.approx(ref[k], rel=1e-6), k
+        assert row["energy_drift"] == pytest.approx(ref["energy_drift"], rel=1e-6)
+        assert row["slack_fraction"] == ref["slack_fraction"]
+    if scenario == "cut1":
+        # The issue's figures (fig3, cut1, 60 s): `cablestation simulate` gives 10,267 N and 7,619 N
+        # where the sweep that dropped the cut gave 5,773 N and 4,624 N.
+        by_design = {(round(np.degrees(r["spin_rate"]), 9), round(r["cable[*].AE"] / 4.4482216152605)): r
+                     for r in rows}
+        assert by_design[(6.0, 50000)]["max_tension"] == pytest.approx(10267, abs=0.5)
+        assert by_design[(5.0, 40000)]["max_tension"] == pytest.approx(7619, abs=0.5)
+
+
+def test_sweeping_the_length_of_a_winched_cable_is_refused(tmp_path):
+    text = 'case = "fig3"\nscenario = "deploy"\n[grid]\n"cable[2].l0" = { values = [30.0] }\n'
+    with pytest.raises(CaseError, match=r'grid\."cable\[2\]\.l0": the winch of scenario .deploy. sets the unstretched '
+                                        r"length of cable 2 during the run"):
+        sweep.load_sweep(write(tmp_path / "w.toml", text))
