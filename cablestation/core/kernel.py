@@ -191,10 +191,15 @@ CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
 
+def params_size(n):
+    """The size of the flat parameter array P for n cables."""
+    return P_CAB + CAB * n
+
+
 def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref):
     """The flat parameter array of :func:`rhs_numba`."""
     n = len(AE)
-    P = np.zeros(P_CAB + CAB * n)
+    P = np.zeros(params_size(n))
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
     P[P_I1:P_I1 + 9] = np.asarray(I1, float).ravel()
     P[P_I1INV:P_I1INV + 9] = np.linalg.inv(I1).ravel()
@@ -823,10 +828,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
-             "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
-             "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_sums",
-             "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
-"""The functions the compiled path compiles (besides the primitives it binds)."""
 INLINE = ("quat_fill", "relative_rotation", "cable_sums")
-"""Those of ALGORITHM it inlines where they are called."""
+"""The functions the compiled path inlines where they are called."""
