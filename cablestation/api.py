@@ -86,7 +86,7 @@ class Tabular:
             The path written, the CSV text (``path=None``) or None (a file object was given).
         """
         cols = self.columns()
-        # one (n, columns) array made Python floats at once: 5x faster than float() per value
+        # one (n, columns) array made Python floats at once, not float() per value
         rows = np.column_stack([np.asarray(v, float) for v in cols.values()]).tolist()
         if path is None:
             buf = io.StringIO()
@@ -104,8 +104,8 @@ def _write_csv(f, cols, rows):
     writer = csv.writer(f)
     writer.writerow(cols)
     if rows:
-        # The rows' repr, made in one C call, is the CSV body (repr(float) round-trips; no
-        # number's repr holds ", " or "]"): 0.20 s instead of 0.28 s for Case I's 6001 x 21 values.
+        # The rows' repr, made in one C call, is the CSV body: repr(float) round-trips, and no
+        # number's repr holds ", " or "]".
         f.write(repr(rows)[2:-2].replace("], [", "\r\n").replace(", ", ",") + "\r\n")
 
 

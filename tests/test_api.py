@@ -9,8 +9,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 import cablestation as cs
-from cablestation import api, linear, responses
-from cablestation import equilibrium as eqm
+from cablestation import api, responses
 
 from conftest import general_case
 
@@ -35,32 +34,48 @@ def test_api_docstring_examples():
     assert result.attempted >= 3 and result.failed == 0
 
 
-def test_station_computes_each_model_once_and_matches_the_core(fig3):
+def test_station_computes_each_model_once_about_a_true_equilibrium(fig3):
     st = cs.Station(fig3)
     assert st.equilibrium is st.equilibrium and st.linear.equilibrium is st.equilibrium
     assert st.modes() is st.modes()
-    e = eqm.solve(fig3)
-    assert_array_equal(st.equilibrium.p, e.p)
-    assert_array_equal(st.linear.K, linear.linearize(fig3, e).K)
+    # An equilibrium by its definition, not by the solver: the nonlinear RHS (eqs 1-15) vanishes
+    # there but for the spin (the quaternions turn at Omega, the rest stands still).
+    from cablestation.coords import state_from_q
+    from cablestation.nonlinear import SLICES, Model
+    y = state_from_q(st.equilibrium, fig3.Omega, np.zeros(9), np.zeros(9))
+    dy = Model(fig3).rhs(0.0, y)
+    for part in ("omega1", "R", "Rdot", "omega2"):
+        assert np.abs(dy[getattr(SLICES, part)]).max() < 1e-9 * max(1.0, np.abs(y).max()), part
+    # The paper's R_e = 190.68 ft for Fig. 3's design, given to 0.01 ft.
+    assert st.equilibrium.separation == pytest.approx(190.68 * 0.3048, abs=0.005 * 0.3048)
     assert cs.Station("fig3").case.name == "fig3"              # by name as well as by Case
 
 
+def _exact_linear(lm, x0, t):
+    """x(t) = exp(F t) x0 at each time, straight from the matrix exponential (no stepping)."""
+    from scipy.linalg import expm
+    F, _ = lm.state_space()
+    return np.array([expm(F * tk) @ x0 for tk in t])
+
+
 @pytest.mark.parametrize("model", ["nonlinear", "linear"])
-def test_simulate_is_the_core_response_with_a_table(model, tmp_path):
+def test_simulate_gives_the_models_response_with_a_table(model, tmp_path):
     # A generated design, not the paper's: products of inertia, unequal non-parallel cables.
     case = general_case(tension_only=True)
     st = cs.Station(case)
     q0 = np.array([0.01, -0.02, 0.005, 0.1, -0.05, 0.08, -0.01, 0.015, 0.02])
     t = np.linspace(0.0, 20.0, 41)
     r = st.simulate(model=model, q0=q0, t=t)
-    e = eqm.solve(case)
-    if model == "linear":
-        ref = responses.simulate_linear(linear.linearize(case, e), q0, np.zeros(9), t)
-    else:
-        ref = responses.simulate_nonlinear(case, e, q0, np.zeros(9), t, rtol=api.DEFAULT_RTOL)
     assert isinstance(r, responses.Response) and r.model == model
-    assert_array_equal(r.q, ref.q)
-    assert_array_equal(r.tensions, ref.tensions)
+    assert_array_equal(r.t, t)
+    assert np.abs(r.q[0] - q0).max() < 1e-12 and np.abs(r.qdot[0]).max() < 1e-12
+    if model == "linear":
+        x = _exact_linear(st.linear, np.r_[q0, np.zeros(9)], t)
+        assert np.abs(np.c_[r.q, r.qdot] - x).max() < 1e-10 * np.abs(x).max()
+    else:
+        # Undamped, no torque: energy and inertial angular momentum are invariants (eqs 1-15).
+        assert np.abs(r.energy - r.energy[0]).max() < 1e-8 * abs(r.energy[0])
+        assert np.abs(r.H - r.H[0]).max() < 1e-8 * np.abs(r.H[0]).max()
     path = r.to_csv(tmp_path / "r.csv")
     table = np.genfromtxt(path, delimiter=",", names=True)
     assert table.dtype.names == tuple(r.columns())
@@ -68,6 +83,23 @@ def test_simulate_is_the_core_response_with_a_table(model, tmp_path):
     assert_array_equal(table["r1"], r.q[:, 3])                 # repr() keeps every digit
     assert_array_equal(table[f"tension_{case.N}"], r.tensions[:, -1])
     assert r.units()["omega2_3"] == "rad/s" and r.units()["r2"] == "m" and r.units()["theta1"] == "rad"
+
+
+def test_the_linear_response_on_a_long_uniform_grid_is_the_exact_one(fig3):
+    # 3,000 steps in blocks of matrix products, with constant torques, against exp(F t) of the
+    # augmented system at each time: the exact solution, to the round-off of 3,000 products.
+    from scipy.linalg import expm
+    st = cs.Station(fig3)
+    q0, qdot0 = st.initial_conditions("case1")
+    T = np.array([[0.0, 50.0, -20.0], [10.0, 0.0, 30.0]])
+    r = st.simulate("case1", model="linear", t_end=300.0, dt=0.1, torques=T)
+    F, G = st.linear.state_space()
+    big = np.zeros((24, 24))
+    big[:18, :18], big[:18, 18:] = F, G
+    x0 = np.r_[q0, qdot0, T.ravel()]
+    for k in (1, 7, 1000, 2999, 3000):
+        x = (expm(big * r.t[k]) @ x0)[:18]
+        assert np.abs(np.r_[r.q[k], r.qdot[k]] - x).max() < 1e-9 * np.abs(x).max(), k
 
 
 def test_to_dataframe_carries_the_units(fig3):
@@ -83,10 +115,15 @@ def test_compare_holds_both_models_and_the_metrics(fig3):
     st = cs.Station(fig3)
     c = st.compare("case1", t_end=30.0, dt=0.5)
     assert c.nonlinear.model == "nonlinear" and c.linear.model == "linear"
-    assert c.metrics == responses.compare(c.nonlinear, c.linear, st.equilibrium)
     cols = c.columns()
+    # The paper's distance is |R| in the nonlinear model and |R_e| + e.r to first order in the
+    # linear one, which differs from the linear |R_e + r| by less than |r|^2 / |R_e|.
+    assert_array_equal(cols["distance_nonlinear"], c.nonlinear.separation)
+    r = c.linear.q[:, 3:6]
+    bound = np.sum(r ** 2, axis=1) / st.equilibrium.separation
+    assert np.all(np.abs(cols["distance_linear"] - c.linear.separation) <= bound + 1e-12)
     d = np.abs(cols["distance_linear"] - cols["distance_nonlinear"])
-    assert d.max() == c.metrics["distance"][0]
+    assert c.metrics["distance"] == pytest.approx((d.max(), np.sqrt(np.mean(d ** 2))), rel=1e-12)
     assert c.units()["distance_linear"] == "m" and c.units()["phi1_nonlinear"] == "rad"
     assert c.to_csv().splitlines()[0].startswith("time,distance_nonlinear,distance_linear,phi1_nonlinear")
 
