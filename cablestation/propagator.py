@@ -33,7 +33,7 @@ import numpy as np
 from . import checks
 from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
 from .core import kernel
-from .errors import CaseError, SimulationError
+from .errors import InputError, SimulationError
 from .nonlinear import SLICES, Model
 
 AMPLITUDE_FLOOR = 1e-3
@@ -118,7 +118,7 @@ def _compiled(model, compiled, what):
         return None
     if type(model) is not Model:      # a subclass may change the RHS; only Model's is compiled
         if compiled:
-            raise CaseError([f"compiled: the compiled path has the RHS of Model, not of {type(model).__name__}"])
+            raise InputError(f"compiled: the compiled path has the RHS of Model, not of {type(model).__name__}")
         return None
     try:
         return getattr(loader, what)()
@@ -169,7 +169,7 @@ class Propagator:
         self.atol = self._rtol * np.asarray(scale, float)
         y0 = np.array(y0, dtype=float)
         if y0.shape != (20,) or self.atol.shape != (20,):
-            raise CaseError([f"y0, scale: expected shape (20,), got {y0.shape} and {self.atol.shape}"])
+            raise InputError(f"y0, scale: expected shape (20,), got {y0.shape} and {self.atol.shape}")
         if not np.all(np.isfinite(y0)):
             raise SimulationError(f"state at t = {t0:.6g} s: all components must be finite, got {y0.tolist()}")
         # the integrator's state (layout in cablestation.kernel); st[ST_T] is the current time
@@ -273,19 +273,19 @@ class Propagator:
         """
         T = np.array([T1, T2], dtype=float)
         if T.shape != (2, 3) or not np.all(np.isfinite(T)):
-            raise SimulationError(f"inputs T1, T2: expected two finite 3-vectors, got {np.asarray(T).tolist()}")
+            raise InputError(f"inputs T1, T2: expected two finite 3-vectors, got {np.asarray(T).tolist()}")
         m, n = self.model, len(self.model.AE)
         rates = m.l0dot
         if l0dot is not None:
             rates = np.array(l0dot, dtype=float)
             if rates.shape != (n,) or not np.all(np.isfinite(rates)):
-                raise SimulationError(f"input l0dot: expected {n} finite payout rates [m/s], got "
-                                      f"{np.asarray(l0dot).tolist()}")
+                raise InputError(f"input l0dot: expected {n} finite payout rates [m/s], got "
+                                 f"{np.asarray(l0dot).tolist()}")
         alive = m.alive
         if cut is not None:
             c = np.asarray(cut)
             if c.shape != (n,) or c.dtype != bool:
-                raise SimulationError(f"input cut: expected {n} booleans, got {c.tolist()}")
+                raise InputError(f"input cut: expected {n} booleans, got {c.tolist()}")
             alive = m.alive & ~c
         changed = False
         if not np.array_equal(T, m.T_ext):

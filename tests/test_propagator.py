@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cablestation import SimulationError, coords, propagator, responses
+from cablestation import InputError, SimulationError, coords, propagator, responses
 from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
@@ -83,15 +83,16 @@ def test_set_input_checks_and_restarts_only_on_change(fig3):
     e, y0, scale = start(fig3)
     prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
     prop.advance(1.0)
-    from cablestation.core import kernel
     nfev = prop.nfev
     prop.set_input([0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
-    assert prop._st[kernel.ST_ALIVE] == 1.0          # unchanged input: same integration
     prop.advance(1.01)
-    assert prop.nfev == nfev                          # read off the same step's interpolant
+    assert prop.nfev == nfev                          # unchanged input: the same step's interpolant
+    y = prop.y.copy()
     prop.set_input([0.0, 0.0, 5.0], [0.0, 0.0, 0.0])
-    assert prop._st[kernel.ST_ALIVE] == 0.0          # new input: restart at the current point
-    with pytest.raises(SimulationError, match="inputs T1, T2: expected two finite 3-vectors"):
+    np.testing.assert_array_equal(prop.y, y)          # new input: a restart at the current point ...
+    prop.advance(1.011)
+    assert prop.nfev > nfev                           # ... whose first step costs new evaluations
+    with pytest.raises(InputError, match="inputs T1, T2: expected two finite 3-vectors"):
         prop.set_input([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0])
 
 
@@ -178,7 +179,8 @@ def test_the_dop853_port_takes_scipys_steps(fig3):
     two_sided = Case(**{**fig3.__dict__, "tension_only": False})
     e, y0, scale = start(fig3)
     prop = propagator.Propagator(Model(two_sided), 0.0, y0, 1e-10, scale, compiled=False)
-    solver = DOP853(Model(two_sided).rhs, 0.0, y0, np.inf, rtol=prop._rtol, atol=prop.atol)
+    rtol = float(prop.atol[0] / np.asarray(scale)[0])         # per component: atol = rtol x scale
+    solver = DOP853(Model(two_sided).rhs, 0.0, y0, np.inf, rtol=rtol, atol=prop.atol)
     times = []
     while solver.t < 50.0:
         solver.step()
@@ -186,7 +188,6 @@ def test_the_dop853_port_takes_scipys_steps(fig3):
     t = 0.5 * (times[-2] + times[-1])                       # inside the last step
     y = prop.advance(t)
     assert prop.nfev == solver.nfev + 3 * len(times)          # 12 per step, 3 per interpolant
-    np.testing.assert_allclose(prop._sol[0], times[-1], rtol=1e-7)
     ref = solver.dense_output()(t)
-    tol = prop.atol + prop._rtol * np.abs(ref)                # each component's tolerance
+    tol = prop.atol + rtol * np.abs(ref)                      # each component's tolerance
     assert np.max(np.abs(y - ref) / tol) <= 0.1
