@@ -11,6 +11,22 @@ from cablestation.rotations import expm_skew
 FT = 0.3048  # exact, by definition of the international foot
 
 
+@pytest.fixture(scope="session", autouse=True)
+def cache_dir(tmp_path_factory):
+    """One cache folder for the whole test session (kernel copies, numba's cache, the
+    ahead-of-time module, pint's unit factors), never the user's ~/.cache: the folder in
+    CABLESTATION_CACHE_DIR if the run sets one (to keep compiled code between runs), else a
+    new one. Subprocesses the tests start inherit it."""
+    import os
+    from pathlib import Path
+
+    given = os.environ.get("CABLESTATION_CACHE_DIR")
+    path = Path(given) if given else tmp_path_factory.mktemp("cablestation-cache")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CABLESTATION_CACHE_DIR", str(path))
+        yield path
+
+
 @pytest.fixture(scope="session")
 def fig3():
     return load_case("fig3")

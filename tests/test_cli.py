@@ -1,6 +1,5 @@
 """The command line, including the main job (`cablestation demo`)."""
 
-import argparse
 import json
 import os
 import re
@@ -88,22 +87,78 @@ def test_errors_are_one_clear_line(capsys):
     assert code == 2 and "--spin-rates: expected A:B:N" in err
 
 
-def test_compare_reports_max_and_rms(capsys, tmp_path):
+@pytest.fixture
+def figures(monkeypatch):
+    """The matplotlib figures the commands save, in order (each still saved to its file)."""
+    from matplotlib.figure import Figure
+    saved, save = [], Figure.savefig
+
+    def record(self, *args, **kwargs):
+        saved.append(self)
+        return save(self, *args, **kwargs)
+    monkeypatch.setattr(Figure, "savefig", record)
+    return saved
+
+
+def _same_shape(a, b):
+    """a and b equal up to a positive factor (a unit), to round-off."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return a.shape == b.shape and np.allclose(a / np.abs(a).max(), b / np.abs(b).max(), rtol=1e-9, atol=1e-12)
+
+
+def test_compare_reports_max_and_rms(capsys, tmp_path, figures, fig3):
     code, out, _ = run_cli(capsys, "compare", "fig3", "--scenario", "case1", "--json", "--plot",
                            str(tmp_path / "c.png"))
     data = json.loads(out)                               # stdout holds the JSON alone
     assert code == 0 and (tmp_path / "c.png").stat().st_size > 10_000
     assert set(data) == set(responses.PAPER_QUANTITIES)
     assert data["distance"]["max"] / FT < 0.05 and data["distance"]["rms"] <= data["distance"]["max"]
+    # The figure: every panel against the 300 s of Case I; the tension panel draws the
+    # nonlinear tensions of each cable and the linear one of cable 1, in whatever unit it labels.
+    (fig,) = figures
+    for ax in fig.axes:
+        assert ax.get_lines() and ax.get_ylabel(), ax.get_title()
+        for line in ax.get_lines():
+            x = line.get_xdata()
+            assert x[0] == 0.0 and x[-1] == 300.0 and len(x) == 3001, ax.get_title()
+    assert any("time" in ax.get_xlabel() and "[s]" in ax.get_xlabel() for ax in fig.axes)
+    tension = next(ax for ax in fig.axes if "tension" in ax.get_ylabel())
+    from cablestation import Station
+    c = Station(fig3).compare("case1")
+    drawn = [line.get_ydata() for line in tension.get_lines()]
+    for k in range(fig3.N):
+        assert any(_same_shape(y, c.nonlinear.tensions[:, k]) for y in drawn), f"cable {k + 1}"
+    assert any(_same_shape(y, c.linear.tensions[:, 0]) for y in drawn)
+    assert all(ax.get_ylim()[0] <= min(l.get_ydata().min() for l in ax.get_lines()) for ax in fig.axes)
+    assert all(ax.get_ylim()[1] >= max(l.get_ydata().max() for l in ax.get_lines()) for ax in fig.axes)
 
 
-def test_modes_and_campbell(capsys, tmp_path, fig3):
+def test_modes_and_campbell(capsys, tmp_path, fig3, figures):
     code, out, _ = run_cli(capsys, "modes", "fig3", "--plot", str(tmp_path / "m.png"))
     assert code == 0 and "axial stretch (r1" in out and (tmp_path / "m.png").exists()
     code, out, _ = run_cli(capsys, "campbell", "fig3", "--spin-rates", "0.05:0.95:10", "--log", "--plot",
                            str(tmp_path / "cb.png"))
     assert code == 0 and "no equilibrium" in out and (tmp_path / "cb.png").exists()
     assert "unstable spin-rate ranges: none" in out
+    modes_fig, campbell_fig = figures
+    # A panel per mode, each titled with its frequency [rad/s], a bar per coordinate of q.
+    freqs = linear.linearize(fig3, eqm.solve(fig3)).modes().frequencies
+    assert len(modes_fig.axes) == len(freqs) == 8
+    for ax, w in zip(modes_fig.axes, freqs, strict=True):
+        assert f"{w:.4f}" in ax.get_title() and len(ax.patches) >= 9, ax.get_title()
+    # The Campbell diagram: frequency against spin rate over the rates asked for (0.95 rad/s is
+    # past the centrifugal limit, 0.8826 rad/s: no point there), one curve per tracked mode.
+    (ax,) = campbell_fig.axes
+    assert "spin rate" in ax.get_xlabel() and "frequency" in ax.get_ylabel() and ax.get_yscale() == "log"
+    rates = np.linspace(0.05, 0.95, 10)
+    lines = [line for line in ax.get_lines() if len(line.get_xdata()) == len(rates)]
+    spin = [line for line in lines if np.array_equal(line.get_xdata(), line.get_ydata())]
+    curves = [line for line in lines if line not in spin]
+    assert len(spin) == 1 and len(curves) == 8           # the line frequency = spin rate, and the modes
+    for line in curves:
+        assert _same_shape(line.get_xdata(), rates)
+        y = np.asarray(line.get_ydata(), float)
+        assert np.all(np.isnan(y[-1:])) and np.all(y[:-1] > 0)
 
 
 @pytest.mark.fmu
@@ -216,23 +271,49 @@ def test_a_closed_pipe_ends_quietly(argv, lines):
     assert p.wait() == 1 and err == ""
 
 
-def test_every_option_is_explained_with_its_default():
-    from cablestation.cli import build_parser
-    parser = build_parser()
-    assert parser.description.startswith("Dynamics of a spinning space station")
-    commands = parser._subparsers._group_actions[0].choices
-    assert {"equilibrium", "scenarios", "simulate", "compare", "build-fmu", "demo"} <= set(commands)
-    for name, sub in commands.items():
-        for action in sub._actions:
-            if action.dest == "help":
-                continue
-            assert action.help, (name, action.dest)
-            if action.dest == "case":
-                assert "bundled name (fig3)" in action.help and "TOML case file" in action.help, name
-            elif action.option_strings and not action.required and not isinstance(action, argparse._StoreTrueAction):
-                assert "default" in action.help, (name, action.dest)
-    t_end = next(a for a in commands["simulate"]._actions if a.dest == "t_end")
-    assert "300 s" in t_end.help
+def _help(capsys, *argv):
+    with pytest.raises(SystemExit) as exit_:
+        main([*argv, "--help"])
+    assert exit_.value.code == 0
+    return capsys.readouterr().out
+
+
+def _entries(text, section):
+    """The entries of a help section ("options:", "positional arguments:"): name -> its text."""
+    if f"\n{section}\n" not in text:
+        return {}
+    body = text.split(f"\n{section}\n", 1)[1].split("\n\n", 1)[0]
+    entries, name = {}, None
+    for line in body.splitlines():
+        if re.match(r"^  \S", line):
+            name, _, rest = line.strip().partition("  ")
+            entries[name] = rest.strip()
+        elif name is not None:
+            entries[name] += " " + line.strip()
+    return entries
+
+
+def test_every_option_is_explained_with_its_default(capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "250")                  # one line an entry where it fits
+    top = _help(capsys)
+    assert "Dynamics of a spinning space station" in top
+    listed = top.split("\npositional arguments:\n", 1)[1].split("\n\n", 1)[0]
+    commands = re.findall(r"^    (\S+)", listed, re.M)             # the COMMAND choices, 4 spaces in
+    assert {"equilibrium", "scenarios", "simulate", "compare", "build-fmu", "demo"} <= set(commands), commands
+    for name in commands:
+        text = _help(capsys, name)
+        usage = text.split("\n\n", 1)[0]
+        for arg, help_text in _entries(text, "positional arguments:").items():
+            assert help_text, (name, arg)
+            if arg == "case":
+                assert "bundled name (fig3)" in help_text and "TOML case file" in help_text, name
+        for opt, help_text in _entries(text, "options:").items():
+            assert help_text, (name, opt)
+            flag, *metavar = opt.split(" ", 1)
+            optional = re.search(rf"\[{re.escape(flag.rstrip(','))}[ \]]", usage)
+            if metavar and optional and flag not in ("-h,", "--help"):
+                assert "default" in help_text, (name, opt)
+    assert "300 s" in _entries(_help(capsys, "simulate"), "options:")["--t-end S"]
 
 
 def test_scenarios_are_listed_with_their_duration(capsys):

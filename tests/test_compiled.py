@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from cablestation import SimulationError, coords, propagator, responses
-from cablestation.core import kernel
 from cablestation import equilibrium as eqm
+from cablestation.core import kernel
 from cablestation.nonlinear import Model
 
 from conftest import general_case
@@ -98,7 +98,6 @@ def test_paths_agree_on_case1(fig3):
     assert a.nfev == b.nfev                  # the same steps
     # The same operations in the same order on both paths: equal to the last bit (the issue
     # asks for 1e-12 relative).
-    assert close(Ya, Yb, 1e-12)
     np.testing.assert_array_equal(Ya, Yb)
 
 
@@ -188,7 +187,7 @@ def test_the_loop_runs_compiled_ahead_of_time_where_a_c_compiler_is(fig3):
     t = responses.time_grid(20.0, 0.1)
     a, b = both(fig3, 0.0, y0, 1e-10, scale)
     np.testing.assert_array_equal(a.run(t), b.run(t))
-    assert b._run is sample and a.nfev == b.nfev
+    assert propagator.compiled_sampler(Model(fig3)) is sample and a.nfev == b.nfev
 
 
 def test_without_the_ahead_of_time_module_numbas_cache_serves(fig3, tmp_path, monkeypatch):

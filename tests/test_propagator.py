@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from cablestation import InputError, SimulationError, coords, propagator, responses
-from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
+from cablestation.core import kernel
 from cablestation.nonlinear import SLICES, Model
 
 

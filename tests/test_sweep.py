@@ -87,14 +87,16 @@ def test_bad_sweep_file_is_refused_naming_the_key(tmp_path, text, errmsg):
         sweep.load_sweep(write(tmp_path / "bad.toml", text))
 
 
-def test_bad_sweep_file_stops_the_command_before_anything_runs(capsys, tmp_path):
+def test_bad_sweep_file_stops_the_command_before_anything_runs(capsys, tmp_path, monkeypatch):
+    from cablestation.sweep import driver
+    started = []
+    monkeypatch.setattr(driver, "_start_client", lambda *args: started.append(args))
     path = write(tmp_path / "bad.toml", 'case = "fig3"\n[grid]\n"cable[9].AE" = { values = [1.0] }')
     out = tmp_path / "r.parquet"
-    start = time.perf_counter()
     code, stdout, err = cli(capsys, "sweep", path, "--out", out)
     assert code == 2 and "cable[9].AE" in err and "out of range" in err and stdout == ""
     assert "Traceback" not in err and not out.exists() and not Path(str(out) + ".parts").exists()
-    assert time.perf_counter() - start < 5          # no cluster was started (that takes seconds)
+    assert started == []                            # no cluster was started
     code, _, err = cli(capsys, "sweep", write(tmp_path / "ok.toml", 'case = "fig3"\n[grid]\nspin_rate = '
                                               '{ values = [0.1] }'), "--out", out, "--plot", "spin_rate", "-",
                        "nosuch", tmp_path / "p.png")
@@ -155,7 +157,18 @@ def test_invalid_design_is_a_case_error_as_in_a_case_file(tmp_path):
     assert rows[0]["error"] == "fig3: cable[2].AE: must be > 0, got -5.0" and "separation" not in rows[0]
 
 
-def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path):
+def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path, monkeypatch):
+    timers = []
+
+    class Watchdog(threading.Timer):            # each point's watchdog, and whether it fired
+        def __init__(self, interval, function, args=None, kwargs=None):
+            def fire(*a, **k):
+                self.fired = True
+                return function(*a, **k)
+            super().__init__(interval, fire, args, kwargs)
+            self.fired = False
+            timers.append(self)
+    monkeypatch.setattr(threading, "Timer", Watchdog)
     s = sweep.load_sweep(write(tmp_path / "s.toml", """
 case = "fig3"
 scenario = "case1"
@@ -167,10 +180,13 @@ spin_rate = { values = [6.0, 60.0] }
 """))
     rows = sweep.run_chunk(s, *s.points(), timeout=0.3)
     assert rows[0]["error"] == "timed out after 0.3 s"
-    assert rows[0]["seconds"] < 2.0                  # stopped early: the full 3000 s run takes several s
+    assert "max_tension" not in rows[0]              # stopped before its responses were done
     assert rows[0]["separation"] == pytest.approx(58.1205, abs=1e-4)   # equilibrium columns kept
     assert "no equilibrium" in rows[1]["error"]
-    time.sleep(0.5)                                  # the watchdog of a finished point never fires later
+    for timer in timers:
+        timer.join(timeout=10)
+    # The first point's watchdog fired; the second point's, cancelled when it ended, never does.
+    assert [(t.is_alive(), t.fired) for t in timers] == [(False, True), (False, False)]
 
 
 def test_progress_line(monkeypatch):
