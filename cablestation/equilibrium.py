@@ -318,9 +318,10 @@ def solve(case, p0=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
         raise ConvergenceError(
             f"{case.name}: equilibrium not found: globalised Newton from the "
             f"{'design orientation' if p0 is None else 'given start'} and continuation from the symmetric "
-            f"relative of the design (and along the spin rate) stalled (best scaled residual {log.best:.2g}, "
-            f"tol {tol:g}); try a larger max_iter (--max-iter), a looser tol (--tol) or a start p0 near the answer",
-            log.entries, log.best_p)
+            f"relative of the design (and along the spin rate) stalled (best scaled residual "
+            f"{log.best_at(case):.2g} at the design's spin rate, continuation stopped at spin rate "
+            f"{log.stopped_at:.6g} rad/s, tol {tol:g}); try a larger max_iter, a looser tol or a start p0 near "
+            f"the answer{_why_stalled(case, log)}", log.entries, log.best_p)
     (p, active), steps = found
     if direct is not None and not _same(direct[0], p):
         notes.append("Newton from the design orientation reached another equilibrium "
@@ -333,6 +334,16 @@ class _Log:
 
     def __init__(self):
         self.entries, self.best, self.best_p = [], np.inf, None
+        self.stopped_at = None           # the spin rate [rad/s] where continuation stopped, if it did
+
+    def best_at(self, case):
+        """The best scaled residual of Newton's iterates on the design itself: the direct Newton
+        runs, the homotopy's last step if it runs at the design's spin rate, the last step along
+        the spin rate (not the pre-stretch, whose norm is f_x alone)."""
+        own = ["newton ", f"spin {case.Omega:.4g}: newton "]
+        if case.m * case.Omega**2 / float(np.sum(case.k)) >= CONTINUATION_STRAIN:
+            own.append("continuation 1: newton ")
+        return min((r for label, r in self.entries if label.startswith(tuple(own))), default=np.inf)
 
     def add(self, label, norm, p):
         self.entries.append((label, float(norm)))
@@ -342,6 +353,29 @@ class _Log:
     @property
     def newton(self):
         return sum(1 for label, _ in self.entries if "newton" in label and not label.endswith(" 0"))
+
+
+PRESTRESSED = 100.0
+"""How many times the strain m Ω² / Σk the relative spread of two-sided cables' l0 must exceed
+for their prestress, not the spin, to set the equilibrium (the message of a failed solve)."""
+
+
+def _why_stalled(case, log):
+    """Why continuation may not reach the design branch, for the message of a failed solve: two-sided
+    cables at a strain far below the misfit of their lengths hold each other in compression and
+    tension, so the spin barely matters and the branch carried down from faster spin need not
+    lead to the equilibrium that this prestress sets. Empty where that is not the case (a misfit
+    not PRESTRESSED times the strain, or a continuation that did not stop above the design's spin)."""
+    strain = case.m * case.Omega**2 / float(np.sum(case.k))
+    spread = float(np.ptp(case.l0) / np.mean(case.l0))
+    if (case.tension_only or log.stopped_at is None or abs(log.stopped_at) <= abs(case.Omega)
+            or spread <= PRESTRESSED * strain):
+        return ""
+    return (f". The cables are two-sided and their unstretched lengths differ by {100 * spread:.2g} %, far more "
+            f"than the strain m Omega^2 / sum k = {strain:.2g} the spin puts on them: they push and pull against "
+            "each other, so at this spin rate their prestress, not the spin, sets the equilibrium, and the branch "
+            "followed down from a faster spin (where the spin dominates) ends at a fold before reaching it; if the "
+            "cables cannot push, declare them tension_only")
 
 
 def _stretch_x(case, p, log, tol, iterations=50):
@@ -539,10 +573,14 @@ def _continuation(case, tol, max_iter, log):
     """
     strain = case.m * case.Omega**2 / float(np.sum(case.k))
     if strain >= CONTINUATION_STRAIN:
-        return _homotopy(case, tol, max_iter, log)
+        found = _homotopy(case, tol, max_iter, log)
+        if found is None:
+            log.stopped_at = case.Omega
+        return found
     Omega_hi = np.sign(case.Omega) * np.sqrt(CONTINUATION_STRAIN * float(np.sum(case.k)) / case.m)
     fast = _homotopy(_with_spin(case, Omega_hi), tol, max_iter, log)
     if fast is None:
+        log.stopped_at = Omega_hi
         return None
     (p, active), steps = fast
     along = _along_spin(case, p, active, Omega_hi, tol, max_iter, log)
@@ -562,6 +600,7 @@ def _along_spin(case, p, active, Omega_from, tol, max_iter, log, min_ratio=1.01)
     du, steps = (u_end - u) / 4, 0
     while u > u_end:
         if abs(du) < np.log(min_ratio):
+            log.stopped_at = np.sign(case.Omega) * np.exp(u / 2)
             return None
         new = max(u_end, u + du)
         Om = np.sign(case.Omega) * np.exp(new / 2)

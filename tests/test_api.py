@@ -10,6 +10,7 @@ from numpy.testing import assert_array_equal
 
 import cablestation as cs
 from cablestation import api, responses
+from cablestation import equilibrium as eqm
 
 from conftest import general_case
 
@@ -202,3 +203,23 @@ def test_to_dataframe_without_pandas_says_so(fig3, monkeypatch):
     with pytest.raises(cs.InputError, match=r"to_dataframe: needs pandas \(pip install pandas\)"):
         r.to_dataframe()
     assert r.to_csv().count("\n") == 12                # to_csv needs nothing
+
+
+def test_a_failed_equilibrium_says_where_it_stopped_and_why():
+    # design25 of the self-stressed corpus (tests/test_design_space.py's strict xfail): 11
+    # parallel two-sided rods whose lengths differ by 1.8 %, at a strain m Omega^2 / sum k of 3.4e-9.
+    from design_corpus import corpus
+    case = corpus(26, seed=7, self_stressed=True)[25]
+    with pytest.raises(cs.ConvergenceError) as info:
+        cs.Station(case).modes()
+    msg = str(info.value)
+    number = r"([0-9.e+-]+)"
+    best = float(re.search(rf"best scaled residual {number} at the design's spin rate", msg).group(1))
+    stop = float(re.search(rf"continuation stopped at spin rate {number} rad/s", msg).group(1))
+    # Not the best of all stages (the continuation's own solves reach round-off at faster spin):
+    # the design itself was never solved, so its best is above the tolerance.
+    assert best > eqm.DEFAULT_TOL and min(r for _, r in info.value.history) < eqm.DEFAULT_TOL
+    fast = np.sqrt(eqm.CONTINUATION_STRAIN * case.k.sum() / case.m)       # where the continuation starts
+    assert abs(case.Omega) < stop < fast
+    assert "two-sided" in msg and "1.8 %" in msg and "prestress" in msg and "tension_only" in msg
+    assert "--" not in msg                                                 # no command-line flags

@@ -108,7 +108,7 @@ def test_non_convergence_raises_saying_what_was_tried():
     with pytest.raises(ConvergenceError, match="equilibrium not found: globalised Newton") as info:
         eqm.solve(general_case(), max_iter=1)
     msg = str(info.value)
-    assert len(msg.splitlines()) <= 2 and "--max-iter" in msg and "--tol" in msg
+    assert len(msg.splitlines()) <= 2 and "max_iter" in msg and "tol" in msg and "--" not in msg
     assert len(info.value.history) >= 3 and len(info.value.last_iterate) == 9
     assert "newton 1: scaled residual" in info.value.details()
 
