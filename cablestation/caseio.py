@@ -107,8 +107,8 @@ def load_case(name_or_path: "str | Path") -> Case:
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        A name from :func:`bundled_cases`, or the path of a TOML case file (see the README's
-        "Case files").
+        A name from :func:`bundled_cases`, or the path of a TOML case file (see
+        docs/case-files.md).
 
     Returns
     -------

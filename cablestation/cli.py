@@ -496,7 +496,7 @@ def cmd_sweep(args):
 
 
 CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file "
-             "(see the README's 'Case files')")
+             "(see docs/case-files.md)")
 
 
 def _case_arg(s, optional=False):
@@ -604,7 +604,7 @@ def build_parser():
     s = command("sweep", "design sweep or Monte Carlo on dask.distributed, results as Parquet (needs the sweep "
                 "extra)", cmd_sweep)
     s.add_argument("sweep_file", metavar="SWEEP.toml",
-                   help="[grid] and/or [random] over the FMU's parameter names (see the README's 'Sweeps')")
+                   help="[grid] and/or [random] over the FMU's parameter names (see docs/sweeps.md)")
     s.add_argument("--out", required=True, metavar="FILE.parquet", help="results; an unfinished one is resumed")
     cluster = s.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=int, metavar="N", help="local worker processes; default: one per core")

@@ -442,7 +442,7 @@ def test_a_killed_worker_is_replaced_and_its_points_recomputed(tmp_path):
 
 
 def test_a_cluster_started_with_the_readme_commands(capsys, tmp_path):
-    """`dask scheduler` and `dask worker ADDRESS`, as the README starts them, then --scheduler."""
+    """`dask scheduler` and `dask worker ADDRESS`, as docs/sweeps.md starts them, then --scheduler."""
     dask_cli = Path(sys.executable).with_name("dask")
     if not dask_cli.exists():
         pytest.skip(f"no dask command beside {sys.executable}")

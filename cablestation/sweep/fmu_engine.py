@@ -41,7 +41,7 @@ def build_fmu(sweep, say):
 _INSTANCES = {}
 """This process's FMU instances, one per FMU (its SHA-256) and worker thread: each extracted
 once, reset between points. A worker with one thread (as the local cluster's, and as the
-README starts them) has one instance."""
+docs/sweeps.md starts them) has one instance."""
 _DIGESTS = {}
 FMI2_FATAL = 4                   # fmi2Status of an instance that must be freed
 
