@@ -11,6 +11,7 @@ import numpy as np
 
 from . import checks, coords
 from .case import Q_PHI, Q_R, Q_THETA
+from .defaults import RTOL
 from .errors import InputError
 from .nonlinear import SLICES, Cables, Model
 from .propagator import Propagator, tolerance_scale
@@ -82,7 +83,7 @@ def nonlinear_outputs(model, equilibrium, t, Y, invariants=True, cab=None):
                     winch_power=model.winch_power(Y, cab) if invariants else None)
 
 
-def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None, schedule=None):
+def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=RTOL, torques=None, schedule=None):
     """Nonlinear response at times t (from t[0]) from deviation q0 and rates qdot0.
 
     ``torques``: external torques on the bodies (body axes) [N m], either constant, shape (2, 3),
