@@ -3,7 +3,8 @@
  * It maps each FMI call onto one compiled core, `cs_core(op, mem, arg)`, and knows nothing of
  * physics: the model's data live in one flat block of doubles per instance (`mem`), laid out
  * by the generated header cs_model.h (offsets CS_MEM_*, the variable tables CS_REALS and
- * CS_BOOLEANS, the start block CS_MEM_START, the messages CS_MESSAGES). No Python, no dlopen,
+ * CS_BOOLEANS, the start block CS_MEM_START, the messages CS_MESSAGES and their number
+ * CS_N_MESSAGES, the fields' names CS_FIELD_NAMES). No Python, no dlopen,
  * no threads: only libc and libm.
  *
  * The state machine is the one of FMI 2.0 (sections 3.2.3 and 4.2.4), written as the
@@ -20,6 +21,24 @@
  * - A tolerance <= 0 in fmi2SetupExperiment (OMSimulator writes 0 into the SSP files it
  *   exports) is logged as a warning and taken as "not defined".
  * - A step of size 0 is accepted and does nothing.
+ * - In continuousTimeMode a discrete input may be set; the core takes it at the next event
+ *   (CS_OP_EVENT_UPDATE), as a cut does. fmpy sets every input, discrete ones too, at each
+ *   evaluation of the event indicators, and at an event's time with the value before it.
+ *   A tunable parameter may be set there only to the value it has.
+ *
+ * What the layer takes from the core, beyond the header's names:
+ * - It sets mem[CS_MEM_MSG] = -1 before each call and, after it, logs CS_MESSAGES[code] if the
+ *   core left a code there, under the category of the call's status. A message with a %s
+ *   names a field: CS_MEM_MSG_ARGS[0] is that field's offset in mem, the numbers follow; one
+ *   without takes its numbers from CS_MEM_MSG_ARGS[0]. A problem row (code, offset, v0, v1,
+ *   v2) gives the field to %s and v0..v2 to the numbers. Conversions: %s, %d/%i, %e %f %g %a.
+ * - It clears CS_MEM_FRESH when the host changes a value, the time or the states, and calls
+ *   CS_OP_OUTPUTS before reading an output or a local while CS_MEM_FRESH is 0 (and before
+ *   reading states or event indicators in initialisation mode), but never in the error state.
+ * - After an fmi2DoStep the core accepts (CS_OK or CS_WARNING) it sets mem[CS_MEM_T] to the
+ *   step's end, whatever the core left there.
+ * - The states' nominal values are 1.0 unless the header defines the macro CS_NOMINALS as the
+ *   name of an array of CS_N_STATES doubles.
  *
  * Every message reaches the host's logger with a category (a NULL category aborts
  * OMSimulator), '%' escaped, since hosts format the message; fmi2OK messages only while
@@ -71,7 +90,7 @@ enum {
 #define MASK_fmi2GetString ANY_STATE
 #define MASK_fmi2SetReal (Instantiated | InitializationMode | RUNNING)
 #define MASK_fmi2SetInteger (Instantiated | InitializationMode | EventMode | StepComplete)
-#define MASK_fmi2SetBoolean MASK_fmi2SetInteger
+#define MASK_fmi2SetBoolean MASK_fmi2SetReal   /* discrete inputs in continuousTimeMode: see above */
 #define MASK_fmi2SetString MASK_fmi2SetInteger
 #define MASK_fmi2GetFMUstate (ANY_STATE & ~Error)
 #define MASK_fmi2SetFMUstate ANY_STATE
@@ -139,7 +158,6 @@ static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard",
 static const char *const STATUS_CATEGORY[] = {"logAll", "logStatusWarning", "logStatusDiscard", "logStatusError",
                                               "logStatusFatal"};
 
-#define N_MESSAGES ((int)(sizeof CS_MESSAGES / sizeof CS_MESSAGES[0]))
 
 static int category_index(const char *name) {
     for (size_t i = 0; i < NCATEGORIES; i++)
@@ -191,11 +209,11 @@ static const char *field_name(double offset) {
     return name ? name : "?";
 }
 
-/* Formats one of the core's messages: each conversion takes the next of args; %s takes it as
- * an offset in mem and prints the name of the field there (CS_FIELD_NAMES), %d and %i as an
+/* Formats one of the core's messages: each %s prints the name of the field at offset `field`
+ * in mem (CS_FIELD_NAMES), and each other conversion takes the next of nums: %d and %i as an
  * integer, %e %f %g %a (with flags, width and precision) as a double. Anything else, and a
- * conversion beyond the arguments, is copied as it stands, so no format can misread memory. */
-static void format_message(char *out, size_t size, const char *fmt, const double *args, int nargs) {
+ * conversion beyond the numbers, is copied as it stands, so no format can misread memory. */
+static void format_message(char *out, size_t size, const char *fmt, double field, const double *nums, int nnums) {
     size_t j = 0;
     int k = 0;
     out[0] = '\0';
@@ -218,12 +236,12 @@ static void format_message(char *out, size_t size, const char *fmt, const double
         size_t len = (size_t)(q - p) + 1;
         char spec[32];
         int n = -1;
-        if (conv && len + 2 < sizeof spec && k < nargs && strchr("sdieEfFgGaA", conv)) {
-            double v = args[k++];
+        if (conv && len + 2 < sizeof spec && strchr("sdieEfFgGaA", conv) && (conv == 's' || k < nnums)) {
             memcpy(spec, p, len - 1);
+            double v = conv == 's' ? 0.0 : nums[k++];
             if (conv == 's') {
                 spec[len - 1] = 's', spec[len] = '\0';
-                n = snprintf(out + j, size - j, spec, field_name(v));
+                n = snprintf(out + j, size - j, spec, field_name(field));
             } else if ((conv == 'd' || conv == 'i') && isfinite(v) && fabs(v) < 9e18) {
                 spec[len - 1] = 'l', spec[len] = 'l', spec[len + 1] = conv, spec[len + 2] = '\0';
                 n = snprintf(out + j, size - j, spec, (long long)v);
@@ -242,19 +260,37 @@ static void format_message(char *out, size_t size, const char *fmt, const double
     out[j] = '\0';
 }
 
+/* 1 if fmt names a field (has a %s conversion). */
+static int names_field(const char *fmt) {
+    for (const char *p = strchr(fmt, '%'); p; p = strchr(p, '%')) {
+        if (p[1] == '%') {
+            p += 2;
+            continue;
+        }
+        const char *q = p + 1 + strspn(p + 1, "-+ #0123456789.");
+        if (*q == 's') return 1;
+        p = *q ? q + 1 : q;
+    }
+    return 0;
+}
+
 /* Logs the message the core left in mem (CS_MEM_MSG, CS_MEM_MSG_ARGS) under `status`, if any;
  * 1 if there was one. */
 static int log_core_message(Instance *c, const char *fn, fmi2Status status) {
     double code = c->mem[CS_MEM_MSG];
     c->mem[CS_MEM_MSG] = -1.0;
     if (!(code >= 0.0)) return 0;
-    if (code >= (double)N_MESSAGES) {
+    if (code >= (double)CS_N_MESSAGES) {
         logf_(c, status, "%s: the core left message %g, which the model's %d messages do not have", fn, code,
-              N_MESSAGES);
+              CS_N_MESSAGES);
         return 1;
     }
+    /* a message that names a field has its offset first among the arguments */
+    const char *fmt = CS_MESSAGES[(int)code];
+    const double *args = &c->mem[CS_MEM_MSG_ARGS];
+    int field = names_field(fmt);
     char text[1024];
-    format_message(text, sizeof text, CS_MESSAGES[(int)code], &c->mem[CS_MEM_MSG_ARGS], 6);
+    format_message(text, sizeof text, fmt, field ? args[0] : -1.0, args + field, 6 - field);
     logf_(c, status, "%s: %s", fn, text);
     return 1;
 }
@@ -449,8 +485,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component) {
         for (int i = 0; i < count; i++) {
             const double *row = &c->mem[CS_MEM_PROBLEMS + 5 * i];
             char text[1024];
-            if (row[0] >= 0.0 && row[0] < (double)N_MESSAGES)
-                format_message(text, sizeof text, CS_MESSAGES[(int)row[0]], row + 1, 4);
+            if (row[0] >= 0.0 && row[0] < (double)CS_N_MESSAGES)
+                format_message(text, sizeof text, CS_MESSAGES[(int)row[0]], row[1], row + 2, 3);
             else
                 snprintf(text, sizeof text, "%s: problem %g (no such message)", field_name(row[1]), row[0]);
             logf_(c, fmi2Error, "%s: initialisation failed: %s: %s", FN, CS_MODEL_NAME, text);
@@ -562,9 +598,10 @@ static const char *refusal(const Instance *c, const cs_variable *v, double value
         *write = 0;
         return value == c->mem[v->offset] ? NULL : "a fixed parameter cannot be changed after initialisation";
     }
-    if (c->state == ContinuousTimeMode && (v->causality == 'p' || v->variability != 'c'))
-        return v->causality == 'p' ? "a tunable parameter can only be changed in event mode"
-                                   : "a discrete input can only be changed in event mode";
+    if (c->state == ContinuousTimeMode && v->causality == 'p') {
+        *write = 0;
+        return value == c->mem[v->offset] ? NULL : "a tunable parameter can only be changed in event mode";
+    }
     return NULL;
 }
 
@@ -766,7 +803,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component component, const fmi2Byte seria
         return fail(c, "%s: a state of a %s instance, this one is %s", FN,
                     type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation",
                     c->type == fmi2ModelExchange ? "Model Exchange" : "Co-Simulation");
-    if (!(saved_state & MASK_fmi2GetFMUstate) || (saved_state & (saved_state - 1)))
+    uint32_t modes = Instantiated | InitializationMode | Terminated |
+                     (c->type == fmi2ModelExchange ? EventMode | ContinuousTimeMode : StepComplete);
+    if (!(saved_state & modes) || (saved_state & (saved_state - 1)))
         return fail(c, "%s: the state's mode %u is not one a state is saved in", FN, saved_state);
     SavedState *s = state_for(c, state);
     if (!s) return fail(c, "%s: out of memory for a state of %zu bytes", FN, sizeof *s);
