@@ -4,6 +4,7 @@ each other in a circle."""
 
 import ast
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -120,14 +121,15 @@ def test_no_import_circle():
             visit(m)
 
 
-def test_the_kernel_imports_nothing_but_numpy_and_numba():
+def test_the_kernel_imports_nothing_but_numpy_numba_and_the_standard_library():
     for path in (PACKAGE / "core").glob("*.py"):
         tree = ast.parse(path.read_text())
         names = {a.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
         names |= {node.module.split(".")[0] for node in ast.walk(tree)
-                  if isinstance(node, ast.ImportFrom) and node.module and not node.level}
-        assert names <= {"numpy", "numba", "math", "json", "pathlib", "os", "sys", "typing", "collections"}, (path,
-                                                                                                            names)
+                  if isinstance(node, ast.ImportFrom) and node.module and not node.level
+                  and not (node.module + ".").startswith("cablestation.core.")}      # core's own modules
+        beyond = names - set(sys.stdlib_module_names) - {"numpy", "numba"}
+        assert not beyond, f"{path.name} imports {sorted(beyond)}"
 
 
 def test_the_architecture_page_draws_these_layers():
