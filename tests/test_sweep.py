@@ -447,15 +447,20 @@ def test_a_cluster_started_with_the_readme_commands(capsys, tmp_path):
     if not dask_cli.exists():
         pytest.skip(f"no dask command beside {sys.executable}")
     info = tmp_path / "scheduler.json"
+    # The workers import the cablestation under test (this checkout), whatever is installed.
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
     procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                               "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                               "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env=env)]
     try:
         deadline = time.monotonic() + 60
         while not info.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         address = json.loads(info.read_text())["address"]
         procs.append(subprocess.Popen([str(dask_cli), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      env=env))
         path = write(tmp_path / "remote.toml", 'case = "fig3"\n[units]\nangle = "deg"\n[grid]\n'
                                                'spin_rate = { values = [3.0, 6.0, 60.0] }')
         out = tmp_path / "remote.parquet"
