@@ -87,14 +87,16 @@ def test_bad_sweep_file_is_refused_naming_the_key(tmp_path, text, errmsg):
         sweep.load_sweep(write(tmp_path / "bad.toml", text))
 
 
-def test_bad_sweep_file_stops_the_command_before_anything_runs(capsys, tmp_path):
+def test_bad_sweep_file_stops_the_command_before_anything_runs(capsys, tmp_path, monkeypatch):
+    from cablestation.sweep import driver
+    started = []
+    monkeypatch.setattr(driver, "_start_client", lambda *args: started.append(args))
     path = write(tmp_path / "bad.toml", 'case = "fig3"\n[grid]\n"cable[9].AE" = { values = [1.0] }')
     out = tmp_path / "r.parquet"
-    start = time.perf_counter()
     code, stdout, err = cli(capsys, "sweep", path, "--out", out)
     assert code == 2 and "cable[9].AE" in err and "out of range" in err and stdout == ""
     assert "Traceback" not in err and not out.exists() and not Path(str(out) + ".parts").exists()
-    assert time.perf_counter() - start < 5          # no cluster was started (that takes seconds)
+    assert started == []                            # no cluster was started
     code, _, err = cli(capsys, "sweep", write(tmp_path / "ok.toml", 'case = "fig3"\n[grid]\nspin_rate = '
                                               '{ values = [0.1] }'), "--out", out, "--plot", "spin_rate", "-",
                        "nosuch", tmp_path / "p.png")
@@ -155,7 +157,18 @@ def test_invalid_design_is_a_case_error_as_in_a_case_file(tmp_path):
     assert rows[0]["error"] == "fig3: cable[2].AE: must be > 0, got -5.0" and "separation" not in rows[0]
 
 
-def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path):
+def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path, monkeypatch):
+    timers = []
+
+    class Watchdog(threading.Timer):            # each point's watchdog, and whether it fired
+        def __init__(self, interval, function, args=None, kwargs=None):
+            def fire(*a, **k):
+                self.fired = True
+                return function(*a, **k)
+            super().__init__(interval, fire, args, kwargs)
+            self.fired = False
+            timers.append(self)
+    monkeypatch.setattr(threading, "Timer", Watchdog)
     s = sweep.load_sweep(write(tmp_path / "s.toml", """
 case = "fig3"
 scenario = "case1"
@@ -167,10 +180,13 @@ spin_rate = { values = [6.0, 60.0] }
 """))
     rows = sweep.run_chunk(s, *s.points(), timeout=0.3)
     assert rows[0]["error"] == "timed out after 0.3 s"
-    assert rows[0]["seconds"] < 2.0                  # stopped early: the full 3000 s run takes several s
+    assert "max_tension" not in rows[0]              # stopped before its responses were done
     assert rows[0]["separation"] == pytest.approx(58.1205, abs=1e-4)   # equilibrium columns kept
     assert "no equilibrium" in rows[1]["error"]
-    time.sleep(0.5)                                  # the watchdog of a finished point never fires later
+    for timer in timers:
+        timer.join(timeout=10)
+    # The first point's watchdog fired; the second point's, cancelled when it ended, never does.
+    assert [(t.is_alive(), t.fired) for t in timers] == [(False, True), (False, False)]
 
 
 def test_progress_line(monkeypatch):
@@ -426,20 +442,25 @@ def test_a_killed_worker_is_replaced_and_its_points_recomputed(tmp_path):
 
 
 def test_a_cluster_started_with_the_readme_commands(capsys, tmp_path):
-    """`dask scheduler` and `dask worker ADDRESS`, as the README starts them, then --scheduler."""
+    """`dask scheduler` and `dask worker ADDRESS`, as docs/sweeps.md starts them, then --scheduler."""
     dask_cli = Path(sys.executable).with_name("dask")
     if not dask_cli.exists():
         pytest.skip(f"no dask command beside {sys.executable}")
     info = tmp_path / "scheduler.json"
+    # The workers import the cablestation under test (this checkout), whatever is installed.
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")]))}
     procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                               "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+                               "--scheduler-file", str(info)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              env=env)]
     try:
         deadline = time.monotonic() + 60
         while not info.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         address = json.loads(info.read_text())["address"]
         procs.append(subprocess.Popen([str(dask_cli), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+                                       "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      env=env))
         path = write(tmp_path / "remote.toml", 'case = "fig3"\n[units]\nangle = "deg"\n[grid]\n'
                                                'spin_rate = { values = [3.0, 6.0, 60.0] }')
         out = tmp_path / "remote.parquet"
@@ -469,7 +490,7 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
 """)
     from dask.distributed import Client, LocalCluster
 
-    from cablestation import sweep_fmu
+    from cablestation.sweep import fmu_engine
     s = sweep.load_sweep(path)
     lib = sweep.run(s, tmp_path / "lib.parquet", scheduler=cluster.scheduler_address, quiet=True)
     # The FMU runs on a worker of its own, so that its counters below are this sweep's alone.
@@ -477,7 +498,7 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
         fmu = sweep.run(s, tmp_path / "fmu.parquet", engine="fmu", scheduler=own.scheduler_address, quiet=True)
         with Client(own.scheduler_address) as client:
             counts = client.run(lambda: [(v.extractions, v.instantiations, v.initializations)
-                                         for v in sweep_fmu._INSTANCES.values()])
+                                         for v in fmu_engine._INSTANCES.values()])
     assert lib.failed == fmu.failed == 2
     a, b = rows_of(tmp_path / "lib.parquet"), rows_of(tmp_path / "fmu.parquet")
     for x, y in zip(a, b, strict=True):
@@ -507,3 +528,66 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
     # run), 1 for each of the 2 failures. A worker that crashed and was restarted by its nanny
     # (dask reruns its tasks) would have lost these counts.
     assert list(counts.values()) == [[(1, 1, 4 * 3 + 2 * 1)]]
+
+
+# ----------------------------------------------------------------------------- scenarios with winches and cuts
+SCHEDULED = """
+case = "fig3"
+scenario = "{scenario}"
+t_end = 60.0
+[units]
+angle = "deg"
+force = "lbf"
+[grid]
+spin_rate = {{ values = [5.0, 6.0] }}
+"cable[*].AE" = {{ values = [40000.0, 50000.0] }}
+"""
+
+
+def _simulated(row, scenario):
+    """Station.simulate of a row's design, built here from fig3 (not through the sweep file)."""
+    import dataclasses
+
+    from cablestation import Station
+    design = dataclasses.replace(load_case("fig3"), Omega=row["spin_rate"], AE=np.full(4, row["cable[*].AE"]))
+    st = Station(design)
+    r = st.simulate(scenario, t_end=60.0)
+    E = r.energy
+    return {"max_tension": r.tensions.max(), "energy_drift": np.abs(E - E[0]).max() / abs(E[0]),
+            "slack_fraction": np.mean(((r.tensions <= 0) & ~r.cut).any(axis=1)),
+            "separation": st.equilibrium.separation}
+
+
+@pytest.mark.parametrize("engine", ["library", pytest.param("fmu", marks=[pytest.mark.fmu, pytest.mark.slow])])
+@pytest.mark.parametrize("scenario", ["cut1", "deploy"])
+def test_a_sweep_runs_its_scenarios_winches_and_cuts_as_simulate_does(tmp_path, cluster, engine, scenario):
+    if engine == "fmu":
+        pytest.importorskip("fmpy")
+        pytest.importorskip("pythonfmu")
+    s = sweep.load_sweep(write(tmp_path / "s.toml", SCHEDULED.format(scenario=scenario)))
+    out = tmp_path / "s.parquet"
+    result = sweep.run(s, out, engine=engine, scheduler=cluster.scheduler_address, quiet=True)
+    assert (result.computed, result.failed) == (4, 0)
+    rows = rows_of(out)
+    assert "linear_error" not in rows[0]              # the linear model takes no winch or cut
+    for row in rows:
+        ref = _simulated(row, scenario)
+        # Both integrate at rtol 1e-10 (the FMU with its own steps and atol): far within 1e-6.
+        for k in ("max_tension", "separation"):
+            assert row[k] == pytest.approx(ref[k], rel=1e-6), k
+        assert row["energy_drift"] == pytest.approx(ref["energy_drift"], rel=1e-6)
+        assert row["slack_fraction"] == ref["slack_fraction"]
+    if scenario == "cut1":
+        # The issue's figures (fig3, cut1, 60 s): `cablestation simulate` gives 10,267 N and 7,619 N
+        # where the sweep that dropped the cut gave 5,773 N and 4,624 N.
+        by_design = {(round(np.degrees(r["spin_rate"]), 9), round(r["cable[*].AE"] / 4.4482216152605)): r
+                     for r in rows}
+        assert by_design[(6.0, 50000)]["max_tension"] == pytest.approx(10267, abs=0.5)
+        assert by_design[(5.0, 40000)]["max_tension"] == pytest.approx(7619, abs=0.5)
+
+
+def test_sweeping_the_length_of_a_winched_cable_is_refused(tmp_path):
+    text = 'case = "fig3"\nscenario = "deploy"\n[grid]\n"cable[2].l0" = { values = [30.0] }\n'
+    with pytest.raises(CaseError, match=r'grid\."cable\[2\]\.l0": the winch of scenario .deploy. sets the unstretched '
+                                        r"length of cable 2 during the run"):
+        sweep.load_sweep(write(tmp_path / "w.toml", text))
