@@ -349,8 +349,10 @@ def cmd_build_fmu(args):
     _require("pythonfmu", extra="fmu")
     out = _fmu_path(args.out)
     from . import fmu
+    if notice := fmu.cold_build_notice():
+        print(f"cablestation: {notice}", file=sys.stderr, flush=True)
     path = fmu.build(args.case, out, scenario=args.scenario, with_reference=args.with_reference)
-    _wrote(f"{path}" + (" and its reference files beside it" if args.with_reference else ""))
+    _wrote(f"{path} ({fmu.describe(path)})" + (" and its reference files beside it" if args.with_reference else ""))
 
 
 def cmd_demo(args):
@@ -376,8 +378,10 @@ def cmd_demo(args):
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
     print("[1/8] building the FMU ...", flush=True)
+    if notice := fmu.cold_build_notice():
+        print(f"      {notice}", file=sys.stderr, flush=True)
     fmu_path = fmu.build(case, out / "CableStation.fmu")
-    print(f"      wrote {fmu_path}", flush=True)
+    print(f"      wrote {fmu_path} ({fmu.describe(fmu_path)})", flush=True)
     print("[2/8] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = st.equilibrium
     print(f"      R_e = {report.quantity(e.separation, 'length', case)} (paper: 190.68 ft); "

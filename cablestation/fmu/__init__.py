@@ -81,6 +81,28 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     return out
 
 
+def cold_build_notice():
+    """A line for the user if the next native build compiles the model from scratch (minutes,
+    once per machine and core version), else None."""
+    from . import native
+
+    if native.missing() or native.ir_path().is_file():
+        return None
+    return ("compiling the model for the native FMU (once per machine and version, a few minutes; later builds "
+            "take a second) ...")
+
+
+def describe(path):
+    """What the FMU at ``path`` carries, in words."""
+    import zipfile
+
+    names = zipfile.ZipFile(path).namelist()
+    platforms = sorted(n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") == 2)
+    kind = ("native: needs nothing at the target" if engine(path) == "native"
+            else "Python slave: needs Python with numpy and scipy at the target")
+    return f"{kind}; binaries for {', '.join(platforms)}"
+
+
 def engine(path):
     """Which engine built the FMU at ``path``: "native" or "python"."""
     import zipfile

@@ -42,6 +42,8 @@ TARGETS = {
     "linux64": ("x86_64-unknown-linux-gnu", "cc", ".so"),
     "win64": ("x86_64-w64-windows-gnu", "x86_64-w64-mingw32-gcc", ".dll"),
 }
+NUMBA_TESTED = (0, 68)
+"""The oldest numba whose IR the native build is tested with."""
 GLIBC_WRAPPED = ("exp", "exp2", "log", "log2", "pow")
 """libm functions whose GLIBC_2.29 versions the Linux library replaces by their GLIBC_2.2.5 ones
 (fmu_src/native/shim.c), so that it needs no glibc newer than 2.17 (manylinux2014's floor)."""
@@ -91,7 +93,13 @@ def missing(platform="linux64"):
 
     for module in ("numba", "llvmlite"):
         if importlib.util.find_spec(module) is None:
-            return f"{module} is not installed (pip install 'cablestation[fast]')"
+            return f"{module} is not installed (pip install 'cablestation[fmu]')"
+    from importlib.metadata import version
+
+    numba_version = tuple(int(x) for x in version("numba").split(".")[:2])
+    if numba_version < NUMBA_TESTED:
+        return (f"numba {version('numba')} is older than {'.'.join(map(str, NUMBA_TESTED))}, the oldest the native "
+                "build is tested with")
     cc = _compiler(platform)
     if not shutil.which(cc[0]):
         return f"no C compiler for {platform} ({cc[0]!r} not found)"
@@ -130,20 +138,24 @@ def core_tag():
                           + llvmlite.__version__.encode() + inspect.getsource(core_ir).encode()).hexdigest()[:16]
 
 
+def ir_path():
+    """Where the core's IR is kept once compiled."""
+    return compiled.cache_dir() / f"native-{core_tag()}" / "core.ll"
+
+
 def core_object(platform):
     """The compiled core as an object file for ``platform``. Its IR (minutes of numba's time) and
     each object (seconds of llvmlite's) are kept in the cache folder, the objects by the emitter's
     source too."""
     import inspect
 
-    folder = compiled.cache_dir() / f"native-{core_tag()}"
+    ir = ir_path()
     emitter = hashlib.sha256(inspect.getsource(emit).encode()).hexdigest()[:8]
-    path = folder / f"core-{platform}-{emitter}.o"
+    path = ir.with_name(f"core-{platform}-{emitter}.o")
     if not path.is_file():
-        ir_path = folder / "core.ll"
-        if not ir_path.is_file():
-            _write(ir_path, core_ir().encode())
-        _write(path, emit(ir_path.read_text(), TARGETS[platform][0]))
+        if not ir.is_file():
+            _write(ir, core_ir().encode())
+        _write(path, emit(ir.read_text(), TARGETS[platform][0]))
     return path
 
 
