@@ -96,7 +96,7 @@ def test_fmucheck_runs_model_exchange(me_fmu, tmp_path):
         pytest.skip(f"fmuCheck is not at {hosts.FMUCHECK}")
     proc, log, out = hosts.fmucheck(me_fmu, tmp_path, stop=30.0, step=1e-3, kind="me", log_level=3)
     assert proc.returncode == 0, f"{hosts.describe(proc)}\n{log[-3000:]}"
-    assert "Simulation finished successfully" in log and "0 warning(s) and error(s)" in log, log[-3000:]
+    assert "0 warning(s) and error(s)" in log and "\t0 Error(s)" in log, log[-3000:]
     assert hosts.read_csv(out)["time"][-1] == pytest.approx(30.0)
 
 

@@ -103,7 +103,8 @@ def test_fmucheck_cs_and_me_run_with_every_python_hidden(native_fmu, no_python, 
                              native_fmu], cwd=tmp_path)
         text = log.read_text() if log.exists() else ""
         assert proc.returncode == 0, f"{kind}: {hosts.describe(proc)}\n{text[-3000:]}"
-        assert "Simulation finished successfully" in text and "0 warning(s) and error(s)" in text, text[-3000:]
+        assert "0 warning(s) and error(s)" in text and "\t0 Error(s)" in text, text[-3000:]
+        assert hosts.read_csv(out)["time"][-1] == pytest.approx(30.0), kind
     cols = hosts.read_csv(tmp_path / "cs.csv")
     r = library_run(fig3, "case1", 30.0)
     assert cols["time"][-1] == pytest.approx(30.0)
@@ -114,7 +115,8 @@ def test_omsimulator_cli_and_lua_run_with_every_python_hidden(native_fmu, no_pyt
     exe = hosts.unpack_omsimulator(tmp_path / "oms")
     if exe is None:
         pytest.skip(f"OMSimulator's archive is not at {hosts.OMS_ARCHIVE}")
-    proc = nopython.run([exe, native_fmu, "--stopTime=30", "--stepSize=0.1", "--resultFile=out.mat"], cwd=tmp_path)
+    proc = nopython.run([exe, native_fmu, "--mode=cs", "--stopTime=30", "--stepSize=0.1", "--resultFile=out.mat"],
+                        cwd=tmp_path)
     assert proc.returncode == 0, hosts.describe(proc)
     assert "error" not in (proc.stdout + proc.stderr).lower(), hosts.describe(proc)
     cols = hosts.read_oms_mat(tmp_path / "out.mat")
