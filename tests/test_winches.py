@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_array_equal
 
-from cablestation import CaseError, SimulationError, Station, coords, propagator, responses
+from cablestation import CaseError, InputError, SimulationError, Station, coords, propagator, responses
 from cablestation import equilibrium as eqm
 from cablestation.case import Cut, Scenario, Schedule, Winch
 from cablestation.caseio import case_from_dict, load_case
@@ -99,9 +99,9 @@ def test_setting_the_same_rate_again_changes_nothing(fig3):
 def test_bad_inputs_and_a_winch_reeling_a_cable_to_zero_are_refused(fig3):
     e, y0, scale = start(fig3)
     prop = propagator.Propagator(Model(fig3), 0.0, y0, 1e-10, scale)
-    with pytest.raises(SimulationError, match=r"input l0dot: expected 4 finite payout rates"):
+    with pytest.raises(InputError, match=r"input l0dot: expected 4 finite payout rates"):
         prop.set_input(np.zeros(3), np.zeros(3), [0.0, np.nan, 0.0, 0.0])
-    with pytest.raises(SimulationError, match=r"input cut: expected 4 booleans"):
+    with pytest.raises(InputError, match=r"input cut: expected 4 booleans"):
         prop.set_input(np.zeros(3), np.zeros(3), None, [0, 1, 0, 0])
     prop.set_input(np.zeros(3), np.zeros(3), [0.0, -1.0, 0.0, 0.0])
     y = prop.advance(30.0)                                  # l0 of cable 2 is 6 m here
