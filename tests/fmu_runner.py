@@ -109,13 +109,17 @@ def crosscheck(path, args):
     reference = read_csv(str(fmu.parent / f"{fmu.stem}_ref.csv"))
     inputs = read_csv(str(fmu.parent / f"{fmu.stem}_in.csv"))
     stop = float(opt["StopTime"])
-    result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop, step_size=float(opt["StepSize"]),
-                          output_interval=float(opt["StepSize"]), input=inputs, output=list(reference.dtype.names[1:]))
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop,
+                              step_size=float(opt["StepSize"]), output_interval=float(opt["StepSize"]), input=inputs,
+                              output=list(reference.dtype.names[1:]))
     deviation = {}
     for name in reference.dtype.names[1:]:
         deviation[name] = float(np.abs(result[name] - reference[name]).max() / np.abs(reference[name]).max())
     return {"rel_out": float(validate_result(result, reference, stop_time=stop)), "end": float(result["time"][-1]),
-            "stop": stop, "deviation": deviation}
+            "stop": stop, "deviation": deviation, "warnings": [str(w.message) for w in caught]}
 
 
 def state(path, args):
@@ -200,10 +204,17 @@ def fixed_after_init(path, args):
     except FMICallException as exc:
         status = exc.status
     after = fmu.getReal([vr[args["name"]]])[0]
-    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)   # the instance goes on
+    try:
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
+        step = "ok"
+    except FMICallException as exc:
+        step = str(exc)
+    fmu.reset()
+    _init(fmu, vr, {})
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
     q = fmu.getReal([vr["q[1]"]])
     _close(fmu, unzipdir)
-    return {"status": int(status), "before": before, "after": after, "q1": q, "log": log}
+    return {"status": int(status), "before": before, "after": after, "step": step, "q1_after_reset": q, "log": log}
 
 
 def step_failure(path, args):

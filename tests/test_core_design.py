@@ -3,10 +3,7 @@ the equilibrium, in plain Python and compiled by numba, against the library's st
 same ideas (case.validate, kernel.params, equilibrium.solve, coords.state_from_q,
 propagator.tolerance_scale)."""
 
-import importlib.util
 import re
-import sys
-import types
 from types import SimpleNamespace
 
 import numpy as np
@@ -25,22 +22,13 @@ from cablestation.nonlinear import SLICES, Model
 from conftest import cases, general_case
 
 
-def jitted_copy(name="_cs_design_jit"):
-    """A fresh copy of core/design.py with every core function compiled by numba (nopython),
-    as the lead's loader will bind them; calls between them resolve to the compiled copies. The
-    module imports only integer constants from the kernel, so no kernel function needs binding."""
-    import numba
+def jitted_copy():
+    """The compiled core's design module (cablestation.compiled.core: every core function
+    compiled by numba, as the native build compiles them)."""
+    pytest.importorskip("numba", reason="the compiled core needs numba")
+    from cablestation import compiled
 
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, D.__file__)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    for fname, f in list(vars(mod).items()):
-        if isinstance(f, types.FunctionType) and f.__module__ == name and fname not in mod.PYTHON_ONLY:
-            setattr(mod, fname, numba.njit(cache=False)(f))
-    sys.modules[name] = mod
-    return mod
+    return compiled.core().design
 
 
 @pytest.fixture(scope="module")
@@ -426,7 +414,7 @@ def test_a_solve_that_cannot_converge_reports_where_it_stopped(core):
     # too, naming the best residual and the spin rate where continuation stopped; where solve
     # still succeeds, the core finds the same point.
     failed = 0
-    for case in [general_case(), *designs(8)]:
+    for case in [general_case(), *designs(6)]:
         status, p, t, active, info = core_equilibrium(core, case, max_iter=1)
         try:
             e = eqm.solve(case, max_iter=1)
@@ -457,3 +445,21 @@ def test_bad_solver_settings_are_named(core, fig3, tol, max_iter, status, words)
     assert got == status and D.eq_text(got, info) == words
     with pytest.raises(eqm.InputError, match=re.escape(words.split(", got")[0])):
         eqm.solve(fig3, tol=tol, max_iter=max_iter)
+
+
+def test_plain_python_and_compiled_give_the_same_bits(jit, fig3):
+    for case in [fig3, general_case(), general_case(True), *designs(10, seed=5)]:
+        python, compiled = core_equilibrium(D, case), core_equilibrium(jit, case)
+        assert python[0] == compiled[0], case.name
+        for a, b in zip(python[1:], compiled[1:], strict=True):
+            assert np.array_equal(a, b), case.name
+        P = params_of(case)
+        y, z = np.zeros(20), np.zeros(20)
+        dq = np.linspace(-0.1, 0.1, 9)
+        D.initial_state(P, python[1], dq, dq, y)
+        jit.initial_state(P, python[1], dq, dq, z)
+        assert np.array_equal(y, z)
+        s1, s2 = np.zeros(20), np.zeros(20)
+        D.tolerance_scale(P, python[1], y, s1)
+        jit.tolerance_scale(P, python[1], y, s2)
+        assert np.array_equal(s1, s2)

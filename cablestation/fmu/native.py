@@ -42,6 +42,8 @@ TARGETS = {
     "linux64": ("x86_64-unknown-linux-gnu", "cc", ".so"),
     "win64": ("x86_64-w64-windows-gnu", "x86_64-w64-mingw32-gcc", ".dll"),
 }
+NUMBA_TESTED = (0, 68)
+"""The oldest numba whose IR the native build is tested with."""
 GLIBC_WRAPPED = ("exp", "exp2", "log", "log2", "pow")
 """libm functions whose GLIBC_2.29 versions the Linux library replaces by their GLIBC_2.2.5 ones
 (fmu_src/native/shim.c), so that it needs no glibc newer than 2.17 (manylinux2014's floor)."""
@@ -91,7 +93,13 @@ def missing(platform="linux64"):
 
     for module in ("numba", "llvmlite"):
         if importlib.util.find_spec(module) is None:
-            return f"{module} is not installed (pip install 'cablestation[fast]')"
+            return f"{module} is not installed (pip install 'cablestation[fmu]')"
+    from importlib.metadata import version
+
+    numba_version = tuple(int(x) for x in version("numba").split(".")[:2])
+    if numba_version < NUMBA_TESTED:
+        return (f"numba {version('numba')} is older than {'.'.join(map(str, NUMBA_TESTED))}, the oldest the native "
+                "build is tested with")
     cc = _compiler(platform)
     if not shutil.which(cc[0]):
         return f"no C compiler for {platform} ({cc[0]!r} not found)"
@@ -119,25 +127,44 @@ def _probe_cxx(platform):
 
 # ---------------------------------------------------------------- the core as an object file
 def core_tag():
-    """What the emitted object depends on: the core's sources, numba's and llvmlite's versions."""
+    """What the core's IR depends on: the core's sources, numba's and llvmlite's versions, and
+    the C entry around it (:func:`core_ir`)."""
+    import inspect
+
     import llvmlite
     import numba
 
     return hashlib.sha256(compiled.core_path()[1].encode() + numba.__version__.encode()
-                          + llvmlite.__version__.encode() + _src("shim.c").read_bytes()).hexdigest()[:16]
+                          + llvmlite.__version__.encode() + inspect.getsource(core_ir).encode()).hexdigest()[:16]
+
+
+def ir_path():
+    """Where the core's IR is kept once compiled."""
+    return compiled.cache_dir() / f"native-{core_tag()}" / "core.ll"
 
 
 def core_object(platform):
-    """The compiled core as an object file for ``platform``, emitted once and kept in the cache folder."""
-    folder = compiled.cache_dir() / f"native-{core_tag()}"
-    path = folder / f"core-{platform}.o"
+    """The compiled core as an object file for ``platform``. Its IR (minutes of numba's time) and
+    each object (seconds of llvmlite's) are kept in the cache folder, the objects by the emitter's
+    source too."""
+    import inspect
+
+    ir = ir_path()
+    emitter = hashlib.sha256(inspect.getsource(emit).encode()).hexdigest()[:8]
+    path = ir.with_name(f"core-{platform}-{emitter}.o")
     if not path.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        data = emit(core_ir(), TARGETS[platform][0])
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        if not ir.is_file():
+            _write(ir, core_ir().encode())
+        _write(path, emit(ir.read_text(), TARGETS[platform][0]))
     return path
+
+
+def _write(path, data):
+    """Write ``data`` to ``path`` atomically (a concurrent build sees the old file or the new)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 def core_ir():
@@ -155,8 +182,8 @@ def core_ir():
 
 
 def emit(ir, triple):
-    """An object file of ``ir`` for ``triple``, for a baseline x86-64 CPU, position independent;
-    only ``cs_core`` visible outside the library."""
+    """An object file of ``ir`` for ``triple``, for a baseline x86-64 CPU, position independent,
+    every symbol hidden from outside the library it is linked into."""
     import llvmlite.binding as llvm
 
     llvm.initialize_all_targets()
@@ -169,13 +196,16 @@ def emit(ir, triple):
     if len(entries) != 1:
         raise FmuBuildError(f"expected one C entry in the core's IR, found {[f.name for f in entries]}")
     entries[0].name = "cs_core"
+    unresolved = [f.name for f in module.functions if f.is_declaration and f.name.startswith(".numba.unresolved")]
+    if unresolved:      # numba leaves mutual recursion to its JIT's linker: the core must have none
+        raise FmuBuildError(f"the core's IR calls functions numba left unresolved (recursion?): {unresolved}")
     for value in [*module.functions, *module.global_variables]:
         if value.is_declaration:
             continue
         if value.linkage == llvm.Linkage.linkonce_odr:
             value.linkage = llvm.Linkage.external
-        if value.name != "cs_core" and value.linkage not in (llvm.Linkage.internal, llvm.Linkage.private):
-            value.visibility = llvm.Visibility.hidden
+        if value.linkage not in (llvm.Linkage.internal, llvm.Linkage.private):
+            value.visibility = llvm.Visibility.hidden           # the library exports the fmi2 functions only
     module.verify()
     return machine.emit_object(module)
 
