@@ -508,8 +508,14 @@ spin_rate = { values = [4.0, 6.0, 60.0] }
             assert "centrifugal limit" in x["error"] and "centrifugal limit" in y["error"]
             continue
         assert y["error"] is None
-        for c in sweep.EQUILIBRIUM_COLUMNS:       # the FMU carries the same core: to round-off
-            assert y[c] == pytest.approx(x[c], rel=1e-12, abs=1e-18), c
+        # The FMU's core solves the same equations (its own port of them): to round-off. The
+        # largest growth rate is zero but for round-off (undamped or damped, no instability), so
+        # it agrees to round-off of the eigenvalues' scale, the largest frequency.
+        for c in sweep.EQUILIBRIUM_COLUMNS:
+            if c == "growth_max":
+                assert y[c] == pytest.approx(x[c], abs=1e-12 * x["freq_max"]), c
+            else:
+                assert y[c] == pytest.approx(x[c], rel=1e-12, abs=1e-18), c
         # Responses: both integrate at rtol 1e-10; lengths to rtol x separation, angles to rtol
         # x the motion, the relative energy drift is itself an integration error (< 1e-8 each).
         tol = 1e-8
