@@ -24,6 +24,8 @@ import os
 import sys
 from pathlib import Path
 
+from .defaults import cache_dir
+
 TABLEAU = "dop853.json"          # the kernel's coefficients, read from beside its source
 _HERE = Path(__file__).resolve().parent
 # Read when this module is imported (the propagator imports it): a copy of the core in an FMU
@@ -38,14 +40,6 @@ SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], 
                     "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "
                     "f8[::1], b1)")
 """numba's type of kernel.sample as the propagator calls it (C-contiguous arrays)."""
-
-
-def cache_dir():
-    """The folder holding the kernel copies and numba's cache."""
-    if os.environ.get("CABLESTATION_CACHE_DIR"):
-        return Path(os.environ["CABLESTATION_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "cablestation"
 
 
 def kernel():

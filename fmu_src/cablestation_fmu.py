@@ -44,6 +44,7 @@ _coords = importlib.import_module(CORE_PACKAGE + ".coords")
 _checks = importlib.import_module(CORE_PACKAGE + ".checks")
 _nonlinear = importlib.import_module(CORE_PACKAGE + ".nonlinear")
 _kernel = importlib.import_module(CORE_PACKAGE + ".core.kernel")
+_defaults = importlib.import_module(CORE_PACKAGE + ".defaults")
 np = importlib.import_module("numpy")
 
 P, CP, IN, OUT = (Fmi2Causality.parameter, Fmi2Causality.calculatedParameter,
@@ -78,7 +79,8 @@ class CableStation(Fmi2Slave):
     author = "cablestation"
     description = ("Spinning space station and counterweight joined by elastic cables: nonlinear model "
                    "(paper eqs 1-15) in the spin frame, with its equilibrium and linear model M, C, K")
-    default_experiment = DefaultExperiment(start_time=0.0, stop_time=300.0, step_size=0.1, tolerance=1e-10)
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=_defaults.T_END, step_size=_defaults.DT,
+                                           tolerance=_defaults.RTOL)
     log_categories = {
         "logStatusWarning": "Messages with fmi2Warning status.",
         "logStatusDiscard": "Messages with fmi2Discard status.",

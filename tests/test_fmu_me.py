@@ -27,9 +27,9 @@ def scenario_start(fig3, scenario):
             | {f"dqdot0[{i + 1}]": v for i, v in enumerate(data["dqdot0"])})
 
 
-def me_run(path, stop, outputs, start=None, calls=None, **kw):
+def me_run(path, stop, outputs, start=None, calls=None, tol=TOL, **kw):
     logger = (lambda *args: calls.append(args[0])) if calls is not None else None
-    return fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=TOL,
+    return fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=tol,
                              stop_time=stop, output_interval=0.1, output=outputs, start_values=start or {},
                              fmi_call_logger=logger, **kw)
 
@@ -53,15 +53,19 @@ def kinks(fig3, scenario, t_end):
     return prop.events
 
 
-@pytest.mark.parametrize("scenario", ["case1", "case2"])
-def test_cvode_follows_the_co_simulation_to_a_micrometre(me_fmu, fig3, scenario):
+# CVode's own error decides the tolerance: on Case II (cables going slack, the tilt pumped from
+# 0.2 to 6 degrees) its BDF at rtol 1e-10 ends 1.4e-5 m from the library at rtol 1e-12 (whose
+# own error is 1.4e-8 m, the co-simulation's too), at 1e-11 2.0e-6 m, at 1e-12 1.3e-7 m.
+@pytest.mark.parametrize("scenario, tol", [("case1", 1e-10), ("case2", 1e-12)])
+def test_cvode_follows_the_co_simulation_to_a_micrometre(me_fmu, fig3, scenario, tol):
     start = scenario_start(fig3, scenario)
     calls = []
-    me = me_run(me_fmu, 300.0, ["separation", "q[1]"], start, calls=calls)
+    me = me_run(me_fmu, 300.0, ["separation", "q[1]"], start, calls=calls, tol=tol)
     cs = cs_run(me_fmu, 300.0, ["separation", "q[1]"], start)
-    assert me["time"][-1] == pytest.approx(300.0) and len(me["time"]) == len(cs["time"])
-    assert np.allclose(me["time"], cs["time"], atol=1e-9)
-    assert np.abs(me["separation"] - cs["separation"]).max() <= 1e-6
+    assert me["time"][-1] == pytest.approx(300.0)
+    # fmpy also records each event's time (twice: before and after it); compare on the grid
+    on_grid = [np.flatnonzero(np.abs(me["time"] - t) < 1e-9)[-1] for t in cs["time"]]
+    assert np.abs(me["separation"][on_grid] - cs["separation"]).max() <= 1e-6
     if scenario == "case2":
         # every slack kink the library crosses is a state event of the host's solver
         events = sum(1 for c in calls if c.startswith("fmi2EnterEventMode"))

@@ -121,7 +121,7 @@ def reference_input(t):
     return u
 
 
-def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=300.0, step=0.1, rtol=DEFAULT_RTOL):
+def write_reference(fmu_path, case="fig3", scenario="case1", stop_time=T_END, step=DT, rtol=DEFAULT_RTOL):
     """Files for a compliance or cross-check run, in the FMI cross-check layout, beside the FMU:
     <Model>_ref.csv (from the library, not the FMU), <Model>_in.csv, <Model>_ref.opt, ReadMe.txt.
 
@@ -166,7 +166,7 @@ def _write_csv(path, t, columns):
             f.write(",".join(repr(float(v)) for v in row) + "\n")
 
 
-def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=None, start_time=0.0):
+def run(path, stop_time=T_END, step=DT, outputs=None, start_values=None, input=None, start_time=0.0):
     """Run the FMU with fmpy's co-simulation master; returns (result, log messages).
 
     fmpy stops quietly when a step is discarded; this raises SimulationError (with the FMU's
@@ -175,7 +175,7 @@ def run(path, stop_time=300.0, step=0.1, outputs=None, start_values=None, input=
     from fmpy import simulate_fmu
     from fmpy.fmi1 import FMICallException
 
-    from .errors import SimulationError
+    from ..errors import SimulationError
 
     log = []
 

@@ -313,19 +313,15 @@ def _causality(var):
 
 
 def _nominals(case, data):
-    """Model Exchange's nominal values of the states: each component's size at the built case's
-    steady spin, or the excursion it carries if larger (propagator.tolerance_scale); 1 for the
-    quaternions."""
-    import numpy as np
-
+    """Model Exchange's nominal values of the states: the size of the motion each component
+    carries about steady spin (propagator.tolerance_scale, the same scale the FMU's own
+    integrator takes its absolute tolerance from; hosts such as fmpy set atol = rtol nominal)."""
     from .. import coords, propagator
     from ..api import Station
 
     e = Station(case).equilibrium
-    y_e = coords.state_from_q(e, case.Omega, np.zeros(9), np.zeros(9))
     y0 = coords.state_from_q(e, case.Omega, data["dq0"], data["dqdot0"])
-    nominal = np.maximum(np.abs(y_e), propagator.tolerance_scale(case, e, y0))
-    nominal[0:4] = nominal[13:17] = 1.0
+    nominal = propagator.tolerance_scale(case, e, y0)
     return ["static const double CS_NOMINALS_DATA[CS_N_STATES] = {" + ", ".join(repr(float(x)) for x in nominal)
             + "};", "#define CS_NOMINALS CS_NOMINALS_DATA"]
 
