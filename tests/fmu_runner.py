@@ -44,8 +44,9 @@ def _open(path, name="instance"):
     return fmu, vr, log, unzipdir, callbacks
 
 
-def _close(fmu, unzipdir):
-    fmu.terminate()
+def _close(fmu, unzipdir, terminate=True):
+    if terminate:                # not after fmi2Reset: an instantiated FMU is freed, not terminated (FMI 2.0)
+        fmu.terminate()
     fmu.freeInstance()
     fmu.freeLibrary()
     shutil.rmtree(unzipdir, ignore_errors=True)
@@ -151,7 +152,7 @@ def reset(path, args):
         _init(fmu, vr, args.get("start_values"))
         runs.append(_run(fmu, vr, names, 0.0, 10.0, 0.1))
         fmu.reset()
-    _close(fmu, unzipdir)
+    _close(fmu, unzipdir, terminate=False)
     return {"runs": runs, "log": log}
 
 
