@@ -270,7 +270,8 @@ def inputs(path, args):
         except Exception as exc:
             if not args.get("expect_error"):
                 raise
-            _close(fmu, unzipdir)
+            # after fmi2Error an FMU is freed, not terminated (FMI 2.0); after fmi2Discard it may be
+            _close(fmu, unzipdir, terminate=getattr(exc, "status", 3) < 3)
             return {"rows": rows, "error": str(exc), "time": k * h, "log": log}
         rows.append(fmu.getReal(refs))
     cut = fmu.getBoolean([vr[name] for name in args.get("booleans", [])])

@@ -389,6 +389,10 @@ def apply_inputs(m, cuts):
         for k in range(n):
             if u[6 + n + k] != 0.0:
                 P[P_CAB + CAB * k + C_ALIVE] = 0.0
+    if cuts:
+        for k in range(n):       # a cut cable stays cut, and its input says so (False does not mend it)
+            if P[P_CAB + CAB * k + C_ALIVE] == 0.0:
+                u[6 + n + k] = 1.0
     if rates or cut:
         rtol = reg(m, R_RTOL)[0]
         tol = reg(m, R_TOL)[0]
