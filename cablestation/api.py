@@ -27,7 +27,7 @@ import numpy as np
 from . import checks, responses
 from . import equilibrium as eqm
 from . import linear as lin
-from .case import Q_NAMES, Case, Scenario, Schedule, input_problems
+from .case import Q_NAMES, Case, Orbit, Scenario, Schedule, input_problems
 from .caseio import load_case
 from .defaults import DT as DEFAULT_DT
 from .defaults import RTOL as DEFAULT_RTOL
@@ -135,20 +135,33 @@ class TimeResponse(responses.Response, Tabular):
         Nonlinear responses only: the cables' unstretched lengths (n, N) [m], which are cut
         (n, N), and the power the winches put in (n,) [W] (docs/winches.md); in the CSV when
         a winch or a cut acted.
+    jacobi, spin_axis : ndarray or None
+        Nonlinear responses only: the Jacobi integral J = E + V - n ĥ·H (n,) [J] (the energy
+        off orbit) and the inertial direction of the angular momentum (n, 3) (docs/orbit.md);
+        in the CSV on an orbit.
+    orbit : Orbit or None
+        The circular orbit of the run (None: none).
     nfev : int
         Right-hand-side evaluations (nonlinear).
     """
 
     def _table(self):
         """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV),
-        then l0_1 .. l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted."""
+        then l0_1 .. l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted, then jacobi and
+        spin_axis_1 .. spin_axis_3 on an orbit."""
         q_units = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
         return ([("time", "s", self.t), ("separation", "m", self.separation)]
                 + [(name, q_units[j], self.q[:, j]) for j, name in enumerate(Q_NAMES)]
                 + [(f"omega{b}_{i + 1}", "rad/s", w[:, i]) for b, w in ((1, self.omega1), (2, self.omega2))
                    for i in range(3)]
                 + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])]
-                + self._winch_table())
+                + self._winch_table() + self._orbit_table())
+
+    def _orbit_table(self):
+        """jacobi [J] and spin_axis_1 .. spin_axis_3 (inertial axes), for a run on an orbit."""
+        if self.orbit is None or self.orbit.rate == 0.0 or self.jacobi is None:
+            return []
+        return [("jacobi", "J", self.jacobi)] + [(f"spin_axis_{i + 1}", "1", self.spin_axis[:, i]) for i in range(3)]
 
     def _winch_table(self):
         """l0_k [m], cut_k (1 once cut) and winch_power [W], for a run whose winches or cuts acted."""
@@ -268,6 +281,18 @@ class Station:
             raise InputError(f"scenario: expected a scenario name or a Scenario, got {scenario!r}")
         return self.case.scenario(scenario)
 
+    def orbit(self, scenario: "str | Scenario | None" = None) -> "Orbit | None":
+        """The circular orbit a run of ``scenario`` is on: the scenario's own ``[orbit]``, else the
+        case's (None: none; docs/orbit.md)."""
+        return self.case.orbit_for(None if scenario is None else self.scenario(scenario))
+
+    def _off_orbit(self, orbit, what):
+        """InputError if ``orbit`` puts the system on an orbit (n > 0): ``what`` has no orbit terms."""
+        if orbit is not None and orbit.rate > 0:
+            raise InputError(f"orbit: {what} is the orbit-free system's (M, C, K about the steady spin), and this "
+                             f"run is on an orbit of rate {orbit.rate:.6g} rad/s; use the nonlinear model, which "
+                             "carries the gravity gradient (docs/orbit.md)")
+
     def initial_conditions(self, scenario: "str | Scenario") -> tuple[np.ndarray, np.ndarray]:
         """The initial deviation from equilibrium of a scenario and its rates.
 
@@ -350,7 +375,9 @@ class Station:
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
         u = None if torques is None else checks.torques(torques, len(times))
         schedule = None if scenario is None else Schedule(self.scenario(scenario), self.case.l0)
+        orbit = self.orbit(scenario)
         if model == "linear":
+            self._off_orbit(orbit, "the linear model")
             if u is not None and u.shape != (2, 3):
                 raise InputError(f"torques: the linear model takes constant torques of shape (2, 3), got {u.shape}")
             if schedule:
@@ -359,7 +386,7 @@ class Station:
             r = responses.simulate_linear(self.linear, q0, qdot0, times, torques=u)
         else:
             r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u,
-                                             schedule=schedule)
+                                             schedule=schedule, orbit=orbit)
         return TimeResponse(**{f.name: getattr(r, f.name) for f in fields(r)})
 
     def compare(self, scenario: "str | Scenario | None" = None, *, t_end: float | None = None,
@@ -377,6 +404,7 @@ class Station:
         Comparison
         """
         rtol = checks.rtol(rtol)
+        self._off_orbit(self.orbit(scenario), "compare (it runs the linear model)")
         q0, qdot0, times = self._inputs(scenario, q0, qdot0, t_end, dt, t)
         if scenario is not None and Schedule(self.scenario(scenario), self.case.l0):
             raise InputError("scenario: its winches and cuts are inputs of the nonlinear model only; "

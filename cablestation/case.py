@@ -64,6 +64,29 @@ class Cut:
 
 
 @dataclass(frozen=True)
+class Orbit:
+    """A circular orbit of the system's centre of mass (docs/orbit.md): its rate n [rad/s] (>= 0;
+    0 is no orbit), the tilt β of the orbit normal from the spin axis, about x [rad], and the
+    anomaly u0 of the local vertical at t = 0, from the line of nodes x [rad]. Raises CaseError
+    naming each invalid field."""
+
+    rate: float
+    tilt: float = 0.0
+    anomaly: float = 0.0
+
+    def __post_init__(self):
+        problems = []
+        for name in ("rate", "tilt", "anomaly"):
+            value = _finite_array(problems, f"orbit.{name}", getattr(self, name), ())
+            if value is not None:
+                object.__setattr__(self, name, float(value))
+        if isinstance(self.rate, float) and not self.rate >= 0:
+            problems.append(f"orbit.rate: must be an angular rate >= 0 (0: no orbit), got {self.rate}")
+        if problems:
+            raise CaseError(problems, source="Orbit")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Initial condition for a time response.
 
@@ -86,6 +109,8 @@ class Scenario:
         Winch schedules (docs/winches.md); cables without one keep the case's l0.
     cut : tuple of Cut
         Cable cuts.
+    orbit : Orbit or None
+        The scenario's own orbit, instead of the case's (None: the case's).
 
     Raises CaseError naming each invalid field; ``dq`` and ``rates`` are held as read-only copies.
     """
@@ -97,9 +122,12 @@ class Scenario:
     description: str = ""
     winch: tuple = ()
     cut: tuple = ()
+    orbit: Orbit | None = None
 
     def __post_init__(self):
         problems = []
+        if self.orbit is not None and not isinstance(self.orbit, Orbit):
+            problems.append(f"orbit: expected an Orbit or None, got {self.orbit!r}")
         object.__setattr__(self, "winch", tuple(self.winch))
         object.__setattr__(self, "cut", tuple(self.cut))
         if not all(isinstance(w, Winch) for w in self.winch):
@@ -132,7 +160,8 @@ class Case:
     ``Omega`` is the spin rate [rad/s]. Validated on construction (CaseError lists every
     problem); the arrays, the bodies' inertias included, are read-only afterwards. ``units``
     maps the unit keys the case file declared (e.g. ``"length"``) to (unit name, SI value of
-    one unit), for display only (:mod:`cablestation.report`).
+    one unit), for display only (:mod:`cablestation.report`). ``orbit`` (an :class:`Orbit`, or
+    None off orbit) puts the system on a circular orbit (docs/orbit.md).
     """
 
     name: str
@@ -148,6 +177,7 @@ class Case:
     scenarios: dict[str, Scenario] = field(default_factory=dict)
     description: str = ""
     units: dict = field(default_factory=dict, compare=False)
+    orbit: Orbit | None = None
 
     def __post_init__(self):
         if self.damping is None:
@@ -175,6 +205,12 @@ class Case:
         """Reduced mass m = m1 m2 / (m1 + m2) [kg] (eq 8)."""
         m1, m2 = self.body1.mass, self.body2.mass
         return m1 * m2 / (m1 + m2)
+
+    def orbit_for(self, scenario: "Scenario | None" = None) -> "Orbit | None":
+        """The orbit a run of ``scenario`` is on: the scenario's own, else the case's (None: none)."""
+        if scenario is not None and scenario.orbit is not None:
+            return scenario.orbit
+        return self.orbit
 
     def scenario(self, name: str) -> Scenario:
         """The named scenario; raises CaseError naming the known ones."""
@@ -244,6 +280,9 @@ def validate(case):
     if damping is not None:
         for i in np.flatnonzero(damping < 0):
             problems.append(f"cable[{i + 1}].damping: must be >= 0, got {damping[i]}")
+    orbit = getattr(case, "orbit", None)
+    if orbit is not None and not isinstance(orbit, Orbit):
+        problems.append(f"orbit: expected an Orbit or None, got {orbit!r}")
     if not isinstance(getattr(case, "scenarios", {}), dict) or not all(
             isinstance(s, Scenario) for s in getattr(case, "scenarios", {}).values()):
         problems.append("scenarios: expected a dict of name -> Scenario")

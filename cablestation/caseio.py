@@ -22,7 +22,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .case import Body, Case, Cut, Scenario, Winch, input_problems, validate
+from .case import Body, Case, Cut, Orbit, Scenario, Winch, input_problems, validate
 from .cases import bundled_cases
 from .defaults import T_END
 from .errors import CaseError
@@ -36,10 +36,12 @@ UNIT_KEYS = {
     "angle": ("rad", ""),
     "time": ("s", "[time]"),
 }
-TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario"}
+TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario",
+            "orbit"}
 BODY_KEYS = {"mass", "inertia"}
 CABLE_KEYS = {"a", "b", "AE", "l0", "damping"}
-SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut"}
+SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut", "orbit"}
+ORBIT_KEYS = {"rate", "tilt", "anomaly"}
 WINCH_KEYS = {"cable", "t", "l0"}
 CUT_KEYS = {"cable", "t"}
 
@@ -242,7 +244,9 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
             problems.append(f"{where}t_end: must be a finite time > 0, got {sc['t_end']}")
         sc["description"] = str(table.get("description", ""))
         sc["winch"], sc["cut"] = _inputs(problems, where, table, number, len(cable_list), typos)
+        sc["orbit"] = _orbit(problems, where, table, typos)
         raw_scenarios[sname] = sc
+    orbit = _orbit(problems, "", data, typos)
     # The physical checks (signs, symmetry, definiteness, triangle inequality, zero lengths)
     # do not change under positive unit factors: run them on the values as written.
     raw = SimpleNamespace(body1=Body(*bodies[0]), body2=Body(*bodies[1]), Omega=Omega,
@@ -261,12 +265,16 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         return x * factor[unit]
 
     per_q = np.array([factor["angle"]] * 3 + [factor["length"]] * 3 + [factor["angle"]] * 3)
+
+    def orbit_si(o):
+        return None if o is None else Orbit(si(o["rate"], "rate"), si(o["tilt"], "angle"), si(o["anomaly"], "angle"))
+
     scenarios = {
         n: Scenario(dq=sc["dq"] * per_q, rates=sc["rates"] * per_q / factor["time"],
                     separation=None if sc["separation"] is None else si(sc["separation"], "length"),
                     t_end=si(sc["t_end"], "time"), description=sc["description"],
                     winch=[Winch(w.cable, si(w.t, "time"), si(w.l0, "length")) for w in sc["winch"]],
-                    cut=[Cut(c.cable, si(c.t, "time")) for c in sc["cut"]])
+                    cut=[Cut(c.cable, si(c.t, "time")) for c in sc["cut"]], orbit=orbit_si(sc["orbit"]))
         for n, sc in raw_scenarios.items()}
     try:
         return Case(name=str(name), body1=Body(si(bodies[0][0], "mass"), si(bodies[0][1], "inertia")),
@@ -274,7 +282,8 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
                     a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
                     damping=raw.damping * factor["force"] / factor["velocity"], Omega=si(Omega, "rate"),
                     tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")),
-                    units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS})
+                    units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS},
+                    orbit=orbit_si(orbit))
     except CaseError as exc:
         raise CaseError(exc.problems, source) from None
 
@@ -313,6 +322,36 @@ def _inputs(problems, where, table, number, N, typos):
                 out.append(Winch(cable, np.array(lists[0], float), np.array(lists[1], float)))
     problems += input_problems(where, winch, cut, N)
     return winch, cut
+
+
+def _orbit(problems, where, table, typos):
+    """The ``[orbit]`` table of a case or of a scenario (``where`` its prefix), as written (rate in
+    the case's angle/time, tilt and anomaly in its angle), checked; None if there is none or it
+    is invalid (the problems then say why)."""
+    if "orbit" not in table:
+        return None
+    at = f"{where}orbit"
+    entry = table["orbit"]
+    if not isinstance(entry, dict):
+        problems.append(f"{at}: expected a table [{at}] with rate, tilt, anomaly")
+        return None
+    _unknown(problems, at + ".", entry, ORBIT_KEYS, typos)
+    if "rate" not in entry:
+        if at + ".rate" not in typos:
+            problems.append(f"{at}.rate: missing (the orbit's angular rate, in the case's angle/time)")
+        return None
+    o = {}
+    for k in ("rate", "tilt", "anomaly"):
+        v = entry.get(k, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            problems.append(f"{at}.{k}: expected a number, got {v!r}")
+        elif not np.isfinite(v):
+            problems.append(f"{at}.{k}: must be finite, got {v}")
+        elif k == "rate" and v < 0:
+            problems.append(f"{at}.rate: must be an angular rate >= 0 (0: no orbit), got {v}")
+        else:
+            o[k] = float(v)
+    return o if len(o) == 3 else None
 
 
 def _unknown(problems, where, table, allowed, typos=None):

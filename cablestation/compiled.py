@@ -2,9 +2,9 @@
 
 numba caches compiled code keyed by the path of the source file. A copy of the core that an FMU
 extracts into a fresh temporary folder on each run would compile again every time, so the kernel
-source is copied to a stable path named by its hash, in the user's cache directory
-(``$CABLESTATION_CACHE_DIR``, else ``$XDG_CACHE_HOME/cablestation``, else
-``~/.cache/cablestation``), imported from there, and compiled at most once per machine and
+source (with its tableau and its sibling orbit.py) is copied to a stable path named by its hash,
+in the user's cache directory (``$CABLESTATION_CACHE_DIR``, else ``$XDG_CACHE_HOME/cablestation``,
+else ``~/.cache/cablestation``), imported from there, and compiled at most once per machine and
 kernel version, whichever copy of the package asks for it.
 
 Loading numba's cache still costs a process about 0.6 s (importing numba, 0.3 s, and setting up
@@ -31,6 +31,8 @@ _HERE = Path(__file__).resolve().parent
 # extraction that the host deletes after a run stays in sys.modules, and a later instance in
 # the same process compiles from these bytes instead of missing files (the numpy path, silently).
 KERNEL_SOURCE, TABLEAU_SOURCE = (_HERE / "core" / "kernel.py").read_bytes(), (_HERE / "core" / TABLEAU).read_bytes()
+ORBIT = "orbit.py"               # the kernel's sibling module (core/orbit.py), copied beside it
+ORBIT_SOURCE = (_HERE / "core" / ORBIT).read_bytes()
 _SAMPLER = None
 SAMPLE_SIGNATURE = ("UniTuple(i8, 2)(f8[::1], i8, f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1], "
                     "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], f8[::1], f8, f8[::1], "
@@ -56,11 +58,12 @@ def kernel():
 
 
 def kernel_path():
-    """Where the kernel's source is copied: cache_dir()/kernel-<hash>/cablestation_kernel_<hash>.py."""
+    """Where the kernel's source is copied: cache_dir()/kernel-<hash>/cablestation_kernel_<hash>.py
+    (its tableau and orbit.py beside it)."""
     import numba
 
     source, tableau = KERNEL_SOURCE, TABLEAU_SOURCE
-    tag = hashlib.sha256(source + tableau + numba.__version__.encode()).hexdigest()[:16]
+    tag = hashlib.sha256(source + tableau + ORBIT_SOURCE + numba.__version__.encode()).hexdigest()[:16]
     return cache_dir() / f"kernel-{tag}" / f"cablestation_kernel_{tag}.py", source
 
 
@@ -68,7 +71,8 @@ def _load():
     import numba
 
     path, source = kernel_path()
-    for target, data in ((path.with_name(TABLEAU), TABLEAU_SOURCE), (path, source)):
+    for target, data in ((path.with_name(TABLEAU), TABLEAU_SOURCE), (path.with_name(ORBIT), ORBIT_SOURCE),
+                         (path, source)):
         if not target.is_file() or target.read_bytes() != data:
             target.parent.mkdir(parents=True, exist_ok=True)
             tmp = target.with_suffix(f".{os.getpid()}.tmp")
@@ -77,16 +81,26 @@ def _load():
     name = path.stem
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
+    # a package of its folder, so that the kernel's relative import finds the orbit.py beside it
+    spec = importlib.util.spec_from_file_location(name, path, submodule_search_locations=[str(path.parent)])
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    sys.modules[name] = mod          # before it runs: its import of .orbit looks the package up
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[name]
+        raise
     jit = numba.njit(cache=True)
+    orbit = sys.modules[f"{name}.orbit"]
+    for f in orbit.FUNCTIONS:               # compiled copies, where orbit.py and the kernel call them
+        setattr(orbit, f, jit(getattr(orbit, f)))
+    for f in mod.ORBIT:
+        setattr(mod, f, getattr(orbit, f))
     mod.rhs, mod.gaps = jit(mod.rhs_numba), jit(mod.gaps_numba)
     mod.combo, mod.sumsq, mod.dense_fill = jit(mod.combo_loop), jit(mod.sumsq_loop), jit(mod.dense_fill_loop)
     inline = numba.njit(cache=True, inline="always")     # small helpers: no call (and no array passing) per use
     for f in mod.ALGORITHM:
         setattr(mod, f, (inline if f in mod.INLINE else jit)(getattr(mod, f)))
-    sys.modules[name] = mod
     return mod
 
 
@@ -104,14 +118,15 @@ def sampler():
 
 def aot_path():
     """cache_dir()/aot-<tag>/cablestation_aot_<tag><extension suffix>, the tag hashing the kernel's
-    source and tableau (compiled in as constants), numba's version file (read, not imported:
+    source, tableau and orbit.py (compiled in as constants), numba's version file (read, not imported:
     finding the module must not import numba) and Python's version; raises ImportError without
     numba."""
     spec = importlib.util.find_spec("numba")
     if spec is None or not spec.origin:
         raise ImportError("numba is not installed")
     version = (Path(spec.origin).parent / "_version.py").read_bytes()
-    tag = hashlib.sha256(KERNEL_SOURCE + TABLEAU_SOURCE + version + sys.version.encode()).hexdigest()[:16]
+    sources = KERNEL_SOURCE + TABLEAU_SOURCE + ORBIT_SOURCE
+    tag = hashlib.sha256(sources + version + sys.version.encode()).hexdigest()[:16]
     # the interpreter's own extension suffix: sysconfig's EXT_SUFFIX is None in an interpreter
     # embedded by a C host (fmuCheck, OMSimulator), which then built for a name ending in "None"
     return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{importlib.machinery.EXTENSION_SUFFIXES[0]}"

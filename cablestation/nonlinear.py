@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import cables
+from .core import orbit as gg
 from .rotations import quat_rows, quat_to_A
 
 
@@ -90,9 +91,14 @@ class Model:
     cable i's unstretched length is l0_i(t) = l0_i + l0dot_i (t - t_ref), its tension
     AE_i (L_i - l0_i(t)) / l0_i(t) + c_i (dL_i/dt - l0dot_i) (eq 13 with AE fixed), and a cable
     not ``alive`` (cut) carries nothing.
+
+    On a circular orbit (``orbit``, a :class:`cablestation.case.Orbit`; default the case's, None
+    for none) the gravity gradient acts (docs/orbit.md, :mod:`cablestation.core.orbit`): the force
+    μ n² (3 (ô·R) ô - R) on R and the torques 3 n² ô_i × (I_i ô_i) on the bodies. Its rate n,
+    tilt β and anomaly u0 are the attributes ``n``, ``tilt``, ``anomaly`` (zeros without an orbit).
     """
 
-    def __init__(self, case, scalar=None):
+    def __init__(self, case, scalar=None, orbit=None):
         self.case = case
         self.a, self.b = case.a, case.b
         self.ab = cables.stack(case.a, case.b)
@@ -101,6 +107,11 @@ class Model:
         self.tension_only = case.tension_only
         self.I1, self.I2 = case.body1.inertia, case.body2.inertia
         self._I = [self.I1.tolist(), self.I2.tolist()]
+        self._I_flat = [self.I1.ravel().tolist(), self.I2.ravel().tolist()]
+        self.orbit = case.orbit if orbit is None else orbit
+        o = self.orbit
+        self.n, self.tilt, self.anomaly = (0.0, 0.0, 0.0) if o is None else (float(o.rate), float(o.tilt),
+                                                                              float(o.anomaly))
         self._Iinv = [np.linalg.inv(self.I1).tolist(), np.linalg.inv(self.I2).tolist()]
         self.Omega = float(case.Omega)
         self.m = case.m
@@ -170,6 +181,13 @@ class Model:
                 float(t) - self.t_ref)
         else:
             (F1, F2, F3), T1, T2 = cables.resultants(self.ab, AB, F)
+        if self.n != 0.0:                                            # on an orbit (docs/orbit.md)
+            if self._table is None:
+                A, B = AB[0:3].tolist(), AB[3:6].tolist()
+            gx, gy, gz, G1, G2 = self._gravity_gradient(t, s[SLICES.R], A, B)
+            F1, F2, F3 = F1 - gx, F2 - gy, F3 - gz
+            T1 = [T1[0] + G1[0], T1[1] + G1[1], T1[2] + G1[2]]
+            T2 = [T2[0] + G2[0], T2[1] + G2[1], T2[2] + G2[2]]
         Te1, Te2 = self._T_ext
         x, yy, _ = s[SLICES.R]
         vx, vy, vz = s[SLICES.Rdot]
@@ -182,6 +200,46 @@ class Model:
                -F3 / m]
             + _quat_rate(s[SLICES.quat2], w2r)
             + _euler(self._I[1], self._Iinv[1], w2, [T2[0] + Te2[0], T2[1] + Te2[1], T2[2] + Te2[2]]))
+
+    def _vertical(self, t, A, B):
+        """ô at time t in the spin frame's axes and in each body's (A, B: nested 3x3 lists)."""
+        o = gg.vertical_spin(float(t), self.n, self.tilt, self.anomaly, self.Omega)
+        return o, gg.rotate(A[0] + A[1] + A[2], 0, *o), gg.rotate(B[0] + B[1] + B[2], 0, *o)
+
+    def _gravity_gradient(self, t, R, A, B):
+        """The gravity gradient at time t: the force on R (spin axes) and the torques on the bodies
+        (their axes), as in :func:`cablestation.core.kernel.gravity_gradient`."""
+        o, o1, o2 = self._vertical(t, A, B)
+        gx, gy, gz = gg.relative_force(self.m, self.n, *o, *R)
+        return (gx, gy, gz, gg.body_torque(self.n, self._I_flat[0], 0, *o1),
+                gg.body_torque(self.n, self._I_flat[1], 0, *o2))
+
+    def orbit_potential(self, t, Y):
+        """The gravity-gradient potential V = ½ μ n² (R² - 3 (ô·R)²) + Σ_i (3/2) n² ô_i·I_i ô_i [J]
+        of states Y ((20,) or (n, 20)) at times t (docs/orbit.md); zeros without an orbit."""
+        Y2 = np.atleast_2d(Y)
+        t = np.broadcast_to(np.asarray(t, float), (len(Y2),))
+        V = np.zeros(len(Y2))
+        if self.n != 0.0:
+            for j, (tj, y) in enumerate(zip(t.tolist(), Y2.tolist(), strict=True)):
+                o, o1, o2 = self._vertical(tj, quat_rows(y[SLICES.quat1]), quat_rows(y[SLICES.quat2]))
+                V[j] = (gg.relative_potential(self.m, self.n, *o, *y[SLICES.R])
+                        + gg.body_potential(self.n, self._I_flat[0], 0, *o1)
+                        + gg.body_potential(self.n, self._I_flat[1], 0, *o2))
+        return V if np.ndim(Y) == 2 else float(V[0])
+
+    def jacobi(self, t, Y, cab=None, E=None, H=None):
+        """The Jacobi integral J = E + V - n ĥ·H [J] of states Y ((20,) or (n, 20)) at times t
+        (docs/orbit.md): E the :meth:`energy`, V the :meth:`orbit_potential` and H the
+        :meth:`angular_momentum` (pass E and H if you have them). Conserved on an orbit without
+        damping, external torques, winches and cuts; J = E without an orbit."""
+        E = self.energy(Y, cab) if E is None else E
+        if self.n == 0.0:
+            return E.copy() if np.ndim(E) else E
+        H = self.angular_momentum(t, Y) if H is None else H
+        V = self.orbit_potential(t, Y)
+        J = np.vectorize(gg.jacobi, otypes=[float])(E, V, self.n, self.tilt, *np.moveaxis(np.asarray(H), -1, 0))
+        return J if np.ndim(Y) == 2 else float(J)
 
     def _cable_quantities(self, Y, cab):
         """L, dL/dt (None without damping), the tensions t and the elastic tensions
@@ -272,6 +330,12 @@ class Model:
         c, s = np.cos(self.Omega * np.asarray(t, float)), np.sin(self.Omega * np.asarray(t, float))
         out = np.column_stack([c * H[:, 0] - s * H[:, 1], s * H[:, 0] + c * H[:, 1], H[:, 2]])
         return out if np.ndim(Y) == 2 else out[0]
+
+    def spin_axis(self, t, Y, H=None):
+        """The inertial direction H / |H| of the angular momentum of states Y ((20,) or (n, 20))
+        at times t, shape (3,) or (n, 3) (pass H = :meth:`angular_momentum` if you have it)."""
+        H = self.angular_momentum(t, Y) if H is None else np.asarray(H)
+        return H / np.linalg.norm(H, axis=-1, keepdims=True)
 
 
 def skew_T(w):

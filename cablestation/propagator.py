@@ -181,7 +181,7 @@ class Propagator:
         self._run = sample if sample is not None else kernel.sample
         m = model
         self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0,
-                                m.c, m.l0dot, m.alive, m.t_ref)
+                                m.c, m.l0dot, m.alive, m.t_ref, (m.n, m.tilt, m.anomaly))
         # what the kernel's primitives get: the flat parameters (compiled), or the model's RHS
         # with them (numpy path)
         self._args = self._P if self.compiled else SimpleNamespace(rhs=model.rhs, flat=self._P)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import checks, coords
-from .case import Q_PHI, Q_R, Q_THETA
+from .case import Q_PHI, Q_R, Q_THETA, Orbit
 from .errors import InputError
 from .nonlinear import SLICES, Cables, Model
 from .propagator import Propagator, tolerance_scale
@@ -34,8 +34,10 @@ class Response:
     absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
     carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
     cables' unstretched lengths ``l0`` (n, N), ``cut`` (n, N) and the winches' power
-    ``winch_power`` (n,) [W] (docs/winches.md). At a time where an input changes, the outputs
-    are those of the interval that ends there.
+    ``winch_power`` (n,) [W] (docs/winches.md), the Jacobi integral ``jacobi`` (n,) [J] (the
+    energy off orbit) and ``spin_axis`` (n, 3), the inertial direction of H (docs/orbit.md), and
+    the ``orbit`` they ran on (None: none). At a time where an input changes, the outputs are
+    those of the interval that ends there.
     """
 
     model: str
@@ -53,6 +55,9 @@ class Response:
     l0: np.ndarray | None = None
     cut: np.ndarray | None = None
     winch_power: np.ndarray | None = None
+    jacobi: np.ndarray | None = None
+    spin_axis: np.ndarray | None = None
+    orbit: "Orbit | None" = None
 
 
 def time_grid(t_end, dt):
@@ -73,16 +78,19 @@ def nonlinear_outputs(model, equilibrium, t, Y, invariants=True, cab=None):
     q, qdot = coords.q_from_states(equilibrium, model.Omega, Y)
     S = SLICES
     cab = model.cables_at(t) if cab is None else cab
+    E = H = J = axis = None
+    if invariants:
+        E, H = model.energy(Y, cab), model.angular_momentum(t, Y)
+        J, axis = model.jacobi(t, Y, cab, E=E, H=H), model.spin_axis(t, Y, H=H)
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
                     omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(),
-                    tensions=model.cable_tensions(Y, cab)[1], states=Y,
-                    energy=model.energy(Y, cab) if invariants else None,
-                    H=model.angular_momentum(t, Y) if invariants else None,
+                    tensions=model.cable_tensions(Y, cab)[1], states=Y, energy=E, H=H,
                     l0=np.array(cab.l0), cut=~np.asarray(cab.alive),
-                    winch_power=model.winch_power(Y, cab) if invariants else None)
+                    winch_power=model.winch_power(Y, cab) if invariants else None, jacobi=J, spin_axis=axis,
+                    orbit=model.orbit)
 
 
-def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None, schedule=None):
+def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None, schedule=None, orbit=None):
     """Nonlinear response at times t (from t[0]) from deviation q0 and rates qdot0.
 
     ``torques``: external torques on the bodies (body axes) [N m], either constant, shape (2, 3),
@@ -92,10 +100,16 @@ def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=1e-10, torques=None
 
     ``schedule``: the winches and cuts (:class:`~cablestation.case.Schedule`); the integrator
     lands exactly on each of its breakpoints and sets the new inputs there.
+
+    ``orbit``: the circular orbit (:class:`~cablestation.case.Orbit`) of the run, default the
+    case's (docs/orbit.md); the equilibrium stays the orbit-free one, the state the orbit
+    perturbs.
     """
     t = checks.times(t)
     q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
-    model = Model(case)
+    if orbit is not None and not isinstance(orbit, Orbit):
+        raise InputError(f"orbit: expected a cablestation.case.Orbit or None, got {orbit!r}")
+    model = Model(case, orbit=orbit)
     history = None
     T = np.zeros((2, 3))
     if torques is not None:

@@ -18,8 +18,9 @@ path, :mod:`cablestation.compiled`).
   kink located on its interpolant, and the integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
-The module is self-contained (numpy and math only) so that the compiled path can load a copy of
-it from a stable path, where numba's cache finds it again. The physics enters through the
+The module needs only numpy, math and its sibling :mod:`.orbit` (imported relatively: the FMU
+carries the core under a package name of its own), so that the compiled path can load a copy of
+the two from a stable path, where numba's cache finds them again. The physics enters through the
 module-level primitives ``rhs(t, y, P)`` and ``gaps(t, y, P)``: on the numpy path ``P.rhs`` is
 :meth:`cablestation.nonlinear.Model.rhs` (nonlinear.py stays the statement of the physics);
 the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
@@ -36,6 +37,12 @@ import math
 import os
 
 import numpy as np
+
+from .orbit import body_potential, body_torque, jacobi, relative_force, relative_potential, vertical_spin
+
+ORBIT = ("body_potential", "body_torque", "jacobi", "relative_force", "relative_potential", "vertical_spin")
+"""The functions of :mod:`cablestation.core.orbit` this module calls (the compiled path rebinds
+them to their compiled copies)."""
 
 # ---------------------------------------------------------------- DOP853 tableau
 # scipy's coefficients (scipy/integrate/_ivp/dop853_coefficients.py, BSD-3-Clause), kept as
@@ -183,16 +190,17 @@ def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
 
 
 # P layout: Omega, m, tension_only, damped, n_cables, I1, I1^-1, I2, I2^-1 (row-major), T1, T2,
-# t_ref, then for each cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i
-# and alive_i (1, or 0 once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
-P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_CAB = (
-    0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48)
+# t_ref, the orbit (rate n, tilt β, anomaly u0; n = 0: no orbit, see orbit.py), then for each
+# cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i and alive_i (1, or 0
+# once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
+(P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_ORBIT_RATE, P_ORBIT_TILT,
+ P_ORBIT_ANOMALY, P_CAB) = (0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48, 49, 50, 51)
 CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
 
-def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref):
-    """The flat parameter array of :func:`rhs_numba`."""
+def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref, orbit=(0.0, 0.0, 0.0)):
+    """The flat parameter array of :func:`rhs_numba`; ``orbit`` = (n [rad/s], β [rad], u0 [rad])."""
     n = len(AE)
     P = np.zeros(P_CAB + CAB * n)
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
@@ -201,6 +209,7 @@ def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot
     P[P_I2:P_I2 + 9] = np.asarray(I2, float).ravel()
     P[P_I2INV:P_I2INV + 9] = np.linalg.inv(I2).ravel()
     P[P_T1:P_T1 + 6] = np.asarray(T_ext, float).ravel()
+    P[P_ORBIT_RATE], P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY] = orbit
     cab = P[P_CAB:].reshape(n, CAB)
     cab[:, 0:3], cab[:, 3:6], cab[:, C_AE], cab[:, C_C] = a, b, AE, c
     set_cables(P, t_ref, l0, l0dot, alive)
@@ -313,9 +322,29 @@ def cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, tensions, k0):
     return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
 
 
+def body_axes(M, x, y, z):
+    """M v: a spin-frame vector in the axes of a body of attitude M (A or B, spin -> body)."""
+    return (M[0, 0] * x + M[0, 1] * y + M[0, 2] * z, M[1, 0] * x + M[1, 1] * y + M[1, 2] * z,
+            M[2, 0] * x + M[2, 1] * y + M[2, 2] * z)
+
+
+def gravity_gradient(t, y, P, A, B):
+    """The gravity gradient at (t, y) (docs/orbit.md): the force on R (spin axes) and the
+    torques on body 1 and body 2 (body axes), as (Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z)."""
+    n = P[P_ORBIT_RATE]
+    ox, oy, oz = vertical_spin(t, n, P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY], P[P_OM])
+    Fx, Fy, Fz = relative_force(P[P_M], n, ox, oy, oz, y[7], y[8], y[9])
+    ax, ay, az = body_axes(A, ox, oy, oz)
+    T1x, T1y, T1z = body_torque(n, P, P_I1, ax, ay, az)
+    bx, by, bz = body_axes(B, ox, oy, oz)
+    T2x, T2y, T2z = body_torque(n, P, P_I2, bx, by, bz)
+    return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
+
+
 def rhs_numba(t, y, P):
-    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
-    compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
+    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics, with the gravity gradient of
+    :func:`gravity_gradient` on an orbit) on the flat parameters P: the compiled path's
+    statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
     Om, m = P[P_OM], P[P_M]
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
@@ -323,6 +352,10 @@ def rhs_numba(t, y, P):
     r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
     vx, vy, vz = y[10], y[11], y[12]
     Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z = cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, y, -1)
+    if P[P_ORBIT_RATE] != 0.0:                           # on an orbit: the gravity gradient (orbit.py)
+        gx, gy, gz, g1x, g1y, g1z, g2x, g2y, g2z = gravity_gradient(t, y, P, A, B)
+        Fx, Fy, Fz = Fx - gx, Fy - gy, Fz - gz
+        T1x, T1y, T1z, T2x, T2y, T2z = T1x + g1x, T1y + g1y, T1z + g1z, T2x + g2x, T2y + g2y, T2z + g2z
     out = np.empty(N)
     quat_rate(y, 0, p1, p2, p3, out)
     euler_rate(P, P_I1, P_I1INV, y[4], y[5], y[6], T1x + P[P_T1], T1y + P[P_T1 + 1], T1z + P[P_T1 + 2], out, 4)
@@ -406,6 +439,77 @@ def state_outputs(t, y, P, E, out, AB):
         out[OUT_TENSION + i] = 0.0
     cable_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
                out[OUT_QDOT + 7], out[OUT_QDOT + 8], out, OUT_TENSION)
+
+
+def angular_momentum(t, y, P, A, B):
+    """The inertial angular momentum about the centre of mass (inertial axes) [kg m²/s] of state
+    y at t with attitudes A, B: Aᵀ I1 ω1 + Bᵀ I2 ω2 + m R × v (v = Ṙ + Ω ẑ × R, spin axes),
+    turned by Ω t about z (as :meth:`cablestation.nonlinear.Model.angular_momentum`)."""
+    Om, m = P[P_OM], P[P_M]
+    h1x, h1y, h1z = body_momentum(P, P_I1, y[4], y[5], y[6])
+    h2x, h2y, h2z = body_momentum(P, P_I2, y[17], y[18], y[19])
+    Rx, Ry, Rz = y[7], y[8], y[9]
+    vx, vy, vz = y[10] - Om * Ry, y[11] + Om * Rx, y[12]
+    Hx = A[0, 0] * h1x + A[1, 0] * h1y + A[2, 0] * h1z + B[0, 0] * h2x + B[1, 0] * h2y + B[2, 0] * h2z + m * (
+        Ry * vz - Rz * vy)
+    Hy = A[0, 1] * h1x + A[1, 1] * h1y + A[2, 1] * h1z + B[0, 1] * h2x + B[1, 1] * h2y + B[2, 1] * h2z + m * (
+        Rz * vx - Rx * vz)
+    Hz = A[0, 2] * h1x + A[1, 2] * h1y + A[2, 2] * h1z + B[0, 2] * h2x + B[1, 2] * h2y + B[2, 2] * h2z + m * (
+        Rx * vy - Ry * vx)
+    c, s = math.cos(Om * t), math.sin(Om * t)
+    return c * Hx - s * Hy, s * Hx + c * Hy, Hz
+
+
+def body_momentum(P, k, w0, w1, w2):
+    """I ω for the inertia P[k:k + 9] (row-major)."""
+    return (P[k] * w0 + P[k + 1] * w1 + P[k + 2] * w2, P[k + 3] * w0 + P[k + 4] * w1 + P[k + 5] * w2,
+            P[k + 6] * w0 + P[k + 7] * w1 + P[k + 8] * w2)
+
+
+def state_jacobi(t, y, P, AB):
+    """The Jacobi integral J = E + V - n ĥ·H of state y at time t [J] (docs/orbit.md; orbit.jacobi):
+    E the kinetic energy (inertial velocities) plus the cables' strain energy, V the
+    gravity-gradient potential; without an orbit (n = 0), J = E. AB, shape (2, 3, 3), is room
+    for A and B. As :meth:`cablestation.nonlinear.Model.jacobi` for one state."""
+    A, B = AB[0], AB[1]
+    quat_fill(y[0], y[1], y[2], y[3], A)
+    quat_fill(y[13], y[14], y[15], y[16], B)
+    Om, m, n = P[P_OM], P[P_M], P[P_ORBIT_RATE]
+    h1x, h1y, h1z = body_momentum(P, P_I1, y[4], y[5], y[6])
+    h2x, h2y, h2z = body_momentum(P, P_I2, y[17], y[18], y[19])
+    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]
+    E = 0.5 * (y[4] * h1x + y[5] * h1y + y[6] * h1z + y[17] * h2x + y[18] * h2y + y[19] * h2z
+               + m * (vx * vx + vy * vy + vz * vz))
+    tau = t - P[P_TREF]
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        if P[o + C_ALIVE] == 0.0:
+            continue
+        l0 = P[o + C_L0] + P[o + C_L0DOT] * tau
+        stretch = cable_vector(P, i, A, B, y)[3] - l0
+        if P[P_TO] == 0.0 or stretch > 0.0:
+            E += 0.5 * P[o + C_AE] / l0 * stretch * stretch
+    if n == 0.0:
+        return E
+    beta = P[P_ORBIT_TILT]
+    ox, oy, oz = vertical_spin(t, n, beta, P[P_ORBIT_ANOMALY], Om)
+    V = relative_potential(m, n, ox, oy, oz, y[7], y[8], y[9])
+    ax, ay, az = body_axes(A, ox, oy, oz)
+    bx, by, bz = body_axes(B, ox, oy, oz)
+    V += body_potential(n, P, P_I1, ax, ay, az) + body_potential(n, P, P_I2, bx, by, bz)
+    Hx, Hy, Hz = angular_momentum(t, y, P, A, B)
+    return jacobi(E, V, n, beta, Hx, Hy, Hz)
+
+
+def spin_axis(t, y, P, AB, out, k):
+    """out[k:k + 3] = H / |H|, the inertial direction of the angular momentum of state y at t
+    (:func:`angular_momentum`). AB, shape (2, 3, 3), is room for A and B."""
+    A, B = AB[0], AB[1]
+    quat_fill(y[0], y[1], y[2], y[3], A)
+    quat_fill(y[13], y[14], y[15], y[16], B)
+    Hx, Hy, Hz = angular_momentum(t, y, P, A, B)
+    H = math.sqrt(Hx * Hx + Hy * Hy + Hz * Hz)
+    out[k], out[k + 1], out[k + 2] = Hx / H, Hy / H, Hz / H
 
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
@@ -826,7 +930,8 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
 ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
              "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
              "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_sums",
-             "euler_rate", "quat_rate", "relative_rotation", "state_outputs")
+             "euler_rate", "quat_rate", "relative_rotation", "state_outputs", "body_axes", "gravity_gradient",
+             "angular_momentum", "body_momentum", "state_jacobi", "spin_axis")
 """The functions the compiled path compiles (besides the primitives it binds)."""
 INLINE = ("quat_fill", "relative_rotation", "cable_sums")
 """Those of ALGORITHM it inlines where they are called."""
