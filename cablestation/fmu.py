@@ -33,7 +33,7 @@ from .caseio import load_case
 from .errors import CablestationError, CaseError
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-                "coords", "checks", "core/__init__", "core/kernel", "compiled", "propagator", "responses")
+                "coords", "checks", "core/__init__", "core/kernel", "core/orbit", "compiled", "propagator", "responses")
 CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + ("core/dop853.json",)      # the kernel reads its tableau
 SLAVE_CLASS = "CableStation"
 NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
