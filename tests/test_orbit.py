@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from design_corpus import corpus
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 import cablestation as cs
@@ -28,7 +30,7 @@ from cablestation.core import kernel
 from cablestation.core import orbit as gg
 from cablestation.nonlinear import SLICES, Model
 
-from conftest import general_case
+from conftest import cases, general_case
 
 LEO = 0.00113
 """Orbit rate at 400 km [rad/s] (issue 20: n = 0.00113 rad/s for fig3 at 400 km)."""
@@ -113,45 +115,58 @@ def design_start(e):
 
 
 # ------------------------------------------------------------------ the model
+def check_gradient(case, t, y):
+    """The RHS on an orbit minus the orbit-free RHS is the gravity gradient alone: m R'' gains F
+    and I_i w_i' gains tau_i. Each must be -dV/dx of Model.orbit_potential, by central
+    differences: in R (spin axes), and in a small rotation of body i about its axis k (body
+    axes), the attitude quaternion turned to q ⊗ (cos(a/2), sin(a/2) e_k)."""
+    free, model = Model(replace(case, orbit=None)), Model(case)
+    d = model.rhs(t, y) - free.rhs(t, y)
+    F = case.m * d[SLICES.Rdot]
+    torques = [case.body1.inertia @ d[SLICES.omega1], case.body2.inertia @ d[SLICES.omega2]]
+    h = 1e-3 * np.linalg.norm(y[SLICES.R])
+    grad_R = np.zeros(3)
+    for k in range(3):
+        yp, ym = y.copy(), y.copy()
+        yp[7 + k] += h
+        ym[7 + k] -= h
+        grad_R[k] = (model.orbit_potential(t, yp) - model.orbit_potential(t, ym)) / (2 * h)
+    # V is quadratic in R: central differences are exact but for rounding (~1e-16 V / h)
+    assert_allclose(F, -grad_R, rtol=1e-6, atol=1e-9 * np.abs(F).max())
+    assert np.abs(F).max() > 0.0
+    a = 1e-5
+    for quat, tau in zip((SLICES.quat1, SLICES.quat2), torques, strict=True):
+        grad = np.zeros(3)
+        for k in range(3):
+            yp, ym = y.copy(), y.copy()
+            turn = np.r_[np.cos(a / 2), np.sin(a / 2) * np.eye(3)[k]]
+            yp[quat] = quat_times(y[quat], turn)
+            ym[quat] = quat_times(y[quat], turn * [1, -1, -1, -1])
+            grad[k] = (model.orbit_potential(t, yp) - model.orbit_potential(t, ym)) / (2 * a)
+        # truncation ~ a² V''' ~ 1e-10 relative; rounding ~ 1e-16 V / a: within 1e-6 of |tau|
+        assert_allclose(tau, -grad, rtol=1e-6, atol=1e-6 * np.abs(tau).max())
+        assert np.abs(tau).max() > 0.0
+
+
 @pytest.mark.parametrize("which", ["fig3", "general"])
 def test_force_and_torques_are_minus_the_gradient_of_the_potential(fig3, which):
-    # The RHS on an orbit minus the orbit-free RHS is the gravity gradient alone: m R'' gains
-    # F and I_i w_i' gains tau_i. Each must be -dV/dx of Model.orbit_potential, by central
-    # differences: in R (spin axes), and in a small rotation d of body i (body axes), the
-    # attitude quaternion turned to q ⊗ (cos(h/2), sin(h/2) e_k).
     case = on_orbit(fig3 if which == "fig3" else general_case(), tilt_deg=37.0)
-    free, model = Model(replace(case, orbit=None)), Model(case)
     e = eqm.solve(case)
     rng = np.random.default_rng(20)
     for _ in range(4):
         y = coords.state_from_q(e, case.Omega, rng.normal(size=9) * 0.3, rng.normal(size=9) * 0.01)
         y[SLICES.R] += rng.normal(size=3) * 5.0
-        t = rng.uniform(0.0, DAY)
-        d = model.rhs(t, y) - free.rhs(t, y)
-        F = case.m * d[SLICES.Rdot]
-        torques = [case.body1.inertia @ d[SLICES.omega1], case.body2.inertia @ d[SLICES.omega2]]
-        h = 1e-3 * np.linalg.norm(y[SLICES.R])
-        grad_R = np.zeros(3)
-        for k in range(3):
-            yp, ym = y.copy(), y.copy()
-            yp[7 + k] += h
-            ym[7 + k] -= h
-            grad_R[k] = (model.orbit_potential(t, yp) - model.orbit_potential(t, ym)) / (2 * h)
-        # central differences: error ~ h² V''' ~ 1e-6 relative of F here (V is quadratic in R: exact)
-        assert_allclose(F, -grad_R, rtol=1e-6, atol=1e-9 * np.abs(F).max())
-        assert np.abs(F).max() > 0.0
-        for quat, tau in zip((SLICES.quat1, SLICES.quat2), torques, strict=True):
-            grad = np.zeros(3)
-            a = 1e-5
-            for k in range(3):
-                yp, ym = y.copy(), y.copy()
-                turn = np.r_[np.cos(a / 2), np.sin(a / 2) * np.eye(3)[k]]
-                yp[quat] = quat_times(y[quat], turn)
-                ym[quat] = quat_times(y[quat], turn * [1, -1, -1, -1])
-                grad[k] = (model.orbit_potential(t, yp) - model.orbit_potential(t, ym)) / (2 * a)
-            # V ~ n² I ~ 1e1 J: the differences carry ~1e-16 V / a ~ 1e-10 N m of rounding
-            assert_allclose(tau, -grad, rtol=1e-6, atol=1e-6 * np.abs(tau).max())
-            assert np.abs(tau).max() > 0.0
+        check_gradient(case, rng.uniform(0.0, DAY), y)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cases(), st.floats(0.0, np.pi), st.floats(-np.pi, np.pi), st.floats(0.0, DAY), st.integers(0, 2**32 - 1))
+def test_force_and_torques_are_minus_the_gradient_of_the_potential_on_random_cases(case, tilt, anomaly, t, seed):
+    case = replace(case, orbit=Orbit(LEO, tilt, anomaly))
+    rng = np.random.default_rng(seed)
+    e = eqm.solve(case)
+    y = coords.state_from_q(e, case.Omega, rng.normal(size=9) * 0.3, rng.normal(size=9) * 0.01)
+    check_gradient(case, t, y)
 
 
 def test_the_systems_torque_is_the_rigid_body_gravity_gradient_torque(fig3):
