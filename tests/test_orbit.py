@@ -293,7 +293,8 @@ def test_jacobi_is_conserved_on_generated_designs():
 @pytest.mark.slow
 @pytest.mark.parametrize("compiled_path", [False, True], ids=["numpy", "compiled"])
 def test_jacobi_is_conserved_over_a_day_on_fig3(fig3, compiled_path):
-    # Issue 20: 1e-9 relative over a day at LEO (the numpy path takes ~12 min, the compiled 4 s).
+    # Issue 20: 1e-9 relative over a day at LEO (7.3e-11 measured; the compiled path takes 12 s,
+    # the numpy path minutes).
     if compiled_path:
         compiled_kernel()
     case = on_orbit(fig3)
@@ -305,13 +306,15 @@ def test_jacobi_is_conserved_over_a_day_on_fig3(fig3, compiled_path):
 
 @pytest.mark.slow
 def test_jacobi_is_conserved_over_a_day_on_generated_designs():
+    # rtol 1e-13: at 1e-12 the integrator itself lets design32's energy drift by 2.6e-9 over a
+    # day off orbit (J on the orbit: 2.5e-9), at 1e-13 J keeps to 2e-10. ~15 min.
     compiled_kernel()
     designs = affordable_designs()
     assert len(designs) == 10
     for c, e in designs:
         q0, qdot0 = design_start(e)
         _, J, _, _, _ = run(on_orbit(c, tilt_deg=28.6, anomaly=1.0), q0, qdot0, np.linspace(0.0, DAY, 97),
-                            rtol=1e-12)
+                            rtol=1e-13)
         assert drift(J) < 1e-9, c.name
 
 
