@@ -349,8 +349,10 @@ def cmd_build_fmu(args):
     _require("pythonfmu", extra="fmu")
     out = _fmu_path(args.out)
     from . import fmu
+    if notice := fmu.cold_build_notice():
+        print(f"cablestation: {notice}", file=sys.stderr, flush=True)
     path = fmu.build(args.case, out, scenario=args.scenario, with_reference=args.with_reference)
-    _wrote(f"{path}" + (" and its reference files beside it" if args.with_reference else ""))
+    _wrote(f"{path} ({fmu.describe(path)})" + (" and its reference files beside it" if args.with_reference else ""))
 
 
 def cmd_demo(args):
@@ -376,8 +378,10 @@ def cmd_demo(args):
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
     print("[1/8] building the FMU ...", flush=True)
+    if notice := fmu.cold_build_notice():
+        print(f"      {notice}", file=sys.stderr, flush=True)
     fmu_path = fmu.build(case, out / "CableStation.fmu")
-    print(f"      wrote {fmu_path}", flush=True)
+    print(f"      wrote {fmu_path} ({fmu.describe(fmu_path)})", flush=True)
     print("[2/8] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = st.equilibrium
     print(f"      R_e = {report.quantity(e.separation, 'length', case)} (paper: 190.68 ft); "
@@ -496,7 +500,7 @@ def cmd_sweep(args):
 
 
 CASE_HELP = ("the case: a bundled name ({names}) or the path of a TOML case file "
-             "(see the README's 'Case files')")
+             "(see docs/case-files.md)")
 
 
 def _case_arg(s, optional=False):
@@ -604,7 +608,7 @@ def build_parser():
     s = command("sweep", "design sweep or Monte Carlo on dask.distributed, results as Parquet (needs the sweep "
                 "extra)", cmd_sweep)
     s.add_argument("sweep_file", metavar="SWEEP.toml",
-                   help="[grid] and/or [random] over the FMU's parameter names (see the README's 'Sweeps')")
+                   help="[grid] and/or [random] over the FMU's parameter names (see docs/sweeps.md)")
     s.add_argument("--out", required=True, metavar="FILE.parquet", help="results; an unfinished one is resumed")
     cluster = s.add_mutually_exclusive_group()
     cluster.add_argument("--workers", type=int, metavar="N", help="local worker processes; default: one per core")

@@ -26,7 +26,7 @@ from cablestation import CaseError, InputError, compiled, coords, propagator, re
 from cablestation import equilibrium as eqm
 from cablestation.case import Orbit
 from cablestation.caseio import case_from_dict
-from cablestation.core import kernel
+from cablestation.core import invariants, kernel
 from cablestation.core import orbit as gg
 from cablestation.nonlinear import SLICES, Model
 
@@ -211,7 +211,7 @@ def test_the_compiled_rhs_and_invariants_equal_the_model_on_an_orbit(fig3, which
     assert P[kernel.P_ORBIT_RATE] == LEO and P[kernel.P_ORBIT_TILT] == np.radians(41.0)
     assert P[kernel.P_ORBIT_ANOMALY] == -1.2
     rng = np.random.default_rng(3)
-    AB, axis, axis_np = np.zeros((2, 3, 3)), np.zeros(3), [0.0] * 3
+    out, out_np = np.zeros(invariants.inv_size(case.N)), [0.0] * invariants.inv_size(case.N)
     for _ in range(20):
         y = coords.state_from_q(e, case.Omega, rng.normal(size=9) * 0.05, rng.normal(size=9) * 0.01)
         t = rng.uniform(0.0, DAY)
@@ -219,35 +219,41 @@ def test_the_compiled_rhs_and_invariants_equal_the_model_on_an_orbit(fig3, which
         if case.N <= 12:                          # the scalar RHS: the same operations in the same order
             np.testing.assert_array_equal(got, ref)
         assert_allclose(got, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        # J of one state from the core's invariants (energy, H), on both paths
         J = model.jacobi(t, y)
-        assert k.state_jacobi(t, y, P, AB) == pytest.approx(J, rel=1e-13)
-        assert kernel.state_jacobi(t, y.tolist(), P.tolist(), AB) == pytest.approx(J, rel=1e-13)
-        k.spin_axis(t, y, P, AB, axis, 0)
-        kernel.spin_axis(t, y.tolist(), P.tolist(), AB, axis_np, 0)
-        assert_allclose(axis, model.spin_axis(t, y), rtol=0, atol=1e-14)
-        assert_allclose(axis_np, axis, rtol=0, atol=1e-15)
+        core = compiled.core()
+        assert core.invariants.invariants(t, y, P, out) == invariants.INV_OK
+        E, H = out[invariants.INV_ENERGY], out[invariants.INV_H:invariants.INV_H + 3]
+        assert k.state_jacobi(t, y, P, E, *H) == pytest.approx(J, rel=1e-13)
+        assert invariants.invariants(t, y, P, out_np) == invariants.INV_OK
+        E, H = out_np[invariants.INV_ENERGY], out_np[invariants.INV_H:invariants.INV_H + 3]
+        assert kernel.state_jacobi(t, y, P, E, *H) == pytest.approx(J, rel=1e-13)
+        assert kernel.state_jacobi(t, y, P, E, *H) != E          # the orbit's share is there
 
 
 def test_the_compiled_path_compiles_orbit_from_its_own_copy():
-    # compiled.py copies orbit.py beside the kernel's copy and rebinds the kernel's orbit names
-    # to numba's compiled copies of it (a Python function there would not compile).
+    # compiled.py copies the whole core, orbit.py with it, and binds the kernel's orbit calls
+    # (an absolute import of a sibling) to numba's compiled copies (a Python function there
+    # would not compile).
     k = compiled_kernel()
     import numba
 
-    path = compiled.kernel_path()[0]
-    assert (path.with_name("orbit.py")).read_bytes() == compiled.ORBIT_SOURCE
-    for name in kernel.ORBIT:
+    folder = compiled.core_path()[0]
+    assert (folder / "orbit.py").read_bytes() == compiled.CORE_SOURCES["orbit.py"]
+    for name in ("vertical_spin", "relative_force", "body_torque", "relative_potential", "body_potential", "jacobi"):
         f = getattr(k, name)
         assert isinstance(f, numba.core.registry.CPUDispatcher), name
-        assert Path(f.py_func.__code__.co_filename) == path.with_name("orbit.py")
-    assert set(kernel.ORBIT) <= set(gg.FUNCTIONS)
+        assert Path(f.py_func.__code__.co_filename) == folder / "orbit.py"
 
 
-def test_the_compiled_kernels_tags_hash_orbit_py(monkeypatch):
+def test_the_compiled_cores_tags_hash_orbit_py(monkeypatch):
+    # the ahead-of-time module (kernel.sample, compiled with the orbit terms in) is rebuilt
+    # when orbit.py changes, as numba's copy of the core is
     pytest.importorskip("numba")
-    before = (compiled.kernel_path()[0], compiled.aot_path())
-    monkeypatch.setattr(compiled, "ORBIT_SOURCE", compiled.ORBIT_SOURCE + b"\n# changed\n")
-    after = (compiled.kernel_path()[0], compiled.aot_path())
+    before = (compiled.core_path()[0], compiled.aot_path())
+    sources = {**compiled.CORE_SOURCES, "orbit.py": compiled.CORE_SOURCES["orbit.py"] + b"\n# changed\n"}
+    monkeypatch.setattr(compiled, "CORE_SOURCES", sources)
+    after = (compiled.core_path()[0], compiled.aot_path())
     assert before[0] != after[0] and before[1] != after[1]
 
 

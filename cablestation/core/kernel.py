@@ -18,9 +18,9 @@ path, :mod:`cablestation.compiled`).
   kink located on its interpolant, and the integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
-The module needs only numpy, math and its sibling :mod:`.orbit` (imported relatively: the FMU
-carries the core under a package name of its own), so that the compiled path can load a copy of
-the two from a stable path, where numba's cache finds them again. The physics enters through the
+The module needs only numpy, math and its sibling :mod:`cablestation.core.orbit` (the gravity
+gradient), so that the compiled path can load a copy of the core from a stable path, where
+numba's cache finds it again. The physics enters through the
 module-level primitives ``rhs(t, y, P)`` and ``gaps(t, y, P)``: on the numpy path ``P.rhs`` is
 :meth:`cablestation.nonlinear.Model.rhs` (nonlinear.py stays the statement of the physics);
 the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
@@ -38,11 +38,14 @@ import os
 
 import numpy as np
 
-from .orbit import body_potential, body_torque, jacobi, relative_force, relative_potential, vertical_spin
-
-ORBIT = ("body_potential", "body_torque", "jacobi", "relative_force", "relative_potential", "vertical_spin")
-"""The functions of :mod:`cablestation.core.orbit` this module calls (the compiled path rebinds
-them to their compiled copies)."""
+from cablestation.core.orbit import (
+    body_potential,
+    body_torque,
+    jacobi,
+    relative_force,
+    relative_potential,
+    vertical_spin,
+)
 
 # ---------------------------------------------------------------- DOP853 tableau
 # scipy's coefficients (scipy/integrate/_ivp/dop853_coefficients.py, BSD-3-Clause), kept as
@@ -199,10 +202,15 @@ CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
 
+def params_size(n):
+    """The size of the flat parameter array P for n cables."""
+    return P_CAB + CAB * n
+
+
 def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref, orbit=(0.0, 0.0, 0.0)):
     """The flat parameter array of :func:`rhs_numba`; ``orbit`` = (n [rad/s], β [rad], u0 [rad])."""
     n = len(AE)
-    P = np.zeros(P_CAB + CAB * n)
+    P = np.zeros(params_size(n))
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
     P[P_I1:P_I1 + 9] = np.asarray(I1, float).ravel()
     P[P_I1INV:P_I1INV + 9] = np.linalg.inv(I1).ravel()
@@ -441,75 +449,30 @@ def state_outputs(t, y, P, E, out, AB):
                out[OUT_QDOT + 7], out[OUT_QDOT + 8], out, OUT_TENSION)
 
 
-def angular_momentum(t, y, P, A, B):
-    """The inertial angular momentum about the centre of mass (inertial axes) [kg m²/s] of state
-    y at t with attitudes A, B: Aᵀ I1 ω1 + Bᵀ I2 ω2 + m R × v (v = Ṙ + Ω ẑ × R, spin axes),
-    turned by Ω t about z (as :meth:`cablestation.nonlinear.Model.angular_momentum`)."""
-    Om, m = P[P_OM], P[P_M]
-    h1x, h1y, h1z = body_momentum(P, P_I1, y[4], y[5], y[6])
-    h2x, h2y, h2z = body_momentum(P, P_I2, y[17], y[18], y[19])
-    Rx, Ry, Rz = y[7], y[8], y[9]
-    vx, vy, vz = y[10] - Om * Ry, y[11] + Om * Rx, y[12]
-    Hx = A[0, 0] * h1x + A[1, 0] * h1y + A[2, 0] * h1z + B[0, 0] * h2x + B[1, 0] * h2y + B[2, 0] * h2z + m * (
-        Ry * vz - Rz * vy)
-    Hy = A[0, 1] * h1x + A[1, 1] * h1y + A[2, 1] * h1z + B[0, 1] * h2x + B[1, 1] * h2y + B[2, 1] * h2z + m * (
-        Rz * vx - Rx * vz)
-    Hz = A[0, 2] * h1x + A[1, 2] * h1y + A[2, 2] * h1z + B[0, 2] * h2x + B[1, 2] * h2y + B[2, 2] * h2z + m * (
-        Rx * vy - Ry * vx)
-    c, s = math.cos(Om * t), math.sin(Om * t)
-    return c * Hx - s * Hy, s * Hx + c * Hy, Hz
-
-
-def body_momentum(P, k, w0, w1, w2):
-    """I ω for the inertia P[k:k + 9] (row-major)."""
-    return (P[k] * w0 + P[k + 1] * w1 + P[k + 2] * w2, P[k + 3] * w0 + P[k + 4] * w1 + P[k + 5] * w2,
-            P[k + 6] * w0 + P[k + 7] * w1 + P[k + 8] * w2)
-
-
-def state_jacobi(t, y, P, AB):
-    """The Jacobi integral J = E + V - n ĥ·H of state y at time t [J] (docs/orbit.md; orbit.jacobi):
-    E the kinetic energy (inertial velocities) plus the cables' strain energy, V the
-    gravity-gradient potential; without an orbit (n = 0), J = E. AB, shape (2, 3, 3), is room
-    for A and B. As :meth:`cablestation.nonlinear.Model.jacobi` for one state."""
-    A, B = AB[0], AB[1]
-    quat_fill(y[0], y[1], y[2], y[3], A)
-    quat_fill(y[13], y[14], y[15], y[16], B)
-    Om, m, n = P[P_OM], P[P_M], P[P_ORBIT_RATE]
-    h1x, h1y, h1z = body_momentum(P, P_I1, y[4], y[5], y[6])
-    h2x, h2y, h2z = body_momentum(P, P_I2, y[17], y[18], y[19])
-    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]
-    E = 0.5 * (y[4] * h1x + y[5] * h1y + y[6] * h1z + y[17] * h2x + y[18] * h2y + y[19] * h2z
-               + m * (vx * vx + vy * vy + vz * vz))
-    tau = t - P[P_TREF]
-    for i in range(int(P[P_NC])):
-        o = P_CAB + CAB * i
-        if P[o + C_ALIVE] == 0.0:
-            continue
-        l0 = P[o + C_L0] + P[o + C_L0DOT] * tau
-        stretch = cable_vector(P, i, A, B, y)[3] - l0
-        if P[P_TO] == 0.0 or stretch > 0.0:
-            E += 0.5 * P[o + C_AE] / l0 * stretch * stretch
+def orbit_potential(t, y, P, A, B):
+    """The gravity-gradient potential V of state y at time t with attitudes A, B [J]
+    (docs/orbit.md): ½ m n² (R² - 3 (ô·R)²) + Σ_i (3/2) n² ô_i·I_i ô_i; 0 without an orbit."""
+    n = P[P_ORBIT_RATE]
     if n == 0.0:
-        return E
-    beta = P[P_ORBIT_TILT]
-    ox, oy, oz = vertical_spin(t, n, beta, P[P_ORBIT_ANOMALY], Om)
-    V = relative_potential(m, n, ox, oy, oz, y[7], y[8], y[9])
+        return 0.0
+    ox, oy, oz = vertical_spin(t, n, P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY], P[P_OM])
     ax, ay, az = body_axes(A, ox, oy, oz)
     bx, by, bz = body_axes(B, ox, oy, oz)
-    V += body_potential(n, P, P_I1, ax, ay, az) + body_potential(n, P, P_I2, bx, by, bz)
-    Hx, Hy, Hz = angular_momentum(t, y, P, A, B)
-    return jacobi(E, V, n, beta, Hx, Hy, Hz)
+    return (relative_potential(P[P_M], n, ox, oy, oz, y[7], y[8], y[9]) + body_potential(n, P, P_I1, ax, ay, az)
+            + body_potential(n, P, P_I2, bx, by, bz))
 
 
-def spin_axis(t, y, P, AB, out, k):
-    """out[k:k + 3] = H / |H|, the inertial direction of the angular momentum of state y at t
-    (:func:`angular_momentum`). AB, shape (2, 3, 3), is room for A and B."""
-    A, B = AB[0], AB[1]
-    quat_fill(y[0], y[1], y[2], y[3], A)
-    quat_fill(y[13], y[14], y[15], y[16], B)
-    Hx, Hy, Hz = angular_momentum(t, y, P, A, B)
-    H = math.sqrt(Hx * Hx + Hy * Hy + Hz * Hz)
-    out[k], out[k + 1], out[k + 2] = Hx / H, Hy / H, Hz / H
+def state_jacobi(t, y, P, E, Hx, Hy, Hz):
+    """The Jacobi integral J = E + V - n ĥ·H of state y at time t [J] (docs/orbit.md), from its
+    energy E and inertial angular momentum H (:func:`cablestation.core.invariants.invariants`'
+    INV_ENERGY and INV_H); J = E without an orbit. As :meth:`cablestation.nonlinear.Model.jacobi`
+    for one state."""
+    n = P[P_ORBIT_RATE]
+    if n == 0.0:
+        return E
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    return jacobi(E, orbit_potential(t, y, P, A, B), n, P[P_ORBIT_TILT], Hx, Hy, Hz)
 
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
@@ -927,11 +890,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-ALGORITHM = ("rms", "select_initial_step", "init_solver", "start_solver", "rk_step", "error_norm", "step", "dense",
-             "short_step", "brentq_gap", "gap_on", "new_solver", "first_root", "predict_kink", "extrapolated_root",
-             "at_kink", "cross", "advance_step", "sample", "quat_A", "quat_fill", "cable_vector", "cable_sums",
-             "euler_rate", "quat_rate", "relative_rotation", "state_outputs", "body_axes", "gravity_gradient",
-             "angular_momentum", "body_momentum", "state_jacobi", "spin_axis")
-"""The functions the compiled path compiles (besides the primitives it binds)."""
 INLINE = ("quat_fill", "relative_rotation", "cable_sums")
-"""Those of ALGORITHM it inlines where they are called."""
+"""The functions the compiled path inlines where they are called."""

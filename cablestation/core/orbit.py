@@ -7,11 +7,11 @@ nodes ê1 = x̂, ê2 = ĥ × ê1 = (0, cos β, sin β), and the local vertical (
 system's centre of mass) is ô(t) = cos u ê1 + sin u ê2 with u = u0 + n t (n the orbit rate, u0
 the anomaly at t = 0).
 
-Every function takes and returns floats (3-vectors as three floats), numpy and math only, no
-exceptions: the numpy path calls them from :meth:`cablestation.nonlinear.Model.rhs`, and the
-compiled path from :func:`cablestation.core.kernel.rhs_numba`, jitted by
-:mod:`cablestation.compiled` (which rebinds the names in :data:`FUNCTIONS`, in this module and in
-the kernel, to their compiled copies). Matrices are flat, row-major, at an offset ``k``.
+Every function takes and returns floats (3-vectors as three floats), math only, no exceptions:
+the numpy path calls them from :meth:`cablestation.nonlinear.Model.rhs`, and the compiled path
+from :func:`cablestation.core.kernel.rhs_numba` (:mod:`cablestation.compiled` compiles them with
+the rest of the core and binds the kernel's calls to the compiled copies). Matrices are flat,
+row-major, at an offset ``k``.
 """
 
 import math
@@ -79,7 +79,3 @@ def jacobi(E, V, n, beta, Hx, Hy, Hz):
     hx, hy, hz = normal(beta)
     return E + V - n * (hx * Hx + hy * Hy + hz * Hz)
 
-
-FUNCTIONS = ("normal", "vertical", "vertical_spin", "rotate", "relative_force", "body_torque", "relative_potential",
-             "body_potential", "jacobi")
-"""The functions the compiled path compiles (all of them)."""

@@ -1,0 +1,496 @@
+"""The linear model about a steady spin (eqs 68-87), its exact zero-order-hold map and its
+outputs, for the compiled core: plain functions on numpy arrays and math, no exceptions on
+reachable paths (status codes), compiled by numba or run as plain Python.
+
+The statement of reference is :func:`cablestation.linear.linearize` (M, C, K, B_u, B_l),
+:func:`cablestation.responses.linear_propagator` (Φ, Γ) and
+:func:`cablestation.responses.linear_outputs`; tests/test_core_linear.py holds these functions
+equal to them. The equilibrium comes in as p (9,) = (φ1, φ2, φ3, R, θ1, θ2, θ3), the Euler
+angles of :func:`cablestation.rotations.euler123`, and ``active`` (N,), 1.0 for a cable that
+carries load at equilibrium, 0.0 for a slack one; the parameters as the kernel's flat P.
+
+q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3) as in :mod:`cablestation.linear`; the
+first-order state is x = (q, q') (18,), the input u = (T1, T2) (6,).
+"""
+
+import math
+
+import numpy as np
+
+from cablestation.core.design import euler123, euler123_partials
+from cablestation.core.kernel import (
+    C_AE,
+    C_ALIVE,
+    C_C,
+    C_L0,
+    CAB,
+    E_A,
+    E_B,
+    E_R,
+    OUT_OMEGA1,
+    OUT_OMEGA2,
+    OUT_Q,
+    OUT_QDOT,
+    OUT_SEP,
+    OUT_TENSION,
+    P_CAB,
+    P_I1,
+    P_I2,
+    P_M,
+    P_NC,
+    P_OM,
+    cable_vector,
+)
+
+NQ = 9                      # q
+NX = 18                     # x = (q, q')
+NU = 6                      # u = (T1, T2)
+NA = NX + NU                # the augmented matrix [[F, G], [0, 0]] of linear_map
+MAP_WORK = 7                # linear_map's work: MAP_WORK matrices of NA x NA
+PADE13 = (64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0, 129060195264000.0,
+          10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0, 40840800.0, 960960.0, 16380.0, 182.0,
+          1.0)
+THETA13 = 5.371920351148152  # the largest |Z|_1 at which r13(Z) has backward error <= 2^-53 (Higham 2005)
+
+# status codes
+LIN_OK, LIN_GIMBAL, LIN_ZERO_LENGTH, LIN_SINGULAR, LIN_NONFINITE = 0, 1, 2, 3, 4
+"""OK; cos φ2 or cos θ2 = 0 (S of eq 69 singular); a cable that carries load of zero length at p
+or zero unstretched length; M (or the Padé denominator) singular; a non-finite step h or result."""
+
+
+# ---------------------------------------------------------------- rotations
+def s_inverse_columns(K, o, phi2, phi3):
+    """K[:, o:o+3] = K[:, o:o+3] S⁻¹(φ) (eqs 85, 86), S of eq 69, S⁻¹ = [[c3, -s3, 0],
+    [s3 c2, c3 c2, 0], [-s2 c3, s2 s3, c2]] / c2. Returns LIN_GIMBAL where c2 = 0."""
+    c2, c3 = math.cos(phi2), math.cos(phi3)
+    s2, s3 = math.sin(phi2), math.sin(phi3)
+    if c2 == 0.0:
+        return LIN_GIMBAL
+    i00, i01 = c3 / c2, -s3 / c2
+    i10, i11 = s3, c3
+    i20, i21 = -s2 * c3 / c2, s2 * s3 / c2
+    for r in range(NQ):
+        k0, k1, k2 = K[r, o], K[r, o + 1], K[r, o + 2]
+        K[r, o] = k0 * i00 + k1 * i10 + k2 * i20
+        K[r, o + 1] = k0 * i01 + k1 * i11 + k2 * i21
+        K[r, o + 2] = k2
+    return LIN_OK
+
+
+# ---------------------------------------------------------------- the linear model
+def rotational_blocks(P, oI, Om, A, M, C, K, o):
+    """Body blocks at rows and columns o:o+3 (eqs 77, 81-83): M = I, and C += I Ω̃ + Ω̃ I - H̃,
+    K += Ω̃ I Ω̃ - H̃ Ω̃ with Ω_e = A_e (0, 0, Ω) (eq 73) and H = I Ω_e (eq 78)."""
+    W = np.empty((3, 3))
+    H = np.empty((3, 3))
+    IW = np.empty((3, 3))
+    w0, w1, w2 = Om * A[0, 2], Om * A[1, 2], Om * A[2, 2]
+    h = np.empty(3)
+    for r in range(3):
+        h[r] = P[oI + 3 * r] * w0 + P[oI + 3 * r + 1] * w1 + P[oI + 3 * r + 2] * w2
+    skew_fill(w0, w1, w2, W)
+    skew_fill(h[0], h[1], h[2], H)
+    for r in range(3):
+        for c in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += P[oI + 3 * r + k] * W[k, c]
+            IW[r, c] = acc
+    for r in range(3):
+        for c in range(3):
+            wi = 0.0
+            wiw = 0.0
+            hw = 0.0
+            for k in range(3):
+                wi += W[r, k] * P[oI + 3 * k + c]
+                wiw += W[r, k] * IW[k, c]
+                hw += H[r, k] * W[k, c]
+            M[o + r, o + c] = P[oI + 3 * r + c]
+            C[o + r, o + c] += IW[r, c] + wi - H[r, c]
+            K[o + r, o + c] += wiw - hw
+
+
+def skew_fill(x, y, z, S):
+    """S[:] = ṽ for v = (x, y, z): ṽ u = v × u."""
+    S[0, 0], S[0, 1], S[0, 2] = 0.0, -z, y
+    S[1, 0], S[1, 1], S[1, 2] = z, 0.0, -x
+    S[2, 0], S[2, 1], S[2, 2] = -y, x, 0.0
+
+
+def cable_row(P, i, A, B, ux, uy, uz, g):
+    """g[:] = G_iᵀ u_i (9,), G_i = ∂l_i/∂q = [A_eᵀ ã_i, E, -B_eᵀ b̃_i] (from eqs 15, 71), u_i the
+    unit vector of cable i: g = ((A u) × a, u, b × (B u)), the change of L_i per unit q."""
+    o = P_CAB + CAB * i
+    ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+    gx = A[0, 0] * ux + A[0, 1] * uy + A[0, 2] * uz
+    gy = A[1, 0] * ux + A[1, 1] * uy + A[1, 2] * uz
+    gz = A[2, 0] * ux + A[2, 1] * uy + A[2, 2] * uz
+    hx = B[0, 0] * ux + B[0, 1] * uy + B[0, 2] * uz
+    hy = B[1, 0] * ux + B[1, 1] * uy + B[1, 2] * uz
+    hz = B[2, 0] * ux + B[2, 1] * uy + B[2, 2] * uz
+    g[0], g[1], g[2] = gy * az - gz * ay, gz * ax - gx * az, gx * ay - gy * ax
+    g[3], g[4], g[5] = ux, uy, uz
+    g[6], g[7], g[8] = by * hz - bz * hy, bz * hx - bx * hz, bx * hy - by * hx
+
+
+def carries(P, i, active):
+    """Cable i carries load in the linear model: active at equilibrium and not cut."""
+    return active[i] != 0.0 and P[P_CAB + CAB * i + C_ALIVE] != 0.0
+
+
+def linear_model(P, p, active, M, C, K, Bu, Bl):
+    """M, C, K (9, 9), B_u (9, 6) and B_l (9, N) of M q'' + C q' + K q = B_u u + B_l δl0 about
+    the equilibrium p (eqs 68-87), as :func:`cablestation.linear.linearize` builds them.
+
+    M = diag(I1, m E, I2) (eq 81); C = diag(C1, C_t, C2) (eqs 77, 82) plus Σ c_i g_i g_iᵀ of the
+    damped cables; K = K_d + K_c, K_d = diag(K_d1, K_t, K_d2) (eq 83) and K_c the cables' part
+    ∇c of the residual's Jacobian (eqs 31, 54-67) with its φ columns post-multiplied by S⁻¹(φ_e)
+    and its θ columns by U⁻¹(θ_e) (eqs 85-86); B_l[:, i] = AE_i L_i / l0_i² g_i (∂t_i/∂l0_i, eq 13),
+    g_i = G_iᵀ u_i (:func:`cable_row`). Cables are the two-sided springs of eq 13 with the l0
+    of P; those not active (``active[i] == 0``) or cut carry nothing.
+
+    Parameters
+    ----------
+    P : ndarray
+        The kernel's flat parameters (:func:`cablestation.core.kernel.params`).
+    p : ndarray, shape (9,)
+        The equilibrium (φ, R, θ) [rad, m, rad].
+    active : ndarray, shape (N,)
+        1.0 for a cable that carries load at equilibrium, 0.0 for a slack one.
+    M, C, K, Bu, Bl : ndarray, shapes (9, 9), (9, 9), (9, 9), (9, 6), (9, N)
+        Filled [SI].
+
+    Returns
+    -------
+    int
+        LIN_OK, LIN_GIMBAL or LIN_ZERO_LENGTH (M, C, K, B_u, B_l then incomplete).
+    """
+    Om, m, n = P[P_OM], P[P_M], int(P[P_NC])
+    A, B = np.empty((3, 3)), np.empty((3, 3))
+    dA, dB = np.empty((3, 3, 3)), np.empty((3, 3, 3))
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    euler123_partials(p[0], p[1], p[2], dA)
+    euler123_partials(p[6], p[7], p[8], dB)
+    M[:, :] = 0.0
+    C[:, :] = 0.0
+    K[:, :] = 0.0
+    Bu[:, :] = 0.0
+    Bl[:, :] = 0.0
+    # K_c first: its columns are post-multiplied by S⁻¹ before K_d is added
+    y = np.zeros(10)                      # R where kernel.cable_vector reads it, y[7:10]
+    y[7], y[8], y[9] = p[3], p[4], p[5]
+    Dl = np.empty((3, 3))                 # ∂F_i/∂l (eq 54)
+    Jl = np.empty((3, NQ))                # ∂l_i/∂(φ, R, θ) (eqs 15, 56, 48)
+    dF = np.empty((3, NQ))                # ∂F_i/∂(φ, R, θ) (eqs 54, 58, 59)
+    g = np.empty(NQ)
+    for i in range(n):
+        if not carries(P, i, active):
+            continue
+        o = P_CAB + CAB * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        AE, l0, c = P[o + C_AE], P[o + C_L0], P[o + C_C]
+        lx, ly, lz, L = cable_vector(P, i, A, B, y)
+        if not (L > 0.0 and l0 > 0.0):
+            return LIN_ZERO_LENGTH
+        k = AE / l0
+        ux, uy, uz = lx / L, ly / L, lz / L
+        ratio, s = 1.0 - l0 / L, l0 / L
+        Fx, Fy, Fz = k * ratio * lx, k * ratio * ly, k * ratio * lz            # eq 45
+        u = (ux, uy, uz)
+        for r in range(3):
+            for cc in range(3):
+                Dl[r, cc] = k * ((ratio if r == cc else 0.0) + s * u[r] * u[cc])
+            for mm in range(3):
+                Jl[r, mm] = -(dA[0, r, mm] * ax + dA[1, r, mm] * ay + dA[2, r, mm] * az)    # eq 56
+                Jl[r, 3 + mm] = 1.0 if r == mm else 0.0
+                Jl[r, 6 + mm] = dB[0, r, mm] * bx + dB[1, r, mm] * by + dB[2, r, mm] * bz
+        for r in range(3):
+            for cc in range(NQ):
+                dF[r, cc] = Dl[r, 0] * Jl[0, cc] + Dl[r, 1] * Jl[1, cc] + Dl[r, 2] * Jl[2, cc]
+        for cc in range(NQ):
+            # ∂(A F)/∂q and ∂(B F)/∂q at fixed attitude; the attitude's own part below
+            gx = A[0, 0] * dF[0, cc] + A[0, 1] * dF[1, cc] + A[0, 2] * dF[2, cc]
+            gy = A[1, 0] * dF[0, cc] + A[1, 1] * dF[1, cc] + A[1, 2] * dF[2, cc]
+            gz = A[2, 0] * dF[0, cc] + A[2, 1] * dF[1, cc] + A[2, 2] * dF[2, cc]
+            hx = B[0, 0] * dF[0, cc] + B[0, 1] * dF[1, cc] + B[0, 2] * dF[2, cc]
+            hy = B[1, 0] * dF[0, cc] + B[1, 1] * dF[1, cc] + B[1, 2] * dF[2, cc]
+            hz = B[2, 0] * dF[0, cc] + B[2, 1] * dF[1, cc] + B[2, 2] * dF[2, cc]
+            K[0, cc] -= ay * gz - az * gy                                        # -∂T1/∂q (eqs 62, 64, 66)
+            K[1, cc] -= az * gx - ax * gz
+            K[2, cc] -= ax * gy - ay * gx
+            K[3, cc] += dF[0, cc]                                                # ∂F/∂q (eqs 54, 58, 59)
+            K[4, cc] += dF[1, cc]
+            K[5, cc] += dF[2, cc]
+            K[6, cc] += by * hz - bz * hy                                        # -∂T2/∂q (eqs 63, 65, 67)
+            K[7, cc] += bz * hx - bx * hz
+            K[8, cc] += bx * hy - by * hx
+        for mm in range(3):
+            # a × (∂A/∂φ_m F) (eq 66) and b × (∂B/∂θ_m F) (eq 67)
+            px = dA[0, 0, mm] * Fx + dA[0, 1, mm] * Fy + dA[0, 2, mm] * Fz
+            py = dA[1, 0, mm] * Fx + dA[1, 1, mm] * Fy + dA[1, 2, mm] * Fz
+            pz = dA[2, 0, mm] * Fx + dA[2, 1, mm] * Fy + dA[2, 2, mm] * Fz
+            K[0, mm] -= ay * pz - az * py
+            K[1, mm] -= az * px - ax * pz
+            K[2, mm] -= ax * py - ay * px
+            qx = dB[0, 0, mm] * Fx + dB[0, 1, mm] * Fy + dB[0, 2, mm] * Fz
+            qy = dB[1, 0, mm] * Fx + dB[1, 1, mm] * Fy + dB[1, 2, mm] * Fz
+            qz = dB[2, 0, mm] * Fx + dB[2, 1, mm] * Fy + dB[2, 2, mm] * Fz
+            K[6, 6 + mm] += by * qz - bz * qy
+            K[7, 6 + mm] += bz * qx - bx * qz
+            K[8, 6 + mm] += bx * qy - by * qx
+        cable_row(P, i, A, B, ux, uy, uz, g)
+        f = AE * L / (l0 * l0)
+        for r in range(NQ):
+            Bl[r, i] = f * g[r]
+            for cc in range(NQ):
+                C[r, cc] += c * g[r] * g[cc]
+    status = s_inverse_columns(K, 0, p[1], p[2])                                # eq 85
+    if status == LIN_OK:
+        status = s_inverse_columns(K, 6, p[7], p[8])                            # eq 86
+    if status != LIN_OK:
+        return status
+    rotational_blocks(P, P_I1, Om, A, M, C, K, 0)
+    rotational_blocks(P, P_I2, Om, B, M, C, K, 6)
+    for r in range(3):
+        M[3 + r, 3 + r] = m                                                      # eq 81
+        Bu[r, r] = 1.0
+        Bu[6 + r, 3 + r] = 1.0
+    C[3, 4] -= 2.0 * m * Om                                                      # eq 8 (eq 82)
+    C[4, 3] += 2.0 * m * Om
+    K[3, 3] -= m * Om * Om                                                       # eq 83
+    K[4, 4] -= m * Om * Om
+    return LIN_OK
+
+
+# ---------------------------------------------------------------- the exact zero-order-hold map
+def gauss_solve(A, B, n, m):
+    """B[:n, :m] = A⁻¹ B by Gaussian elimination with partial pivoting (A[:n, :n] is destroyed).
+    Returns LIN_OK, or LIN_SINGULAR where a pivot is 0 (or not finite)."""
+    for k in range(n):
+        piv, big = k, abs(A[k, k])
+        for r in range(k + 1, n):
+            if abs(A[r, k]) > big:
+                piv, big = r, abs(A[r, k])
+        if not (big > 0.0 and big < math.inf):
+            return LIN_SINGULAR
+        if piv != k:
+            for c in range(n):
+                A[k, c], A[piv, c] = A[piv, c], A[k, c]
+            for c in range(m):
+                B[k, c], B[piv, c] = B[piv, c], B[k, c]
+        for r in range(k + 1, n):
+            f = A[r, k] / A[k, k]
+            if f != 0.0:
+                for c in range(k + 1, n):
+                    A[r, c] -= f * A[k, c]
+                for c in range(m):
+                    B[r, c] -= f * B[k, c]
+    for k in range(n - 1, -1, -1):
+        for c in range(m):
+            acc = B[k, c]
+            for j in range(k + 1, n):
+                acc -= A[k, j] * B[j, c]
+            B[k, c] = acc / A[k, k]
+    return LIN_OK
+
+
+def matmul(X, Y, out, n):
+    """out[:n, :n] = X Y (out must not be X or Y)."""
+    for r in range(n):
+        for c in range(n):
+            out[r, c] = 0.0
+        for k in range(n):
+            x = X[r, k]
+            if x != 0.0:
+                for c in range(n):
+                    out[r, c] += x * Y[k, c]
+
+
+def expm(W, n):
+    """W[6][:n, :n] = exp(W[0][:n, :n]) by scaling and squaring with the Padé(13) approximant
+    (Higham 2005, "The scaling and squaring method for the matrix exponential revisited",
+    SIAM J. Matrix Anal. Appl. 26, 1179-1193, Algorithm 2.3 at m = 13): Z = W[0] / 2^s with
+    |Z|_1 <= θ13, r13(Z) = (V - U)⁻¹ (V + U), then squared s times. W (>= 7, n, n) is work;
+    W[0] is overwritten. The work is bounded: s <= 1100 for any finite W[0]. Returns LIN_OK,
+    LIN_NONFINITE or LIN_SINGULAR."""
+    Z, Z2, Z4, Z6, U, T, V = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    b = PADE13
+    norm = 0.0
+    for c in range(n):
+        col = 0.0
+        for r in range(n):
+            col += abs(Z[r, c])
+        norm = max(norm, col)
+    if not norm < math.inf:
+        return LIN_NONFINITE
+    s = 0
+    while norm > THETA13:
+        norm *= 0.5
+        s += 1
+    scale = 0.5 ** s
+    for r in range(n):
+        for c in range(n):
+            Z[r, c] *= scale
+    matmul(Z, Z, Z2, n)
+    matmul(Z2, Z2, Z4, n)
+    matmul(Z4, Z2, Z6, n)
+    for r in range(n):
+        for c in range(n):
+            U[r, c] = b[13] * Z6[r, c] + b[11] * Z4[r, c] + b[9] * Z2[r, c]
+    matmul(Z6, U, T, n)
+    for r in range(n):
+        for c in range(n):
+            T[r, c] += b[7] * Z6[r, c] + b[5] * Z4[r, c] + b[3] * Z2[r, c]
+        T[r, r] += b[1]
+    matmul(Z, T, U, n)                                              # U = Z (Z6 (...) + ... + b1 E)
+    for r in range(n):
+        for c in range(n):
+            T[r, c] = b[12] * Z6[r, c] + b[10] * Z4[r, c] + b[8] * Z2[r, c]
+    matmul(Z6, T, V, n)
+    for r in range(n):
+        for c in range(n):
+            V[r, c] += b[6] * Z6[r, c] + b[4] * Z4[r, c] + b[2] * Z2[r, c]
+        V[r, r] += b[0]                                             # V = Z6 (...) + ... + b0 E
+    for r in range(n):
+        for c in range(n):
+            u, v = U[r, c], V[r, c]
+            T[r, c] = v - u
+            V[r, c] = v + u
+    status = gauss_solve(T, V, n, n)
+    if status != LIN_OK:
+        return status
+    for _ in range(s):
+        matmul(V, V, Z, n)
+        for r in range(n):
+            for c in range(n):
+                if not abs(Z[r, c]) < math.inf:         # overflowed: no need to square on
+                    return LIN_NONFINITE
+                V[r, c] = Z[r, c]
+    return LIN_OK
+
+
+def linear_map(M, C, K, Bu, h, Phi, Gam, W):
+    """The exact map of the linear model over a step h with the input u held:
+    x(t + h) = Φ x(t) + Γ u, x = (q, q'), as :func:`cablestation.responses.linear_propagator`.
+
+    x' = F x + G u with F = [[0, E], [-M⁻¹ K, -M⁻¹ C]], G = [[0], [M⁻¹ B_u]] (eq 87 in first-order
+    form); exp(h [[F, G], [0, 0]]) = [[Φ, Γ], [0, E]] (:func:`expm`).
+
+    Parameters
+    ----------
+    M, C, K : ndarray, shape (9, 9)
+    Bu : ndarray, shape (9, 6)
+    h : float
+        The step [s], finite.
+    Phi, Gam : ndarray, shapes (18, 18), (18, 6)
+        Filled.
+    W : ndarray, shape (MAP_WORK, NA, NA)
+        Work.
+
+    Returns
+    -------
+    int
+        LIN_OK, LIN_SINGULAR (M) or LIN_NONFINITE (h or the result).
+    """
+    if not abs(h) < math.inf:
+        return LIN_NONFINITE
+    A, X = W[0], W[1]
+    for r in range(NQ):
+        for c in range(NQ):
+            A[r, c] = M[r, c]
+            X[r, c] = K[r, c]
+            X[r, NQ + c] = C[r, c]
+        for c in range(NU):
+            X[r, NX + c] = Bu[r, c]
+    status = gauss_solve(A, X, NQ, NA)                             # X = M⁻¹ [K, C, B_u]
+    if status != LIN_OK:
+        return status
+    Z = W[0]
+    for r in range(NA):
+        for c in range(NA):
+            Z[r, c] = 0.0
+    for r in range(NQ):
+        Z[r, NQ + r] = h
+        for c in range(NX):
+            Z[NQ + r, c] = -h * X[r, c]
+        for c in range(NU):
+            Z[NQ + r, NX + c] = h * X[r, NX + c]
+    status = expm(W, NA)
+    if status != LIN_OK:
+        return status
+    E = W[6]
+    for r in range(NX):
+        for c in range(NX):
+            Phi[r, c] = E[r, c]
+        for c in range(NU):
+            Gam[r, c] = E[r, NX + c]
+        for c in range(NA):
+            if not abs(E[r, c]) < math.inf:
+                return LIN_NONFINITE
+    return LIN_OK
+
+
+# ---------------------------------------------------------------- the outputs of a linear state
+def tension_rows(P, p, active, G, te):
+    """What the linear tensions need of the equilibrium p: G[i] = g_i = G_iᵀ u_i (:func:`cable_row`)
+    and te[i] = AE_i (L_i - l0_i) / l0_i (eq 13) for a cable that carries load, zeros for one
+    that does not (so that its tension is 0 whatever q). Returns LIN_OK or LIN_ZERO_LENGTH."""
+    A, B = np.empty((3, 3)), np.empty((3, 3))
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    y = np.zeros(10)                      # R where kernel.cable_vector reads it, y[7:10]
+    y[7], y[8], y[9] = p[3], p[4], p[5]
+    for i in range(int(P[P_NC])):
+        for r in range(NQ):
+            G[i, r] = 0.0
+        te[i] = 0.0
+        if not carries(P, i, active):
+            continue
+        o = P_CAB + CAB * i
+        lx, ly, lz, L = cable_vector(P, i, A, B, y)
+        if not (L > 0.0 and P[o + C_L0] > 0.0):
+            return LIN_ZERO_LENGTH
+        cable_row(P, i, A, B, lx / L, ly / L, lz / L, G[i])
+        te[i] = P[o + C_AE] / P[o + C_L0] * (L - P[o + C_L0])
+    return LIN_OK
+
+
+def separation(E, x):
+    """|R| of the linear state x: |R_e + r|."""
+    return math.sqrt((E[E_R] + x[3]) ** 2 + (E[E_R + 1] + x[4]) ** 2 + (E[E_R + 2] + x[5]) ** 2)
+
+
+def linear_outputs(t, x, P, E, G, te, out):
+    """out = the response quantities of the linear state x = (q, q') (18,) in the layout of
+    :func:`cablestation.core.kernel.state_outputs` (OUT_*), as
+    :func:`cablestation.responses.linear_outputs` gives them for one state: q, q', the
+    separation (:func:`separation`), ω1 = Ω_1e + φ̇' + Ω_1e × φ' (eq 74, Ω_1e = A_e Ω ẑ, eq 73),
+    ω2 likewise, and the tensions to first order, te_i + k_i g_i·q + c_i g_i·q'.
+
+    t [s] is not used (the linear model is time-invariant): the call has the shape of
+    state_outputs'. E is the kernel's equilibrium array (:func:`cablestation.core.kernel.
+    equilibrium_params`: A_e, B_e, R_e), G and te those of :func:`tension_rows`.
+    """
+    Om = P[P_OM]
+    for r in range(NQ):
+        out[OUT_Q + r] = x[r]
+        out[OUT_QDOT + r] = x[NQ + r]
+    out[OUT_SEP] = separation(E, x)
+    for oE, oq, oo in ((E_A, 0, OUT_OMEGA1), (E_B, 6, OUT_OMEGA2)):
+        w0, w1, w2 = Om * E[oE + 2], Om * E[oE + 5], Om * E[oE + 8]
+        q0, q1, q2 = x[oq], x[oq + 1], x[oq + 2]
+        out[oo] = w0 + x[NQ + oq] + (w1 * q2 - w2 * q1)
+        out[oo + 1] = w1 + x[NQ + oq + 1] + (w2 * q0 - w0 * q2)
+        out[oo + 2] = w2 + x[NQ + oq + 2] + (w0 * q1 - w1 * q0)
+    for i in range(int(P[P_NC])):
+        o = P_CAB + CAB * i
+        dL = 0.0
+        dLdot = 0.0
+        for r in range(NQ):
+            dL += G[i, r] * x[r]
+            dLdot += G[i, r] * x[NQ + r]
+        # l0 > 0 for every cable tension_rows accepted; the others' rows are 0, and the guard
+        # keeps a zero l0 there from raising ZeroDivisionError in compiled code
+        k = P[o + C_AE] / P[o + C_L0] if P[o + C_L0] > 0.0 else 0.0
+        out[OUT_TENSION + i] = te[i] + k * dL + P[o + C_C] * dLdot
