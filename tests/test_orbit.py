@@ -515,3 +515,14 @@ def test_without_an_orbit_results_are_todays_bit_for_bit_compiled_path(tmp_path_
     # compiles main's kernel too (~1 min once per cache folder)
     compiled_kernel()
     assert_same_as_base(base_runs(tmp_path_factory, numba=True), True, monkeypatch)
+
+
+def test_a_kink_prediction_through_coincident_times_predicts_nothing_on_both_paths():
+    # Late in a long run (a day at LEO, rtol 1e-13, tension-only cables going slack) the three
+    # times of the quadratic kink prediction can coincide in floating point: the compiled path
+    # raised ZeroDivisionError there, the numpy path divided to NaN and predicted nothing.
+    xs = np.array([72000.0, 72000.0, 72000.0 + 1e-9])
+    gs = np.array([[0.01, -0.02], [0.005, -0.01], [0.001, -0.001]])
+    lo, hi, g_lo = 72000.0 + 1e-9, 72001.0, gs[2].copy()
+    assert kernel.first_root(xs, gs, lo, hi, g_lo) == hi
+    assert compiled_kernel().first_root(xs, gs, lo, hi, g_lo) == hi

@@ -719,11 +719,15 @@ def first_root(xs, gs, lo, hi, g_lo):
     """The first time in (lo, hi] at which a cable's gap reaches 0, over the cables not at
     their kink at lo (g_lo != 0); hi if none is found.
 
-    Each gap is the quadratic through the last three points (xs[j], gs[j]) (gs[j] over cables).
+    Each gap is the quadratic through the last three points (xs[j], gs[j]) (gs[j] over cables);
+    points not at three distinct times (steps below the spacing of floating-point times, late in
+    a long run) define none, and predict nothing.
     """
     npts = len(xs)
     best = hi
     x0, x1, x2 = xs[npts - 3], xs[npts - 2], xs[npts - 1]
+    if not (x0 != x1 and x1 != x2 and x0 != x2):
+        return best
     for i in range(gs.shape[1]):
         if g_lo[i] == 0.0:
             continue
