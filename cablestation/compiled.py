@@ -132,15 +132,16 @@ def sampler():
 
 
 def aot_path():
-    """cache_dir()/aot-<tag>/cablestation_aot_<tag><extension suffix>, the tag hashing the kernel's
-    source and tableau (compiled in as constants), numba's version file (read, not imported:
-    finding the module must not import numba) and Python's version; raises ImportError without
-    numba."""
+    """cache_dir()/aot-<tag>/cablestation_aot_<tag><extension suffix>, the tag hashing the core's
+    sources (the kernel, its tableau, compiled in as constants, and the siblings it calls, such
+    as orbit.py), numba's version file (read, not imported: finding the module must not import
+    numba) and Python's version; raises ImportError without numba."""
     spec = importlib.util.find_spec("numba")
     if spec is None or not spec.origin:
         raise ImportError("numba is not installed")
     version = (Path(spec.origin).parent / "_version.py").read_bytes()
-    tag = hashlib.sha256(KERNEL_SOURCE + TABLEAU_SOURCE + version + sys.version.encode()).hexdigest()[:16]
+    sources = b"".join(name.encode() + b"\0" + data for name, data in CORE_SOURCES.items())
+    tag = hashlib.sha256(sources + version + sys.version.encode()).hexdigest()[:16]
     # the interpreter's own extension suffix: sysconfig's EXT_SUFFIX is None in an interpreter
     # embedded by a C host (fmuCheck, OMSimulator), which then built for a name ending in "None"
     return cache_dir() / f"aot-{tag}" / f"cablestation_aot_{tag}{importlib.machinery.EXTENSION_SUFFIXES[0]}"

@@ -18,8 +18,9 @@ path, :mod:`cablestation.compiled`).
   kink located on its interpolant, and the integration restarts there.
 - Sampling: each requested time is read off the dense output of the step that covers it.
 
-The module is self-contained (numpy and math only) so that the compiled path can load a copy of
-it from a stable path, where numba's cache finds it again. The physics enters through the
+The module needs only numpy, math and its sibling :mod:`cablestation.core.orbit` (the gravity
+gradient), so that the compiled path can load a copy of the core from a stable path, where
+numba's cache finds it again. The physics enters through the
 module-level primitives ``rhs(t, y, P)`` and ``gaps(t, y, P)``: on the numpy path ``P.rhs`` is
 :meth:`cablestation.nonlinear.Model.rhs` (nonlinear.py stays the statement of the physics);
 the compiled path binds them to :func:`rhs_numba` and :func:`gaps_numba`, a second
@@ -36,6 +37,15 @@ import math
 import os
 
 import numpy as np
+
+from cablestation.core.orbit import (
+    body_potential,
+    body_torque,
+    jacobi,
+    relative_force,
+    relative_potential,
+    vertical_spin,
+)
 
 # ---------------------------------------------------------------- DOP853 tableau
 # scipy's coefficients (scipy/integrate/_ivp/dop853_coefficients.py, BSD-3-Clause), kept as
@@ -183,10 +193,11 @@ def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
 
 
 # P layout: Omega, m, tension_only, damped, n_cables, I1, I1^-1, I2, I2^-1 (row-major), T1, T2,
-# t_ref, then for each cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i
-# and alive_i (1, or 0 once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
-P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_CAB = (
-    0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48)
+# t_ref, the orbit (rate n, tilt β, anomaly u0; n = 0: no orbit, see orbit.py), then for each
+# cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i and alive_i (1, or 0
+# once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
+(P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_ORBIT_RATE, P_ORBIT_TILT,
+ P_ORBIT_ANOMALY, P_CAB) = (0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48, 49, 50, 51)
 CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
 
@@ -196,8 +207,8 @@ def params_size(n):
     return P_CAB + CAB * n
 
 
-def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref):
-    """The flat parameter array of :func:`rhs_numba`."""
+def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref, orbit=(0.0, 0.0, 0.0)):
+    """The flat parameter array of :func:`rhs_numba`; ``orbit`` = (n [rad/s], β [rad], u0 [rad])."""
     n = len(AE)
     P = np.zeros(params_size(n))
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
@@ -206,6 +217,7 @@ def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot
     P[P_I2:P_I2 + 9] = np.asarray(I2, float).ravel()
     P[P_I2INV:P_I2INV + 9] = np.linalg.inv(I2).ravel()
     P[P_T1:P_T1 + 6] = np.asarray(T_ext, float).ravel()
+    P[P_ORBIT_RATE], P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY] = orbit
     cab = P[P_CAB:].reshape(n, CAB)
     cab[:, 0:3], cab[:, 3:6], cab[:, C_AE], cab[:, C_C] = a, b, AE, c
     set_cables(P, t_ref, l0, l0dot, alive)
@@ -318,9 +330,29 @@ def cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, tensions, k0):
     return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
 
 
+def body_axes(M, x, y, z):
+    """M v: a spin-frame vector in the axes of a body of attitude M (A or B, spin -> body)."""
+    return (M[0, 0] * x + M[0, 1] * y + M[0, 2] * z, M[1, 0] * x + M[1, 1] * y + M[1, 2] * z,
+            M[2, 0] * x + M[2, 1] * y + M[2, 2] * z)
+
+
+def gravity_gradient(t, y, P, A, B):
+    """The gravity gradient at (t, y) (docs/orbit.md): the force on R (spin axes) and the
+    torques on body 1 and body 2 (body axes), as (Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z)."""
+    n = P[P_ORBIT_RATE]
+    ox, oy, oz = vertical_spin(t, n, P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY], P[P_OM])
+    Fx, Fy, Fz = relative_force(P[P_M], n, ox, oy, oz, y[7], y[8], y[9])
+    ax, ay, az = body_axes(A, ox, oy, oz)
+    T1x, T1y, T1z = body_torque(n, P, P_I1, ax, ay, az)
+    bx, by, bz = body_axes(B, ox, oy, oz)
+    T2x, T2y, T2z = body_torque(n, P, P_I2, bx, by, bz)
+    return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
+
+
 def rhs_numba(t, y, P):
-    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics) on the flat parameters P: the
-    compiled path's statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
+    """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics, with the gravity gradient of
+    :func:`gravity_gradient` on an orbit) on the flat parameters P: the compiled path's
+    statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
     Om, m = P[P_OM], P[P_M]
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
@@ -328,6 +360,10 @@ def rhs_numba(t, y, P):
     r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
     vx, vy, vz = y[10], y[11], y[12]
     Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z = cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, y, -1)
+    if P[P_ORBIT_RATE] != 0.0:                           # on an orbit: the gravity gradient (orbit.py)
+        gx, gy, gz, g1x, g1y, g1z, g2x, g2y, g2z = gravity_gradient(t, y, P, A, B)
+        Fx, Fy, Fz = Fx - gx, Fy - gy, Fz - gz
+        T1x, T1y, T1z, T2x, T2y, T2z = T1x + g1x, T1y + g1y, T1z + g1z, T2x + g2x, T2y + g2y, T2z + g2z
     out = np.empty(N)
     quat_rate(y, 0, p1, p2, p3, out)
     euler_rate(P, P_I1, P_I1INV, y[4], y[5], y[6], T1x + P[P_T1], T1y + P[P_T1 + 1], T1z + P[P_T1 + 2], out, 4)
@@ -411,6 +447,32 @@ def state_outputs(t, y, P, E, out, AB):
         out[OUT_TENSION + i] = 0.0
     cable_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
                out[OUT_QDOT + 7], out[OUT_QDOT + 8], out, OUT_TENSION)
+
+
+def orbit_potential(t, y, P, A, B):
+    """The gravity-gradient potential V of state y at time t with attitudes A, B [J]
+    (docs/orbit.md): ½ m n² (R² - 3 (ô·R)²) + Σ_i (3/2) n² ô_i·I_i ô_i; 0 without an orbit."""
+    n = P[P_ORBIT_RATE]
+    if n == 0.0:
+        return 0.0
+    ox, oy, oz = vertical_spin(t, n, P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY], P[P_OM])
+    ax, ay, az = body_axes(A, ox, oy, oz)
+    bx, by, bz = body_axes(B, ox, oy, oz)
+    return (relative_potential(P[P_M], n, ox, oy, oz, y[7], y[8], y[9]) + body_potential(n, P, P_I1, ax, ay, az)
+            + body_potential(n, P, P_I2, bx, by, bz))
+
+
+def state_jacobi(t, y, P, E, Hx, Hy, Hz):
+    """The Jacobi integral J = E + V - n ĥ·H of state y at time t [J] (docs/orbit.md), from its
+    energy E and inertial angular momentum H (:func:`cablestation.core.invariants.invariants`'
+    INV_ENERGY and INV_H); J = E without an orbit. As :meth:`cablestation.nonlinear.Model.jacobi`
+    for one state."""
+    n = P[P_ORBIT_RATE]
+    if n == 0.0:
+        return E
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    return jacobi(E, orbit_potential(t, y, P, A, B), n, P[P_ORBIT_TILT], Hx, Hy, Hz)
 
 
 # ---------------------------------------------------------------- DOP853 (scipy's, step by step)
@@ -657,11 +719,15 @@ def first_root(xs, gs, lo, hi, g_lo):
     """The first time in (lo, hi] at which a cable's gap reaches 0, over the cables not at
     their kink at lo (g_lo != 0); hi if none is found.
 
-    Each gap is the quadratic through the last three points (xs[j], gs[j]) (gs[j] over cables).
+    Each gap is the quadratic through the last three points (xs[j], gs[j]) (gs[j] over cables);
+    points not at three distinct times (steps below the spacing of floating-point times, late in
+    a long run) define none, and predict nothing.
     """
     npts = len(xs)
     best = hi
     x0, x1, x2 = xs[npts - 3], xs[npts - 2], xs[npts - 1]
+    if not (x0 != x1 and x1 != x2 and x0 != x2):
+        return best
     for i in range(gs.shape[1]):
         if g_lo[i] == 0.0:
             continue
