@@ -95,6 +95,26 @@ def _solve(case, args):
     return e
 
 
+def _compile_first():
+    """Before the first compiled run on this machine, which compiles the fast path for a minute
+    or so: say so on standard error, compile it, and show that it goes on."""
+    if os.environ.get("CABLESTATION_NUMBA", "") == "0":
+        return
+    from . import compiled
+    try:
+        path = compiled.aot_path()
+    except ImportError:          # no numba: the numpy path, nothing to compile
+        return
+    if path.is_file() or (path.parent / "failed").is_file():
+        return
+    _say("compiling the fast path (once per machine, about a minute)...")
+    with _heartbeat():
+        try:
+            compiled.sampler()
+        except (ImportError, OSError) as exc:       # the run takes the numpy path, as it would anyway
+            _say(f"cablestation: note: the fast path is not available ({exc}); running on numpy")
+
+
 def _count(n, word):
     return f"{n} {word}" + ("" if n == 1 else "s")
 
@@ -158,6 +178,8 @@ def cmd_scenarios(args):
 def cmd_simulate(args):
     out = _output_path(args.out, "--out")
     st = _station(args)
+    if args.model == "nonlinear":
+        _compile_first()
     r = st.simulate(args.scenario, model=args.model, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
     if out is None:
         r.to_csv(sys.stdout)
@@ -178,6 +200,7 @@ def _comparison_lines(diff, case):
 def cmd_compare(args):
     plot = _plot_path(args.plot)
     st = _station(args)
+    _compile_first()
     c = st.compare(args.scenario, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
     if args.json:
         print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in c.metrics.items()}, indent=2))
@@ -197,12 +220,8 @@ def cmd_modes(args):
     plot = _plot_path(args.plot)
     st = _station(args)
     modes, rows = studies.mode_table(st.linear)
-    print(f"Modes of {st.case.name} (linear model, eq 87)")
-    print("  mode  frequency [rad/s]  period [s]  dominant motion (share of modal kinetic energy)")
-    for i, (w, period, text) in enumerate(rows, 1):
-        print(f"  {i:4d}  {w:17.6f}  {period:10.2f}  {text}")
-    print(f"  + {modes.rigid_count} zero eigenvalues, two for each rigid motion: "
-          + "; ".join(studies.describe_null_vectors(st.linear, modes)))
+    print(f"Modes of {st.case.name} (linear model, eq 87): all 18 eigenvalues")
+    print("\n".join(studies.eigenvalue_lines(st.linear, modes)))
     print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
     if plot:
         from . import plots
@@ -273,6 +292,7 @@ def cmd_validity(args):
     case = _load(args)
     if args.scenario is not None:
         case.scenario(args.scenario)             # an unknown name fails now, not after the sweep
+    _compile_first()
     with _heartbeat():
         vm = studies.validity_map(case, args.scenario)
     print(f"Validity map of {case.name}, scenario {vm.scenario}: the linear model's error against the nonlinear "
@@ -372,6 +392,7 @@ def cmd_demo(args):
         raise InputError(f"--out: cannot create the folder {args.out}: {exc.strerror}") from None
     if not os.access(out, os.W_OK):
         raise InputError(f"--out: cannot write in the folder {args.out} (permission denied)")
+    _compile_first()
     st = Station(load_case("fig3"))
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
@@ -486,6 +507,7 @@ def cmd_sweep(args):
     if args.plot:
         sweep.check_plot(spec, *args.plot[:3])
         _plot_path(args.plot[3])
+    _compile_first()                             # once here, not in every worker at once
     result = sweep.run(spec, args.out, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
                        chunk=args.chunk, timeout=args.timeout, quiet=args.quiet)
     _wrote(f"{result.out}: {result.total} points ({result.failed} with an error), {result.computed} computed in "

@@ -6,7 +6,7 @@ q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3): small rotations about e
 δl0 (N,) the changes of the cables' unstretched lengths (winches, docs/winches.md).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -94,19 +94,33 @@ class LinearModel:
         return np.where(active, t, 0.0)
 
     def modes(self):
-        """Modal analysis; see :class:`Modes`."""
+        """Modal analysis of every eigenvalue of the first-order form; see :class:`Modes`.
+
+        The zero eigenvalues are told from the others by K's null space: each null vector v
+        (a static rigid motion) gives the eigenvalue 0 twice, (v, 0) and its drift, so the
+        2 n0 eigenvalues nearest 0 are the rigid ones. A threshold on |λ| cannot tell them
+        apart: heavy cable damping puts real eigenvalues of overdamped modes nearer 0 than the
+        rounding of a large spectrum leaves the zeros.
+        """
         lam, vec = np.linalg.eig(self.state_space().state_matrix)
+        null = self.null_vectors()
+        rigid = np.zeros(len(lam), bool)
+        rigid[np.argsort(np.abs(lam))[:2 * null.shape[1]]] = True
         scale = np.abs(lam).max()
-        rigid = np.abs(lam) < 1e-6 * scale
         unstable = bool(np.any((lam.real > 1e-7 * scale) & ~rigid))
-        keep = (lam.imag > 0) & ~rigid
+        real = ~rigid & (np.abs(lam.imag) <= 1e-10 * np.abs(lam))
+        keep = (lam.imag > 0) & ~rigid & ~real
         order = np.argsort(lam.imag[keep])
         lam_k, vec_k = lam[keep][order], vec[:9, keep][:, order]
         weight = np.abs(vec_k) ** 2 * np.diag(self.M)[:, None]
         dominant = tuple(self.q_names[j] for j in np.argmax(weight, axis=0))
+        order_r = np.argsort(np.abs(lam[real]))
+        lam_r = lam[real][order_r].real
         return Modes(eigenvalues=lam, frequencies=lam_k.imag, damping_rates=-lam_k.real,
                      shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()),
-                     growth=float(lam.real[~rigid].max()), null_vectors=self.null_vectors())
+                     growth=float(lam.real[~rigid].max()) if (~rigid).any() else 0.0, null_vectors=null,
+                     real_eigenvalues=lam_r, real_shapes=np.real(vec[:9, real][:, order_r]),
+                     rigid_eigenvalues=lam[rigid])
 
     def null_vectors(self, rtol=1e-9):
         """Orthonormal basis of K's null space (static rigid motions), shape (9, n0), lengths in
@@ -119,14 +133,23 @@ class LinearModel:
 
 @dataclass(frozen=True)
 class Modes:
-    """Eigen-analysis of the first-order linear model.
+    """Eigen-analysis of the first-order linear model: every one of its 18 eigenvalues λ is in
+    exactly one of three groups.
 
-    ``eigenvalues`` all 18; ``frequencies`` [rad/s] ascending, one per oscillatory mode (Im λ > 0,
-    rigid drift excluded); ``shapes`` (9, n) the q-part of each mode; ``dominant`` the coordinate
-    with the largest share of each mode's kinetic energy; ``unstable`` whether any eigenvalue
-    has a positive real part; ``rigid_count`` the number of zero eigenvalues (each null vector of
-    K gives two: a rigid displacement and its drift); ``growth`` the largest real part of the
-    others [1/s]; ``null_vectors`` (9, n0) K's null space (see :meth:`LinearModel.null_vectors`).
+    - Oscillatory modes (one per conjugate pair, Im λ > 0), ascending in frequency:
+      ``frequencies`` Im λ [rad/s], ``damping_rates`` −Re λ [1/s] (an amplitude decays as
+      exp(−rate t)), :attr:`damping_ratios` −Re λ / |λ| [-], ``shapes`` (9, n) the q-part of
+      each eigenvector, ``dominant`` the coordinate with the largest share of each mode's
+      kinetic energy.
+    - Real eigenvalues (overdamped motions, or divergences if positive): ``real_eigenvalues``
+      (n_r,) [1/s], nearest 0 first, ``real_shapes`` (9, n_r) their q-parts, and
+      :attr:`time_constants` −1/λ [s].
+    - Zero eigenvalues: ``rigid_count`` = 2 n0 of them (each null vector of K gives two: a rigid
+      displacement and its drift), ``rigid_eigenvalues`` their computed values (0 to rounding),
+      ``null_vectors`` (9, n0) K's null space (see :meth:`LinearModel.null_vectors`).
+
+    ``eigenvalues`` all 18, as computed; ``unstable`` whether any non-zero eigenvalue has a
+    positive real part; ``growth`` the largest real part of the non-zero ones [1/s].
     """
 
     eigenvalues: np.ndarray
@@ -138,6 +161,19 @@ class Modes:
     rigid_count: int
     growth: float = 0.0
     null_vectors: np.ndarray = None
+    real_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    real_shapes: np.ndarray = field(default_factory=lambda: np.zeros((9, 0)))
+    rigid_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(0, complex))
+
+    @property
+    def damping_ratios(self):
+        """ζ = −Re λ / |λ| of each oscillatory mode [-] (ζ < 0: it grows)."""
+        return self.damping_rates / np.hypot(self.frequencies, self.damping_rates)
+
+    @property
+    def time_constants(self):
+        """−1/λ of each real eigenvalue [s] (negative: the e-folding time of a divergence)."""
+        return -1.0 / self.real_eigenvalues
 
     def distinct_frequencies(self, rtol=1e-6):
         """The distinct positive modal frequencies [rad/s], ascending."""

@@ -25,16 +25,21 @@ path (the same source compiled by numba with its own statement of the RHS,
 """
 
 import os
+import time
 from functools import cached_property
 from types import SimpleNamespace
 
 import numpy as np
 
 from . import checks
-from .core import kernel
 from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
+from .core import kernel
 from .errors import CaseError, SimulationError
 from .nonlinear import SLICES, Model
+
+CHUNK_SECONDS = 0.05
+"""Wall time of one call of the compiled kernel [s]: a Ctrl-C or a sweep's timeout waits at most
+about this long."""
 
 AMPLITUDE_FLOOR = 1e-3
 """Smallest excursion :func:`tolerance_scale` assumes, relative to 1 rad and to |R_e|."""
@@ -379,10 +384,46 @@ class Propagator:
         if i == len(t_eval):
             return out
         self._check_lengths(t_eval[-1])
-        _, status = self._run(*self._kernel_args(t_eval, i, out))
+        try:
+            if not self.compiled:      # plain Python: signals and async exceptions get through anyway
+                _, status = self._run(*self._kernel_args(t_eval, i, out))
+            else:
+                status = self._sample_in_chunks(t_eval, i, out)
+        except BaseException:          # interrupted (Ctrl-C, a timeout): back to the current point
+            self.restart()
+            raise
         if status != kernel.OK:
             raise self.failure(status)
         return out
+
+    def _sample_in_chunks(self, t_eval, i, out):
+        """kernel.sample on the compiled path in calls of about CHUNK_SECONDS of work each.
+
+        Compiled code holds the interpreter: a SIGINT (Ctrl-C) or a sweep's point timeout
+        (an exception raised asynchronously in the thread) waits until it returns. Between
+        calls they are honoured. Each call covers a span of the run's time sized from the
+        last call's wall time; a span without a requested time ends at a time sampled only
+        to bound the work (the steps do not depend on the times asked for, so the results
+        are the same to the bit). Returns the kernel's status.
+        """
+        stop, scratch = np.zeros(1), np.zeros((1, 20))
+        h = self.h
+        span = (t_eval[-1] - self.t) / 1000 if h is None else 20 * h
+        n, reached = len(t_eval), self.t
+        while i < n:
+            t_stop = min(max(reached + span, np.nextafter(reached, np.inf)), t_eval[-1])
+            j = int(np.searchsorted(t_eval, t_stop, side="right"))
+            start = time.perf_counter()
+            if j > i:
+                i, status = self._run(*self._kernel_args(t_eval[:j], i, out[:j]))
+                reached = t_eval[j - 1]
+            else:
+                stop[0] = reached = t_stop
+                _, status = self._run(*self._kernel_args(stop, 0, scratch))
+            if status != kernel.OK:
+                return status
+            span *= min(8.0, max(0.25, CHUNK_SECONDS / max(time.perf_counter() - start, 1e-6)))
+        return kernel.OK
 
     def _kernel_args(self, t_eval, i, out):
         """The arguments of kernel.sample filling out[i:] at t_eval[i:] from the current point."""

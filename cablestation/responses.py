@@ -30,12 +30,19 @@ class Response:
     """A time response with the CLI's CSV quantities (SI, radians).
 
     ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
-    axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` |R|; ``omega1``, ``omega2``
+    axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` the distance between the centres
+    (nonlinear: |R|; linear: to first order, :func:`first_order_separation`); ``omega1``, ``omega2``
     absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
     carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
     cables' unstretched lengths ``l0`` (n, N), ``cut`` (n, N) and the winches' power
     ``winch_power`` (n,) [W] (docs/winches.md). At a time where an input changes, the outputs
     are those of the interval that ends there.
+
+    The rigid turn of the whole system about the spin axis is a free motion (a zero
+    eigenvalue of the linear model): a perturbation that carries angular momentum about z sets
+    it drifting, in both models. q then drifts with it, r2 = R_e φ and the z angles phi3, theta3
+    by φ, while the bodies keep their attitude to the line through the centres; the z angles of
+    :func:`paper_quantities` are measured from that line, and the distance does not see the turn.
     """
 
     model: str
@@ -171,9 +178,16 @@ def linear_outputs(lm, t, q, qdot):
     W1, W2 = Om * e.A[:, 2], Om * e.B[:, 2]
     omega1 = W1 + qdot[:, Q_PHI] + np.cross(W1, q[:, Q_PHI])       # eq 74
     omega2 = W2 + qdot[:, Q_THETA] + np.cross(W2, q[:, Q_THETA])
-    return Response(model="linear", t=t, q=q, qdot=qdot,
-                    separation=np.linalg.norm(np.asarray(e.R) + q[:, Q_R], axis=1),
+    return Response(model="linear", t=t, q=q, qdot=qdot, separation=first_order_separation(e, q[:, Q_R]),
                     omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
+
+
+def first_order_separation(equilibrium, r):
+    """The distance between the centres to first order in r = R - R_e: |R_e| + ê·r, ê = R_e/|R_e|
+    [m]; r (..., 3). The exact |R_e + r| of a linear response would turn its rigid drift about z
+    (r ⊥ ê, growing without bound) into a spurious stretch |r|²/(2|R_e|)."""
+    Re = np.asarray(equilibrium.R)
+    return np.linalg.norm(Re) + np.asarray(r) @ (Re / np.linalg.norm(Re))
 
 
 PAPER_QUANTITIES = ("distance", "phi1", "phi2", "phi3", "theta1", "theta2", "theta3")
@@ -194,7 +208,7 @@ def paper_quantities(response, equilibrium):
     perp = np.cross([0.0, 0.0, 1.0], e_hat)
     q = response.q
     if response.model == "linear":
-        distance = np.linalg.norm(Re) + q[:, Q_R] @ e_hat
+        distance = first_order_separation(equilibrium, q[:, Q_R])
         azimuth = q[:, Q_R] @ perp / np.hypot(Re[0], Re[1])
     else:
         distance = response.separation

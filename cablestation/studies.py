@@ -53,6 +53,46 @@ def mode_table(lm):
                    for k, w in enumerate(modes.frequencies)]
 
 
+ROUNDING = 1e-10
+"""Damping ratios below this are the eigensolver's rounding (an undamped model's are 0) and shown as 0."""
+
+
+def eigenvalue_lines(lm, modes=None):
+    """Text lines naming every one of the linear model's 18 eigenvalues, in three groups:
+    the oscillatory modes (frequency, period, damping ratio, decay rate, motion), the real
+    eigenvalues (overdamped motions, or divergences, with their time constants) and the zero
+    eigenvalues with the rigid motions they belong to (:class:`~cablestation.linear.Modes`)."""
+    modes = lm.modes() if modes is None else modes
+    out = ["  mode  frequency [rad/s]  period [s]  damping ratio  decay rate [1/s]  dominant motion "
+           "(share of modal kinetic energy)"]
+    for i, (w, zeta, rate) in enumerate(zip(modes.frequencies, modes.damping_ratios, modes.damping_rates,
+                                            strict=True), 1):
+        if abs(zeta) < ROUNDING:        # an undamped model's modes: rounding of the eigensolver
+            zeta = rate = 0.0
+        out.append(f"  {i:4d}  {w:17.6g}  {2 * np.pi / w:10.4g}  {zeta:13.3g}  {rate:16.3g}  "
+                   f"{describe_mode(modes.shapes[:, i - 1], lm.M)}")
+    n = len(modes.frequencies)
+    if len(modes.real_eigenvalues):
+        out.append(f"  + {len(modes.real_eigenvalues)} real eigenvalues (overdamped motions: no oscillation)")
+        out.append("  mode  eigenvalue [1/s]  time constant [s]  dominant motion (share of modal kinetic energy)")
+        for i, (lam, tau) in enumerate(zip(modes.real_eigenvalues, modes.time_constants, strict=True), n + 1):
+            kind = "" if lam < 0 else "  DIVERGES"
+            out.append(f"  {i:4d}  {lam:16.6g}  {tau:17.6g}  {describe_mode(modes.real_shapes[:, i - n - 1], lm.M)}"
+                       + kind)
+    out.append(f"  + {modes.rigid_count} zero eigenvalues, two for each rigid motion: "
+               + ("; ".join(describe_null_vectors(lm, modes)) or "none"))
+    return out
+
+
+def _same_motion(a, b):
+    """Whether two :func:`mode_name` texts name the same motion ("A + B, in phase" is
+    "B + A, in phase": two coordinates of equal share may come in either order)."""
+    def key(name):
+        motions, _, relation = name.partition(", ")
+        return frozenset(motions.split(" + ")), relation
+    return key(a) == key(b)
+
+
 def describe_null_vectors(lm, modes=None):
     """One text per null vector of K: which rigid motion it is (each gives two zero eigenvalues).
 
@@ -84,15 +124,34 @@ def describe_null_vectors(lm, modes=None):
 
 
 @dataclass(frozen=True)
+class Crossing:
+    """Two lines of a :class:`SpinSweep` meeting near spin rate ``Omega`` [rad/s]: columns ``j``
+    and ``k``; ``gap`` the smallest |frequency difference| seen there [rad/s] (0 at a true
+    crossing, where the lines pass through each other keeping their shapes; > 0 at an avoided
+    crossing, where the lines repel and exchange their shapes)."""
+
+    Omega: float
+    j: int
+    k: int
+    gap: float
+
+
+@dataclass(frozen=True)
 class SpinSweep:
     """Modal frequencies against spin rate (what the Campbell diagram shows).
 
-    ``spin_rates`` (n,) [rad/s]; ``frequencies`` (n, 8) [rad/s], column j one mode followed by
-    its shape (MAC with the previous point), NaN where that mode is absent; ``names`` (8,) the
-    mode each column follows, as :func:`mode_name` names it where first seen; ``growth``
-    (n,) the largest real part of the eigenvalues [1/s], rigid drift excluded; ``unstable``
-    (n,) bool; ``separation`` (n,) equilibrium |R| [m]; ``no_equilibrium`` the spin rates
-    beyond the centrifugal limit; ``solver_failed`` the spin rates where the solver gave up.
+    ``spin_rates`` (n,) [rad/s] as asked for; ``frequencies`` and ``damping_rates`` (n, width)
+    [rad/s, 1/s]: column j is one line, a mode followed by its mass-normalised shape (modal
+    assurance criterion between neighbouring spin rates, with the step halved where the MAC
+    does not decide, see :func:`spin_sweep`), NaN where that line is absent (the mode is
+    overdamped there, or no equilibrium). The zero eigenvalues of the rigid motions are never
+    in a line. ``names`` (width,) the mode each line is at its lowest spin rate, as
+    :func:`mode_name` names it, "A → B" if it ends as another; ``crossings`` the true
+    crossings and ``avoided`` the avoided crossings (:class:`Crossing`); ``refined`` how many
+    spin rates were added to decide the tracking. ``growth`` (n,) the largest real part of
+    the non-zero eigenvalues [1/s]; ``unstable`` (n,) bool; ``separation`` (n,) equilibrium
+    |R| [m]; ``no_equilibrium`` the spin rates beyond the centrifugal limit;
+    ``solver_failed`` the spin rates where the solver gave up.
     """
 
     spin_rates: np.ndarray
@@ -103,73 +162,322 @@ class SpinSweep:
     separation: np.ndarray
     no_equilibrium: tuple
     solver_failed: tuple
+    damping_rates: np.ndarray = None
+    crossings: tuple = ()
+    avoided: tuple = ()
+    refined: int = 0
 
 
 def mac(U, V, M):
-    """Modal assurance criterion |u_iᴴ M v_j|² / (u_iᴴ M u_i v_jᴴ M v_j), shape (nu, nv)."""
-    d = np.diag(M)
-    G = (U.conj().T * d) @ V
-    nu = np.einsum("ij,i,ij->j", U.conj(), d, U).real
-    nv = np.einsum("ij,i,ij->j", V.conj(), d, V).real
+    """Modal assurance criterion |u_iᴴ M v_j|² / (u_iᴴ M u_i v_jᴴ M v_j), shape (nu, nv); M (9, 9)."""
+    G = U.conj().T @ M @ V
+    nu = np.einsum("ij,ik,kj->j", U.conj(), M, U).real
+    nv = np.einsum("ij,ik,kj->j", V.conj(), M, V).real
     return np.abs(G) ** 2 / np.outer(nu, nv)
 
 
-def spin_sweep(case, spin_rates, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_ITER):
-    """Equilibrium and modes at each spin rate, the previous rate's equilibrium as the start.
+MAC_CLEAR = 0.8
+"""A step's assignment of modes is taken when each mode's MAC with its match is at least this
+and exceeds its runner-up (in its row and in its column) by MARGIN; else the step is halved."""
+MARGIN = 0.3
+MAX_HALVINGS = 10
+"""At most this many halvings of one step of the sweep (a 1/1024 of it)."""
+CROSSING_HALVINGS = 30
+CROSSING_GAP = 1e-6
+"""Two lines that change order are narrowed down to their meeting by up to CROSSING_HALVINGS
+halvings; a least gap below CROSSING_GAP of their frequency makes it a true crossing."""
+DEGENERATE = 1e-7
+"""Eigenvalues closer than this, relative, are one degenerate cluster (followed as a subspace)."""
 
-    The design branch is solved at every rate (a start from the previous rate is accepted on
-    the same terms as one from the design orientation), so the sweep's direction does not
-    matter. Modes are followed from point to point by their shapes (MAC, one-to-one).
-    """
+
+@dataclass
+class _Point:
+    Omega: float
+    p: np.ndarray
+    lam: np.ndarray           # (n,) oscillatory eigenvalues, Im > 0, ascending
+    shapes: np.ndarray        # (9, n) mass-normalised: vᴴ M v = 1
+    names: list
+    growth: float
+    unstable: bool
+    separation: float
+    cols: np.ndarray = None   # (n,) the line each mode belongs to
+
+
+def _solve_point(case, Om, p0, tol, max_iter):
+    """The equilibrium and oscillatory modes at spin rate Om: a _Point, or "none" (beyond the
+    centrifugal limit) or "failed" (the solver gave up from p0 and from the design)."""
+    c = dataclasses.replace(case, Omega=float(Om))
+    try:
+        e = eqm.solve(c, p0=p0, tol=tol, max_iter=max_iter)
+    except NoEquilibriumError:
+        return "none"
+    except ConvergenceError:
+        try:
+            e = eqm.solve(c, tol=tol, max_iter=max_iter)
+        except ConvergenceError:
+            return "failed"
+    lm = linear.linearize(c, e)
+    modes = lm.modes()
+    V = modes.shapes
+    V = V / np.sqrt(np.einsum("ij,ik,kj->j", V.conj(), lm.M, V).real)
+    lam = -modes.damping_rates + 1j * modes.frequencies
+    return _Point(float(Om), np.array(e.p), lam, V, [mode_name(V[:, k], lm.M) for k in range(V.shape[1])],
+                  modes.growth, modes.unstable, float(e.separation))
+
+
+def _clusters(lam):
+    """Groups of indices of (nearly) equal eigenvalues, each a list."""
+    groups, k = [], 0
+    while k < len(lam):
+        g = [k]
+        while g[-1] + 1 < len(lam) and abs(lam[g[-1] + 1] - lam[g[0]]) <= DEGENERATE * abs(lam[g[0]]):
+            g.append(g[-1] + 1)
+        groups.append(g)
+        k = g[-1] + 1
+    return groups
+
+
+def _scores(P, Q, M):
+    """MAC of P's tracked shapes against Q's, a degenerate cluster of Q scored as its subspace
+    (the share of a P shape that lies in it), so that any basis the eigensolver picks serves."""
+    S = mac(P.shapes, Q.shapes, M)
+    for g in _clusters(Q.lam):
+        if len(g) > 1:
+            V = Q.shapes[:, g]
+            proj = V @ np.linalg.solve(V.conj().T @ M @ V, V.conj().T @ M @ P.shapes)
+            share = np.einsum("ij,ik,kj->j", proj.conj(), M, proj).real
+            S[:, g] = share[:, None]
+    return S
+
+
+def _clear(S, r, c, same_row, same_col):
+    """Whether the assignment (r, c) of the MAC matrix S is decided by the shapes; a runner-up in
+    the same degenerate cluster (same_row[i], same_col[j]: index arrays) does not compete."""
+    for i, j in zip(r, c, strict=True):
+        s = S[i, j]
+        rest = max(np.max(np.delete(S[i], same_col[j]), initial=0.0),
+                   np.max(np.delete(S[:, j], same_row[i]), initial=0.0))
+        if s < MAC_CLEAR or s - rest < MARGIN:
+            return False
+    return True
+
+
+def _cluster_of(lam):
+    """For each index, the indices of its degenerate cluster (:func:`_clusters`)."""
+    out = [None] * len(lam)
+    for g in _clusters(lam):
+        for k in g:
+            out[k] = np.array(g)
+    return out
+
+
+def _link(P, Q, M, new_column):
+    """Give Q's modes P's lines by the best one-to-one MAC; in a degenerate cluster of Q the
+    shapes become the projections of P's (its basis follows P's); modes left over start new
+    lines (new_column() gives a free one)."""
     from scipy.optimize import linear_sum_assignment
 
+    S = _scores(P, Q, M)
+    r, c = linear_sum_assignment(-S) if S.size else (np.zeros(0, int), np.zeros(0, int))
+    Q.cols = np.full(len(Q.lam), -1)
+    Q.cols[c] = P.cols[r]
+    for g in _clusters(Q.lam):
+        if len(g) > 1:
+            V = Q.shapes[:, g]
+            for i, j in zip(r, c, strict=True):
+                if j in g:
+                    u = V @ np.linalg.solve(V.conj().T @ M @ V, V.conj().T @ M @ P.shapes[:, i])
+                    Q.shapes[:, j] = u / np.sqrt((u.conj() @ M @ u).real)
+    for k in np.flatnonzero(Q.cols < 0):
+        Q.cols[k] = new_column()
+    return _clear(S, r, c, _cluster_of(P.lam), _cluster_of(Q.lam))
+
+
+def spin_sweep(case, spin_rates, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_ITER):
+    """Equilibrium and modes at each spin rate, and the lines of the Campbell diagram.
+
+    The rates are solved in ascending order, each equilibrium started from the previous rate's
+    (a start accepted on the same terms as one from the design orientation), so the order in
+    which they are given does not matter: the result is the same, row for row. Only the
+    oscillatory modes form lines; the zero eigenvalues of the rigid motions are left out by
+    K's null vectors (:meth:`LinearModel.modes`).
+
+    A line follows a mode by its shape: between neighbouring rates each mode is matched to
+    the one whose mass-normalised shape it resembles most (modal assurance criterion,
+    one-to-one). Where the MAC does not decide (a match below MAC_CLEAR, or within MARGIN of
+    the runner-up) the step is halved, up to MAX_HALVINGS times, and the lines are followed
+    through the added rates. So two lines pass through each other where the modes truly cross
+    (their shapes stay apart), and stay on their own frequency branch where they repel
+    (an avoided crossing: their shapes change smoothly into each other's), which is marked.
+    """
     spin_rates = np.asarray(spin_rates, float)
-    n, width = len(spin_rates), 8
-    freqs = np.full((n, width), np.nan)
+    n = len(spin_rates)
+    order = np.argsort(spin_rates, kind="stable")
+    none, failed = [], []
+    points = {}                       # index in spin_rates -> _Point
+    p = None
+    for i in order:
+        got = _solve_point(case, spin_rates[i], p, tol, max_iter)
+        if got == "none":
+            none.append(float(spin_rates[i]))
+        elif got == "failed":
+            failed.append(float(spin_rates[i]))
+        else:
+            points[i] = got
+            p = got.p
+    M = linear.block_diag(case.body1.inertia, case.m * np.eye(3), case.body2.inertia)   # eq 81, the same at every Ω
+    width = [0]
+
+    def new_column():
+        width[0] += 1
+        return width[0] - 1
+
+    chain, refined = [], [0]
+
+    def extend(P, Q, depth):
+        trial = dataclasses.replace(Q, shapes=Q.shapes.copy())
+        if _link(P, trial, M, lambda: -1) or depth >= MAX_HALVINGS:
+            Q.shapes = trial.shapes
+            _link(P, Q, M, new_column)
+            chain.append(Q)
+            return
+        mid = _solve_point(case, 0.5 * (P.Omega + Q.Omega), P.p, tol, max_iter)
+        if isinstance(mid, str):          # no equilibrium between: take the coarse step
+            _link(P, Q, M, new_column)
+            chain.append(Q)
+            return
+        refined[0] += 1
+        extend(P, mid, depth + 1)
+        extend(mid, Q, depth + 1)
+
+    for i in order:
+        if i not in points:
+            continue
+        Q = points[i]
+        if not chain:
+            Q.cols = np.array([new_column() for _ in Q.lam], int)
+            chain.append(Q)
+        else:
+            extend(chain[-1], Q, 0)
+    width = width[0]
+    freqs, rates = np.full((n, width), np.nan), np.full((n, width), np.nan)
     growth, sep = np.full(n, np.nan), np.full(n, np.nan)
     unstable = np.zeros(n, bool)
-    names = [""] * width
-    none, failed = [], []
-    p, last = None, None              # last: (shapes (9, width) tracked, M)
-    for i, Om in enumerate(spin_rates):
-        c = dataclasses.replace(case, Omega=float(Om))
-        try:
-            e = eqm.solve(c, p0=p, tol=tol, max_iter=max_iter)
-        except NoEquilibriumError:
-            none.append(float(Om))
-            continue
-        except ConvergenceError:
-            try:
-                e = eqm.solve(c, tol=tol, max_iter=max_iter)
-            except ConvergenceError:
-                failed.append(float(Om))
-                continue
-        p = np.array(e.p)
-        lm = linear.linearize(c, e)
-        modes = lm.modes()
-        shapes = modes.shapes[:, :width]
-        cols = np.arange(shapes.shape[1])
-        if last is not None and shapes.shape[1]:
-            prev = last
-            present = np.flatnonzero(np.any(prev != 0, axis=0))
-            score = mac(prev[:, present], shapes, lm.M)
-            r, cidx = linear_sum_assignment(-score)
-            cols = np.full(shapes.shape[1], -1)
-            cols[cidx] = present[r]
-            free = [j for j in range(width) if j not in set(cols)]
-            for k in np.flatnonzero(cols < 0):
-                cols[k] = free.pop(0)
-        tracked = np.zeros((9, width), complex) if last is None else last.copy()
-        for k, j in enumerate(cols):
-            freqs[i, j] = modes.frequencies[k]
-            tracked[:, j] = shapes[:, k]
-            if not names[j]:
-                names[j] = mode_name(shapes[:, k], lm.M)
-        last = tracked
-        growth[i] = modes.growth
-        unstable[i] = modes.unstable
-        sep[i] = e.separation
-    return SpinSweep(spin_rates, freqs, tuple(names), growth, unstable, sep, tuple(none), tuple(failed))
+    for i, P in points.items():
+        freqs[i, P.cols], rates[i, P.cols] = P.lam.imag, -P.lam.real
+        growth[i], unstable[i], sep[i] = P.growth, P.unstable, P.separation
+    first, last = [""] * width, [""] * width
+    for P in chain:
+        for k, j in enumerate(P.cols):
+            first[j] = first[j] or P.names[k]
+            last[j] = P.names[k]
+    names = tuple(f if _same_motion(f, la) else f"{f} → {la}" for f, la in zip(first, last, strict=True))
+
+    def resolve(P, Q, j, k):
+        """(least gap [rad/s], spin rate there) of lines j, k between P and Q, by bisection."""
+        def diff(X):
+            at = {c: w for c, w in zip(X.cols.tolist(), X.lam.imag, strict=True)}
+            return at[j] - at[k] if j in at and k in at else np.nan
+
+        P0, Q0 = P, Q
+        dP, dQ = diff(P), diff(Q)
+        best = min((abs(dP), P.Omega), (abs(dQ), Q.Omega))
+        for _ in range(CROSSING_HALVINGS):
+            mid = _solve_point(case, 0.5 * (P.Omega + Q.Omega), P.p, tol, max_iter)
+            if isinstance(mid, str):
+                break
+            _link(P, mid, M, lambda: -1)
+            dm = diff(mid)
+            if not np.isfinite(dm):
+                break
+            best = min(best, (abs(dm), mid.Omega))
+            if np.sign(dm) != np.sign(dP):
+                Q, dQ = mid, dm
+            elif np.sign(dm) != np.sign(dQ):
+                P, dP = mid, dm
+            else:
+                break
+        scale = max(abs(P0.lam.imag).max(), abs(Q0.lam.imag).max())
+        if best[0] <= CROSSING_GAP * scale:
+            return best
+        return _least_gap(case, P0, Q0, j, k, tol, max_iter)
+
+    crossings, avoided = _meetings(chain, width, M, resolve,
+                                   lambda P, Q, j, k: _least_gap(case, P, Q, j, k, tol, max_iter))
+    return SpinSweep(spin_rates, freqs, names, growth, unstable, sep, tuple(none), tuple(failed), rates,
+                     crossings, avoided, refined[0])
+
+
+def _least_gap(case, P, Q, j, k, tol, max_iter):
+    """(least gap [rad/s], spin rate there) between P and Q of the two neighbouring frequencies
+    about the mean of lines j and k (which avoid each other there)."""
+    from scipy.optimize import minimize_scalar
+
+    def mean(X):
+        return float(np.mean([w for c, w in zip(X.cols.tolist(), X.lam.imag, strict=True) if c in (j, k)]))
+
+    mP, mQ = mean(P), mean(Q)
+
+    def gap(Om):
+        X = _solve_point(case, Om, P.p, tol, max_iter)
+        if isinstance(X, str) or len(X.lam) < 2:
+            return np.inf
+        w = np.sort(X.lam.imag)
+        target = mP + (mQ - mP) * (Om - P.Omega) / (Q.Omega - P.Omega)
+        i = int(np.argmin(np.abs(0.5 * (w[:-1] + w[1:]) - target)))
+        return float(w[i + 1] - w[i])
+
+    lo, hi = sorted((P.Omega, Q.Omega))
+    best = minimize_scalar(gap, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9 * max(abs(lo), abs(hi))})
+    return float(best.fun), float(best.x)
+
+
+def _meetings(chain, width, M, resolve, least):
+    """The true and the avoided crossings of the lines along the (refined) chain of points.
+
+    Where two lines change order between neighbouring points, ``resolve(P, Q, j, k)`` narrows
+    the interval down to the meeting and returns the least gap seen: a true crossing's closes
+    to rounding, a narrow avoided crossing's (the lines exchanging their shapes within the
+    step) stays open. Where the gap of two lines has a minimum and their shapes have changed
+    places across it, the lines avoid each other there; ``least(P, Q, j, k)`` finds the least
+    gap between P and Q and where it is.
+    """
+    W = np.array([P.Omega for P in chain])
+    F = np.full((len(chain), width), np.nan)
+    shapes = [dict(zip(P.cols.tolist(), P.shapes.T, strict=True)) for P in chain]
+    for i, P in enumerate(chain):
+        F[i, P.cols] = P.lam.imag
+    crossings, avoided = [], []
+    for j in range(width):
+        for k in range(j + 1, width):
+            d = F[:, j] - F[:, k]
+            ok = np.isfinite(d)
+            for i in np.flatnonzero(ok[:-1] & ok[1:] & (np.sign(d[:-1]) * np.sign(d[1:]) < 0)):
+                Om = W[i] - d[i] * (W[i + 1] - W[i]) / (d[i + 1] - d[i])
+                gap, at = resolve(chain[i], chain[i + 1], j, k)
+                scale = max(abs(F[i, j]), abs(F[i + 1, j]))
+                if gap <= CROSSING_GAP * scale:
+                    crossings.append(Crossing(float(at if np.isfinite(at) else Om), j, k, float(gap)))
+                else:
+                    avoided.append(Crossing(float(at), j, k, float(gap)))
+            g = np.abs(d)
+            for i in range(1, len(chain) - 1):
+                if not (ok[i - 1] and ok[i] and ok[i + 1]) or not (g[i] < g[i - 1] and g[i] <= g[i + 1]):
+                    continue
+                lo, hi = i, i            # out to where the gap has opened to 3 times its least
+                while lo > 0 and ok[lo - 1] and g[lo] < 3 * g[i]:
+                    lo -= 1
+                while hi < len(chain) - 1 and ok[hi + 1] and g[hi] < 3 * g[i]:
+                    hi += 1
+                if g[lo] < 3 * g[i] or g[hi] < 3 * g[i]:
+                    continue
+                u = np.column_stack([shapes[lo][j], shapes[lo][k]])
+                v = np.column_stack([shapes[hi][j], shapes[hi][k]])
+                S = mac(u, v, M)
+                if S[0, 1] > S[0, 0] and S[1, 0] > S[1, 1]:
+                    gap, at = least(chain[i - 1], chain[i + 1], j, k)
+                    avoided.append(Crossing(at, j, k, gap))
+    return tuple(sorted(crossings, key=lambda c: c.Omega)), tuple(sorted(avoided, key=lambda c: c.Omega))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,69 @@
+"""The compiled path runs in bounded chunks: Ctrl-C and a sweep's timeout get through, and the
+results do not change (issue 19)."""
+
+import _thread
+import threading
+import time
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from cablestation import coords, propagator, responses
+from cablestation import equilibrium as eqm
+from cablestation.nonlinear import Model
+
+
+def compiled_propagator(case, e, q0, qdot0):
+    model = Model(case)
+    y0 = coords.state_from_q(e, case.Omega, q0, qdot0)
+    try:
+        prop = propagator.Propagator(model, 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0), compiled=True)
+    except ImportError:
+        pytest.skip("numba is not installed: no compiled path")
+    return prop
+
+
+@pytest.fixture(scope="module")
+def start(fig3):
+    e = eqm.solve(fig3)
+    q0, qdot0 = responses.initial_q(e, fig3.scenario("case1"))
+    return fig3, e, q0, qdot0
+
+
+def test_chunks_give_the_same_states_to_the_bit(start, monkeypatch):
+    t = np.linspace(0.0, 3000.0, 7)            # outputs far apart: chunks end at times not asked for
+    whole = compiled_propagator(*start)
+    monkeypatch.setattr(propagator, "CHUNK_SECONDS", 1e9)
+    Y1 = whole.run(t)
+    monkeypatch.setattr(propagator, "CHUNK_SECONDS", 1e-5)
+    chunked = compiled_propagator(*start)
+    calls = []
+    run = chunked._run
+
+    def counting(*args):
+        calls.append(args[0][-1])
+        return run(*args)
+
+    chunked._run = counting
+    Y2 = chunked.run(t)
+    assert len(calls) > 50                       # it did run in many pieces
+    assert np.array_equal(Y1, Y2) and whole.nfev == chunked.nfev and whole.events == chunked.events
+
+
+def test_a_keyboard_interrupt_stops_a_long_compiled_run(start):
+    prop = compiled_propagator(*start)
+    prop.run(np.array([0.0, 1.0]))               # the compiled module is loaded, not timed here
+    timer = threading.Timer(0.3, _thread.interrupt_main)     # SIGINT's handler, as Ctrl-C calls it
+    t0 = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        prop.run(np.array([1.0, 3e6]))           # some 200 s of compiled work in one request
+    waited = time.perf_counter() - t0 - 0.3
+    assert waited < 0.5, f"the interrupt waited {waited:.2f} s"
+    # The current point is untouched, and the run goes on from there (a restart: the step size
+    # it keeps differs from an uninterrupted run's, so agreement is to the tolerance, 1e-10).
+    assert prop.t == 1.0
+    fresh = compiled_propagator(*start)
+    fresh.run(np.array([0.0, 1.0]))
+    assert_allclose(prop.run(np.array([1.0, 50.0])), fresh.run(np.array([1.0, 50.0])), rtol=1e-8, atol=1e-10)
