@@ -26,6 +26,7 @@ EPILOG = """\
 examples:
   cablestation equilibrium fig3
   cablestation scenarios fig3
+  cablestation case fig3
   cablestation compare fig3 --scenario case2 --plot case2.png
   cablestation simulate fig3 --scenario case1 --t-end 60 --out case1.csv
   cablestation build-fmu fig3 -o CableStation.fmu"""
@@ -175,6 +176,48 @@ def cmd_scenarios(args):
               + (f"; {sc.description}" if sc.description else ""))
 
 
+def case_lines(case):
+    """Every field of a case, in SI and, in brackets, in the units its file declares."""
+    import numpy as np
+
+    from . import report
+
+    def q_parts(v, angle, length):
+        return (f"phi' {report.values(v[0:3], angle, case)}, r {report.values(v[3:6], length, case)}, "
+                f"theta' {report.values(v[6:9], angle, case)}")
+
+    units = ", ".join(f"{k} = {n}" for k, (n, _) in case.units.items()) or "SI (none declared)"
+    out = [f"Case {case.name}" + (f": {case.description}" if case.description else ""),
+           f"  units declared: {units}",
+           f"  tension_only  {str(case.tension_only).lower()}",
+           f"  spin_rate     {report.quantity(case.Omega, 'rate', case)}"]
+    for key in ("body1", "body2"):
+        body = getattr(case, key)
+        out.append(f"  {key}.mass    {report.quantity(body.mass, 'mass', case)}")
+        out += [f"  {key}.inertia row {i + 1}  {report.values(row, 'inertia', case)}" for i, row in enumerate(body.inertia)]
+    for i in range(case.N):
+        out.append(f"  cable[{i + 1}]  a {report.values(case.a[i], 'length', case)}; b {report.values(case.b[i], 'length', case)}")
+        out.append(f"            AE {report.quantity(case.AE[i], 'force', case)}; l0 {report.quantity(case.l0[i], 'length', case)}; "
+                   f"damping {report.quantity(case.damping[i], 'damping', case)}")
+    for name, sc in case.scenarios.items():
+        where = f"  scenario.{name}"
+        out.append(f"{where}.t_end  {report.quantity(sc.t_end, 'time', case)}")
+        if sc.separation is not None:
+            out.append(f"{where}.separation  {report.quantity(sc.separation, 'length', case)}")
+        out.append(f"{where}.dq     {q_parts(np.asarray(sc.dq), 'angle', 'length')}")
+        out.append(f"{where}.rates  {q_parts(np.asarray(sc.rates), 'rate', 'velocity')}")
+        for w in sc.winch:
+            out.append(f"{where}.winch cable {w.cable}: t {report.values(w.t, 'time', case)}, "
+                       f"l0 {report.values(w.l0, 'length', case)}")
+        for c in sc.cut:
+            out.append(f"{where}.cut cable {c.cable} at {report.quantity(c.t, 'time', case)}")
+    return out
+
+
+def cmd_case(args):
+    print("\n".join(case_lines(_load(args))))
+
+
 def cmd_simulate(args):
     out = _output_path(args.out, "--out")
     st = _station(args)
@@ -247,23 +290,42 @@ def parse_range(text):
 def cmd_campbell(args):
     import numpy as np
 
-    from . import studies
+    from . import equilibrium as eqm
+    from . import report, studies
     rates = parse_range(args.spin_rates)
     plot = _plot_path(args.plot)
     case = _load(args)
-    from . import equilibrium as eqm
-    result = studies.spin_sweep(case, rates, tol=args.tol, max_iter=args.max_iter)
-    print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate [rad/s]")
-    print("  modes: " + "; ".join(f"{j + 1} {n}" for j, n in enumerate(result.names) if n))
+    rate_unit = report.declared(case, "rate")
+    if args.case_units:
+        if rate_unit is None:
+            raise InputError(f"--case-units: {case.name} declares no angle or time unit; give --spin-rates in rad/s")
+        rates = rates * rate_unit[1]
+    with _heartbeat():
+        result = studies.spin_sweep(case, rates, tol=args.tol, max_iter=args.max_iter)
+    extra = f" [rad/s] ({rate_unit[0]})" if rate_unit else " [rad/s]"
+    print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate{extra}; the zero "
+          "eigenvalues of the rigid motions are left out, overdamped modes show as -")
+    print("  lines: " + "; ".join(f"{j + 1} {n}" for j, n in enumerate(result.names) if n))
+
+    def spin(W):
+        return f"  {W:9.5g}" + (f" ({W / rate_unit[1]:9.5g})" if rate_unit else "")
+
     for W, row, g, u in zip(result.spin_rates, result.frequencies, result.growth, result.unstable, strict=True):
         if W in result.no_equilibrium:
-            print(f"  {W:9.5f}  no equilibrium (beyond the centrifugal limit {eqm.centrifugal_limit(case):.5g} rad/s)")
+            print(f"{spin(W)}  no equilibrium (beyond the centrifugal limit {eqm.centrifugal_limit(case):.5g} rad/s)")
             continue
         if W in result.solver_failed:
-            print(f"  {W:9.5f}  solver failed (try --max-iter, --tol)")
+            print(f"{spin(W)}  solver failed (try --max-iter, --tol)")
             continue
         freqs = " ".join(f"{w:8.4g}" if np.isfinite(w) else "       -" for w in row)
-        print(f"  {W:9.5f}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
+        print(f"{spin(W)}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
+    for c in result.crossings:
+        print(f"true crossing of lines {c.j + 1} and {c.k + 1} at {c.Omega:.6g} rad/s (their shapes pass through)")
+    for c in result.avoided:
+        print(f"avoided crossing of lines {c.j + 1} and {c.k + 1} at {c.Omega:.6g} rad/s, gap {c.gap:.3g} rad/s "
+              "(the lines repel and exchange their shapes)")
+    if result.refined:
+        print(f"({_count(result.refined, 'spin rate')} added where the mode shapes did not decide the tracking)")
     ranges = _runs(result.spin_rates, result.unstable)
     print("unstable spin-rate ranges: " + (", ".join(f"{a:.5g}..{b:.5g} rad/s" for a, b in ranges) or "none"))
     if plot:
@@ -317,8 +379,15 @@ def _validity_lines(vm, case):
     for f, d, a in sorted(zip(vm.radial_fraction, vm.radial_distance_error, vm.radial_angle_error, strict=True)):
         out.append(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
     for name, (f, d, a) in vm.marks.items():
-        out.append(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error {100 * d:.1f} %, "
-                   f"angle error {100 * a:.1f} %")
+        x = vm.marks_errors[name]
+        out.append(f"      {name}: R - R_e = {100 * f:.3g} % of the stretch -> distance error "
+                   f"{report.quantity(x['distance'], 'length', case, 3)} = {100 * d:.3g} % of the excursion "
+                   f"{report.quantity(x['distance_excursion'], 'length', case, 3)}; angle error "
+                   f"{report.quantity(x['angle'], 'angle', case, 3)} = {100 * a:.3g} % of the excursion "
+                   f"{report.quantity(x['angle_excursion'], 'angle', case, 3)}")
+        if x["distance_excursion"] < vm.distance_floor:
+            out.append(f"        (the distance excursion is below the integration tolerance, rtol |R_e| = "
+                       f"{report.quantity(vm.distance_floor, 'length', case, 3)}: its relative error tells nothing)")
     return out
 
 
@@ -590,6 +659,8 @@ def build_parser():
     _json_arg(s, "M, C, K and the frequencies")
     s = command("scenarios", "list the scenarios (initial conditions) of a case", cmd_scenarios)
     _case_arg(s)
+    s = command("case", "every field of a case in SI, beside the units its file declares", cmd_case)
+    _case_arg(s)
     s = _run_args(command("simulate", "time response of a scenario, as CSV", cmd_simulate))
     s.add_argument("--model", choices=["nonlinear", "linear"], default="nonlinear",
                    help="the nonlinear equations (eqs 1-15) or the linear model (eq 87); default: nonlinear")
@@ -604,7 +675,10 @@ def build_parser():
     s = command("campbell", "modal frequencies against spin rate, unstable ranges marked", cmd_campbell)
     _case_arg(s)
     s.add_argument("--spin-rates", required=True, metavar="A:B:N",
-                   help="N spin rates from A to B [rad/s], e.g. 0.01:0.8:100 (0 is not allowed)")
+                   help="N spin rates from A to B, in rad/s (or, with --case-units, in the angle/time units the "
+                        "case file declares), e.g. 0.01:0.8:100 (0 is not allowed)")
+    s.add_argument("--case-units", action="store_true",
+                   help="read A and B of --spin-rates in the case's declared rate unit (e.g. turn/min); default: rad/s")
     _plot_arg(s, "the Campbell diagram")
     s.add_argument("--log", action="store_true", help="logarithmic frequency axis in the plot; default: linear")
     _solver_args(s)

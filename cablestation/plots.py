@@ -5,11 +5,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import responses
+from . import report, responses
 from .case import Q_NAMES
 from .errors import InputError
-
-FT = 0.3048
 
 
 def _plt():
@@ -38,6 +36,11 @@ def check_path(path, option="--plot"):
     return path
 
 
+def slack_share(r):
+    """The share of a response's samples in which at least one cable is slack [-]."""
+    return float(np.mean(np.any(r.tensions == 0, axis=1)))
+
+
 def _slack_spans(t, tensions):
     """(start, end) times of the intervals in which at least one cable carries no tension."""
     slack = np.any(tensions <= 0.0, axis=1)
@@ -45,11 +48,11 @@ def _slack_spans(t, tensions):
     return [(t[i], t[min(j, len(t) - 1)]) for i, j in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def time_responses(path, nonlinear, linear_response, equilibrium, title):
+def time_responses(path, nonlinear, linear_response, equilibrium, title, case=None):
     """The quantities of the paper's Figs 4-5, linear against nonlinear, with their differences.
 
-    Rows: the distance between the centres as R − R_e (mm while it stays under 1 m) and the
-    linear − nonlinear difference; the body angles about x and about y; the z angles (phi3,
+    Rows: the distance between the centres as R − R_e (in the length unit ``case`` declares,
+    else m, with a milli- prefix while it stays under one unit) and the linear − nonlinear difference; the body angles about x and about y; the z angles (phi3,
     theta3) measured from the line through the centres; the cable tensions (slack intervals
     shaded) and the angle differences. Station on the left, counterweight on the right.
     """
@@ -61,8 +64,9 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     Re = equilibrium.separation
     fig, axes = plt.subplots(5, 2, figsize=(11, 13), sharex=True)
     dist_nl, dist_li = a["distance"] - Re, b["distance"] - Re
-    big = max(np.abs(dist_nl).max(), np.abs(dist_li).max()) >= 1.0
-    scale, unit = (1.0, "m") if big else (1e3, "mm")
+    lname, lfactor = report.display_unit(case, "length")
+    big = max(np.abs(dist_nl).max(), np.abs(dist_li).max()) >= lfactor
+    scale, unit = (1.0 / lfactor, lname) if big or lname != "m" else (1e3, "mm")
     spans = _slack_spans(t, nonlinear.tensions) if nonlinear.tensions is not None else []
     for ax in axes.ravel():
         for lo, hi in spans:
@@ -73,7 +77,7 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
     ax.plot(t, dist_nl * scale, **nl_style)
     ax.plot(t, dist_li * scale, **li_style)
     ax.set_ylabel(f"R − R_e [{unit}]")
-    ax.set_title(f"distance between the centres minus R_e = {Re:.4f} m", fontsize=9)
+    ax.set_title(f"distance between the centres minus R_e = {report.quantity(Re, 'length', case)}", fontsize=9)
     ax = axes[0, 1]
     ax.plot(t, (dist_li - dist_nl) * scale, color="k", lw=0.9)
     ax.set_ylabel(f"linear − nonlinear [{unit}]")
@@ -111,8 +115,9 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title):
         labels.append("a cable slack")
     fig.legend(handles, labels, loc="upper center", ncol=len(labels), bbox_to_anchor=(0.5, 0.965), frameon=False)
     diff = responses.compare(nonlinear, linear_response, equilibrium)
-    parts = [f"distance {diff['distance'][0]:.4f} m = {diff['distance'][0] / FT:.4f} ft"]
-    parts += [f"{k} {np.degrees(v[0]):.3f} deg" for k, v in diff.items() if k != "distance"]
+    parts = [f"distance {report.quantity(diff['distance'][0], 'length', case, 3)}"]
+    parts += [f"{k} {report.number(v[0], 3)} rad ({report.number(np.degrees(v[0]), 3)} deg)"
+              for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)
     fig.text(0.5, 0.005, "max |linear − nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
     fig.tight_layout(rect=(0, 0.015, 1, 0.955))
@@ -164,10 +169,11 @@ def mode_shapes(path, lm, rows, title="Mode shapes of the linear model"):
 
 def campbell(path, sweep, nominal=None, title="Campbell diagram", log=False):
     """The Campbell diagram of a :class:`~cablestation.studies.SpinSweep`: each mode followed by
-    its shape and named in the legend; unstable ranges shaded; spin rates beyond the centrifugal
+    its shape and named in the legend; true crossings marked x, avoided ones circled with their
+    gap [rad/s]; unstable ranges shaded; spin rates beyond the centrifugal
     limit and those where the solver failed marked apart; the nominal rate marked."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 5.5))
+    fig, ax = plt.subplots(figsize=(13, 6))
     W = sweep.spin_rates
     ax.plot(W, np.abs(W), color="0.6", ls=(0, (1, 3)), lw=0.8, zorder=1, label="frequency = spin rate")
     for j in range(sweep.frequencies.shape[1]):
@@ -185,6 +191,15 @@ def campbell(path, sweep, nominal=None, title="Campbell diagram", log=False):
                    label="no equilibrium (beyond the centrifugal limit)")
     for k, Om in enumerate(sweep.solver_failed):
         ax.axvline(Om, color="k", ls="-.", lw=0.8, label="solver failed" if k == 0 else None)
+    for k, c in enumerate(sweep.crossings):
+        ax.plot([c.Omega], [np.interp(c.Omega, W[np.argsort(W)], sweep.frequencies[np.argsort(W), c.j])], "x",
+                color="k", ms=6, mew=1.2, zorder=4, label="true crossing (the shapes pass through)" if k == 0 else None)
+    for k, c in enumerate(sweep.avoided):
+        w = np.interp(c.Omega, W[np.argsort(W)], 0.5 * (sweep.frequencies[np.argsort(W), c.j]
+                                                       + sweep.frequencies[np.argsort(W), c.k]))
+        ax.plot([c.Omega], [w], "o", mfc="none", color="k", ms=11, mew=1.2, zorder=4,
+                label="avoided crossing (the shapes exchange)" if k == 0 else None)
+        ax.annotate(f"gap {c.gap:.2g}", (c.Omega, w), textcoords="offset points", xytext=(8, -12), fontsize=7)
     if nominal is not None:
         ax.axvline(nominal, color="C3", ls="--", lw=1, label=f"nominal Ω = {nominal:.4g} rad/s")
     finite = sweep.frequencies[np.isfinite(sweep.frequencies)]
@@ -202,8 +217,9 @@ def campbell(path, sweep, nominal=None, title="Campbell diagram", log=False):
     return path
 
 
-def validity(path, vm, title="Where the linear model holds"):
-    """Relative error of the linear model against the perturbation size, angular and radial."""
+def validity(path, vm, title="Where the linear model holds", case=None):
+    """Relative error of the linear model against the perturbation size, angular and radial;
+    lengths in SI and in the units ``case`` declares, scenarios named as in the case."""
     plt = _plt()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
     ax1.loglog(np.degrees(vm.angular_amplitude), vm.angular_error, "o-", label="body angles")
@@ -211,7 +227,7 @@ def validity(path, vm, title="Where the linear model holds"):
     ax1.axhline(0.1, color="k", ls=":", lw=0.8, label="10 % error")
     ax1.set_xlabel("largest body angle reached (nonlinear) [deg]")
     ax1.set_ylabel("max |linear - nonlinear| / max excursion")
-    ax1.set_title("angular: Case I rates scaled, R starts at R_e")
+    ax1.set_title(f"angular: the rates of {vm.scenario!r} scaled, R starts at R_e", fontsize=10)
     ax1.legend(fontsize=8)
     f = vm.radial_fraction
     order = np.argsort(f)
@@ -219,13 +235,13 @@ def validity(path, vm, title="Where the linear model holds"):
     ax2.plot(100 * f[order], vm.radial_angle_error[order], "s-", label="body angles")
     for name, (fm, d, _a) in vm.marks.items():
         ax2.plot([100 * fm], [d], "k*", ms=12)
-        ax2.annotate(name.replace("case", "Case "), (100 * fm, d), textcoords="offset points", xytext=(6, 6))
+        ax2.annotate(name, (100 * fm, d), textcoords="offset points", xytext=(6, 6))
     ax2.axvspan(-10, 10, color="C2", alpha=0.15, label="paper's guess: 10 % of stretch")
     ax2.axhline(0.1, color="k", ls=":", lw=0.8)
     ax2.set_yscale("log")
-    ax2.set_xlabel(f"initial R - R_e [% of the equilibrium stretch {vm.stretch:.3f} m = {vm.stretch / FT:.2f} ft]")
+    ax2.set_xlabel(f"initial R - R_e [% of the equilibrium stretch {report.quantity(vm.stretch, 'length', case, 4)}]")
     ax2.set_ylabel("max |linear - nonlinear| / max excursion")
-    ax2.set_title("radial: separation offset, Case I rates kept")
+    ax2.set_title(f"radial: separation offset, the rates of {vm.scenario!r} kept", fontsize=10)
     ax2.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -355,7 +371,7 @@ def _azimuth(r):
     return np.degrees(np.unwrap(np.arctan2(R[:, 1], R[:, 0])))
 
 
-def deployment(path, r, equilibrium, title="Deployment: paying out the cables"):
+def deployment(path, r, equilibrium, title="Deployment: paying out the cables", case=None):
     """A winch run (docs/winches.md): the separation with the cables' unstretched lengths, the
     tensions, the bodies' tilts and angles from the line through the centres, the spin-frame
     drift of R, and the energy against the winches' work."""
@@ -365,17 +381,17 @@ def deployment(path, r, equilibrium, title="Deployment: paying out the cables"):
     a = _attitudes(r.states)
     fig, axes = plt.subplots(3, 2, figsize=(11, 10), sharex=True)
     ax = axes[0, 0]
-    ax.plot(t, r.separation / FT, color="C0", lw=1.0, label="separation |R|")
-    ax.plot(t, r.l0[:, 0] / FT, color="C1", lw=1.0, ls="--", label="unstretched length l0 (cable 1)")
-    ax.set_ylabel("[ft]")
+    lname, lfactor = report.display_unit(case, "length")
+    ax.plot(t, r.separation / lfactor, color="C0", lw=1.0, label="separation |R|")
+    ax.plot(t, r.l0[:, 0] / lfactor, color="C1", lw=1.0, ls="--", label="unstretched length l0 (cable 1)")
+    ax.set_ylabel(f"[{lname}]")
     ax.set_title("distance between the centres and the cables' l0", fontsize=9)
     ax.legend(fontsize=8)
     ax = axes[0, 1]
     for k in range(r.tensions.shape[1]):
         ax.plot(t, r.tensions[:, k] / 1e3, lw=0.7, color=f"C{k}", alpha=0.8, label=f"cable {k + 1}")
     ax.set_ylabel("tension [kN]")
-    ax.set_title(f"cable tensions (0: slack; {np.mean(np.any(r.tensions == 0, axis=1)):.0%} of the samples "
-                 "have a cable slack)", fontsize=9)
+    ax.set_title(f"cable tensions (0: slack; {slack_share(r):.0%} of the samples have a cable slack)", fontsize=9)
     ax.legend(fontsize=7, ncol=4)
     for c, (n, body) in enumerate((("1", "station"), ("2", "counterweight"))):
         ax = axes[1, c]
@@ -411,7 +427,7 @@ def _save_time_figure(fig, bottom_row, title, path):
     return path
 
 
-def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"):
+def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks", case=None):
     """A cut run: the tensions (the remaining cables' peak marked, the post-cut equilibrium's
     tensions dashed), the body tilts with the new equilibrium's (dashed), the separation and
     the spin-frame drift against the new steady spin's (after: :func:`studies.after_cut`;
@@ -437,8 +453,10 @@ def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"
     tp = t[after_t][int(np.argmax(r.tensions[after_t][:, kp]))]
     before = r.tensions[t <= t_cut][:, rest].max()
     ax.plot([tp], [peak / 1e3], "kv")
-    ax.text(0.02, 0.97, f"peak {peak / 1e3:.2f} kN (cable {kp + 1}, t = {tp:.1f} s): {peak / before:.2f} × the "
-            "largest before the cut", transform=ax.transAxes, va="top", fontsize=8)
+    late = " — the run's end: a later peak is not seen" if tp >= t[-1] - 0.01 * (t[-1] - t[0]) else ""
+    ax.text(0.02, 0.97, f"peak {report.quantity(peak, 'force', case, 4)} (cable {kp + 1}, t = {tp:.4g} s of "
+            f"{t[-1]:.4g} s{late}): {peak / before:.3g} × the largest before the cut", transform=ax.transAxes,
+            va="top", fontsize=8)
     ax.set_ylim(top=1.12 * peak / 1e3)
     ax.set_ylabel("tension [kN]")
     ax.set_title(f"tensions; cable {cable} cut at {t_cut:g} s; dashed: the post-cut equilibrium's", fontsize=9)
@@ -452,9 +470,10 @@ def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"
     ax.set_title("body tilts about x and y; dashed: the new equilibrium's", fontsize=9)
     ax.legend(fontsize=7, ncol=4)
     ax = axes[1, 0]
-    ax.plot(t, r.separation / FT, color="C0", lw=1.0)
-    ax.axhline(e2.separation / FT, color="C0", lw=0.8, ls="--")
-    ax.set_ylabel("separation |R| [ft]")
+    lname, lfactor = report.display_unit(case, "length")
+    ax.plot(t, r.separation / lfactor, color="C0", lw=1.0)
+    ax.axhline(e2.separation / lfactor, color="C0", lw=0.8, ls="--")
+    ax.set_ylabel(f"separation |R| [{lname}]")
     ax.set_title("distance between the centres; dashed: the new equilibrium's", fontsize=9)
     ax = axes[1, 1]
     az = _azimuth(r)

@@ -6,7 +6,8 @@ keeps them in ``Case.units``), so nothing here imports pint. JSON, CSV and Parqu
 """
 
 SI = {"length": "m", "mass": "kg", "inertia": "kg*m**2", "force": "N", "angle": "rad", "time": "s",
-      "rate": "rad/s", "torque": "N*m"}
+      "rate": "rad/s", "torque": "N*m", "damping": "N*s/m",
+      "velocity": "m/s"}
 
 
 def number(x, digits=6):
@@ -26,6 +27,13 @@ def declared(case, kind):
     if kind == "torque" and ("force" in units or "length" in units):
         (fn, ff), (ln, lf) = units.get("force", ("N", 1.0)), units.get("length", ("m", 1.0))
         return f"{fn}*{ln}", ff * lf
+    if kind == "velocity" and ("length" in units or "time" in units):
+        (ln, lf), (tn, tf) = units.get("length", ("m", 1.0)), units.get("time", ("s", 1.0))
+        return f"{ln}/{tn}", lf / tf
+    if kind == "damping" and ("force" in units or "length" in units or "time" in units):
+        (fn, ff), (ln, lf) = units.get("force", ("N", 1.0)), units.get("length", ("m", 1.0))
+        tn, tf = units.get("time", ("s", 1.0))
+        return f"{fn}*{tn}/{ln}", ff * tf / lf
     got = units.get(kind)
     if got is None or got[0] == SI.get(kind):
         return None
@@ -49,3 +57,8 @@ def values(vec, kind, case, digits=6):
     if d is not None:
         text += " ([" + ", ".join(number(v / d[1], digits) for v in vec) + f"] {d[0]})"
     return text
+
+
+def display_unit(case, kind):
+    """(unit name, SI per unit) in which a figure shows ``kind``: the case's declared unit, else SI."""
+    return declared(case, kind) or (SI[kind], 1.0)

@@ -400,32 +400,26 @@ def spin_sweep(case, spin_rates, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_I
         scale = max(abs(P0.lam.imag).max(), abs(Q0.lam.imag).max())
         if best[0] <= CROSSING_GAP * scale:
             return best
-        return _least_gap(case, P0, Q0, j, k, tol, max_iter)
+        return _least_gap(case, P0, Q0, j, k, M, tol, max_iter)
 
     crossings, avoided = _meetings(chain, width, M, resolve,
-                                   lambda P, Q, j, k: _least_gap(case, P, Q, j, k, tol, max_iter))
+                                   lambda P, Q, j, k: _least_gap(case, P, Q, j, k, M, tol, max_iter))
     return SpinSweep(spin_rates, freqs, names, growth, unstable, sep, tuple(none), tuple(failed), rates,
                      crossings, avoided, refined[0])
 
 
-def _least_gap(case, P, Q, j, k, tol, max_iter):
-    """(least gap [rad/s], spin rate there) between P and Q of the two neighbouring frequencies
-    about the mean of lines j and k (which avoid each other there)."""
+def _least_gap(case, P, Q, j, k, M, tol, max_iter):
+    """(least gap [rad/s], spin rate there) of lines j and k between P and Q (which avoid each
+    other there): at each trial rate the modes are given P's lines by their shapes."""
     from scipy.optimize import minimize_scalar
-
-    def mean(X):
-        return float(np.mean([w for c, w in zip(X.cols.tolist(), X.lam.imag, strict=True) if c in (j, k)]))
-
-    mP, mQ = mean(P), mean(Q)
 
     def gap(Om):
         X = _solve_point(case, Om, P.p, tol, max_iter)
-        if isinstance(X, str) or len(X.lam) < 2:
+        if isinstance(X, str):
             return np.inf
-        w = np.sort(X.lam.imag)
-        target = mP + (mQ - mP) * (Om - P.Omega) / (Q.Omega - P.Omega)
-        i = int(np.argmin(np.abs(0.5 * (w[:-1] + w[1:]) - target)))
-        return float(w[i + 1] - w[i])
+        _link(P, X, M, lambda: -1)
+        w = dict(zip(X.cols.tolist(), X.lam.imag, strict=True))
+        return abs(w[j] - w[k]) if j in w and k in w else np.inf
 
     lo, hi = sorted((P.Omega, Q.Omega))
     best = minimize_scalar(gap, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9 * max(abs(lo), abs(hi))})
@@ -489,8 +483,11 @@ class ValidityMap:
     initial separation from R_e as a fraction of the equilibrium stretch (scenario's rates
     kept), and the relative errors of the distance and of the angles. A relative error is the
     largest |linear − nonlinear| over the run divided by the largest nonlinear excursion.
-    ``marks`` maps scenario names to their (f, distance error, angle error) on the radial sweep;
-    ``scenario`` is the swept scenario and ``t_end`` the length of each run [s].
+    ``marks`` maps scenario names to their (f, distance error, angle error) on the radial sweep,
+    ``marks_errors`` to their :func:`errors` (absolute errors and excursions); ``scenario`` is
+    the swept scenario, ``t_end`` the length of each run [s] and ``rtol`` the nonlinear runs'
+    relative tolerance: an excursion below ``rtol`` |R_e| (``distance_floor`` [m]) is within
+    the integration's own error, and its relative error tells nothing.
     """
 
     angular_scale: np.ndarray
@@ -503,19 +500,33 @@ class ValidityMap:
     marks: dict
     scenario: str = ""
     t_end: float = 0.0
+    marks_errors: dict = dataclasses.field(default_factory=dict)
+    rtol: float = 0.0
+    distance_floor: float = 0.0
+
+
+def errors(nonlinear, linear_response, equilibrium):
+    """The linear model's error against the nonlinear model over a run (paper quantities,
+    Figs 4-5): dict of ``distance`` and ``angle`` (largest |linear − nonlinear| [m, rad],
+    the angle over phi1, phi2, theta1, theta2), ``distance_excursion`` and
+    ``angle_excursion`` (the largest nonlinear |R − R_e| [m] and body angle [rad]), and the
+    relative errors ``distance_rel``, ``angle_rel`` (error / excursion)."""
+    a = responses.paper_quantities(nonlinear, equilibrium)
+    b = responses.paper_quantities(linear_response, equilibrium)
+    names = ("phi1", "phi2", "theta1", "theta2")
+    out = {"distance": float(np.abs(b["distance"] - a["distance"]).max()),
+           "distance_excursion": float(np.abs(a["distance"] - equilibrium.separation).max()),
+           "angle": float(max(np.abs(b[k] - a[k]).max() for k in names)),
+           "angle_excursion": float(max(np.abs(a[k]).max() for k in names))}
+    out["distance_rel"] = out["distance"] / max(out["distance_excursion"], 1e-300)
+    out["angle_rel"] = out["angle"] / max(out["angle_excursion"], 1e-300)
+    return out
 
 
 def relative_errors(nonlinear, linear_response, equilibrium):
-    """(distance error, angle error): each the largest |linear - nonlinear| over the run divided
-    by the largest nonlinear excursion of that kind (paper quantities, Figs 4-5)."""
-    a = responses.paper_quantities(nonlinear, equilibrium)
-    b = responses.paper_quantities(linear_response, equilibrium)
-    Re = equilibrium.separation
-    dist = np.abs(b["distance"] - a["distance"]).max() / max(np.abs(a["distance"] - Re).max(), 1e-300)
-    names = ("phi1", "phi2", "theta1", "theta2")
-    ang_amp = max(np.abs(a[k]).max() for k in names)
-    ang = max(np.abs(b[k] - a[k]).max() for k in names) / max(ang_amp, 1e-300)
-    return float(dist), float(ang), float(ang_amp)
+    """(distance error, angle error, angle excursion): the relative errors of :func:`errors`."""
+    x = errors(nonlinear, linear_response, equilibrium)
+    return x["distance_rel"], x["angle_rel"], x["angle_excursion"]
 
 
 def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
@@ -547,10 +558,10 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
     e_hat = np.asarray(e.R) / e.separation
     dq_ang = np.where(np.isin(np.arange(9), ang), np.asarray(sc.dq, float), 0.0)
 
-    def run(q0, qdot0):
+    def run(q0, qdot0, full=False):
         nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
         li = responses.simulate_linear(lm, q0, qdot0, t)
-        return relative_errors(nl, li, e)
+        return errors(nl, li, e) if full else relative_errors(nl, li, e)
 
     ang_amp, ang_err = [], []
     for s in scales:
@@ -564,15 +575,16 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
         d, a, _ = run(q0, np.asarray(sc.rates))
         rad_d.append(d)
         rad_a.append(a)
-    marked = {}
+    marked, full = {}, {}
     for name in marks:
         if name in case.scenarios:
             q0, qdot0 = responses.initial_q(e, case.scenario(name))
             f = float(q0[Q_R] @ e_hat / stretch)
-            d, a, _ = run(q0, qdot0)
-            marked[name] = (f, d, a)
+            full[name] = run(q0, qdot0, full=True)
+            marked[name] = (f, full[name]["distance_rel"], full[name]["angle_rel"])
     return ValidityMap(np.array(scales, float), np.array(ang_amp), np.array(ang_err), np.array(fractions, float),
-                       np.array(rad_d), np.array(rad_a), float(stretch), marked, scenario, float(t[-1]))
+                       np.array(rad_d), np.array(rad_a), float(stretch), marked, scenario, float(t[-1]), full,
+                       float(rtol), float(rtol * e.separation))
 
 
 @dataclass(frozen=True)
