@@ -194,10 +194,13 @@ def case_lines(case):
     for key in ("body1", "body2"):
         body = getattr(case, key)
         out.append(f"  {key}.mass    {report.quantity(body.mass, 'mass', case)}")
-        out += [f"  {key}.inertia row {i + 1}  {report.values(row, 'inertia', case)}" for i, row in enumerate(body.inertia)]
+        out += [f"  {key}.inertia row {i + 1}  {report.values(row, 'inertia', case)}"
+                for i, row in enumerate(body.inertia)]
     for i in range(case.N):
-        out.append(f"  cable[{i + 1}]  a {report.values(case.a[i], 'length', case)}; b {report.values(case.b[i], 'length', case)}")
-        out.append(f"            AE {report.quantity(case.AE[i], 'force', case)}; l0 {report.quantity(case.l0[i], 'length', case)}; "
+        out.append(f"  cable[{i + 1}]  a {report.values(case.a[i], 'length', case)}; "
+                   f"b {report.values(case.b[i], 'length', case)}")
+        out.append(f"            AE {report.quantity(case.AE[i], 'force', case)}; "
+                   f"l0 {report.quantity(case.l0[i], 'length', case)}; "
                    f"damping {report.quantity(case.damping[i], 'damping', case)}")
     for name, sc in case.scenarios.items():
         where = f"  scenario.{name}"

@@ -52,9 +52,10 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title, case=No
     """The quantities of the paper's Figs 4-5, linear against nonlinear, with their differences.
 
     Rows: the distance between the centres as R − R_e (in the length unit ``case`` declares,
-    else m, with a milli- prefix while it stays under one unit) and the linear − nonlinear difference; the body angles about x and about y; the z angles (phi3,
-    theta3) measured from the line through the centres; the cable tensions (slack intervals
-    shaded) and the angle differences. Station on the left, counterweight on the right.
+    else m, or mm while it stays under 1 m) and the linear − nonlinear difference; the body
+    angles about x and about y; the z angles (phi3, theta3) measured from the line through the
+    centres; the cable tensions (slack intervals shaded) and the angle differences. Station on
+    the left, counterweight on the right.
     """
     plt = _plt()
     a = responses.paper_quantities(nonlinear, equilibrium)
