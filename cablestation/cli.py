@@ -258,7 +258,7 @@ def cmd_compare(args):
         from . import plots
         sc = st.scenario(args.scenario)
         _wrote(plots.time_responses(plot, c.nonlinear, c.linear, c.equilibrium,
-                                    f"{st.case.name} {args.scenario}: {sc.description}"))
+                                    f"{st.case.name} {args.scenario}: {sc.description}", case=st.case))
 
 
 def cmd_modes(args):
@@ -366,7 +366,7 @@ def cmd_validity(args):
         print(line)
     if plot:
         from . import plots
-        _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds"))
+        _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds", case=case))
 
 
 def _validity_lines(vm, case):
@@ -383,7 +383,7 @@ def _validity_lines(vm, case):
         out.append(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
     for name, (f, d, a) in vm.marks.items():
         x = vm.marks_errors[name]
-        out.append(f"      {name}: R - R_e = {100 * f:.3g} % of the stretch -> distance error "
+        out.append(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error "
                    f"{report.quantity(x['distance'], 'length', case, 3)} = {100 * d:.3g} % of the excursion "
                    f"{report.quantity(x['distance_excursion'], 'length', case, 3)}; angle error "
                    f"{report.quantity(x['angle'], 'angle', case, 3)} = {100 * a:.3g} % of the excursion "
@@ -453,6 +453,7 @@ def cmd_demo(args):
     import numpy as np
 
     _require("fmpy", "matplotlib", "pythonfmu", extra="demo")
+    from . import equilibrium as eqm
     from . import fmu, plots, report, responses, studies
     from .api import Station
     from .caseio import load_case
@@ -513,19 +514,19 @@ def cmd_demo(args):
               f"angles max {report.quantity(ang, 'angle', case, 4)}")
         for line in _comparison_lines(diff, case):
             print("  " + line, flush=True)
-        plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
+        plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)", case=case)
     print("[5/8] validity map: the linear model's error as the initial perturbation grows", flush=True)
     _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
     for line in _validity_lines(vm, case):
         print(line)
-    plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
+    plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds", case=case)
     print("[6/8] Campbell diagram: modal frequencies against spin rate", flush=True)
     cb = studies.spin_sweep(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
     print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
-          + (f"; no equilibrium from {min(cb.no_equilibrium):.4g} rad/s (the cables' centrifugal limit)"
+          + (f"; no equilibrium beyond {eqm.centrifugal_limit(case):.4g} rad/s (the cables' centrifugal limit)"
              if cb.no_equilibrium else "")
           + (f"; solver failed at {len(cb.solver_failed)} rates" if cb.solver_failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
@@ -540,19 +541,23 @@ def _demo_winches(st, out, plots, report, studies):
     import numpy as np
 
     case, e = st.case, st.equilibrium
-    print("[7/8] deployment: paying out all cables from 60 ft to 118 ft in 600 s (scenario deploy)", flush=True)
+    sc = case.scenario("deploy")
+    w = sc.winch[0]
+    payout = (f"paying out all cables from {report.quantity(w.l0[0], 'length', case, 4)} to "
+              f"{report.quantity(w.l0[-1], 'length', case, 4)} in {report.quantity(w.t[-1] - w.t[0], 'time', case, 4)}")
+    print(f"[7/8] deployment: {payout} (scenario deploy)", flush=True)
     r = st.simulate("deploy", dt=0.5)
     work = float(np.sum(0.5 * (r.winch_power[1:] + r.winch_power[:-1]) * np.diff(r.t)))
     drift = np.degrees(np.unwrap(np.arctan2(r.states[:, 8], r.states[:, 7])))[-1]
     print(f"      separation {report.quantity(r.separation[0], 'length', case)} -> "
           f"{report.quantity(r.separation[-1], 'length', case)}; a cable slack in "
-          f"{np.mean(np.any(r.tensions == 0, axis=1)):.0%} of the samples; peak tension "
+          f"{plots.slack_share(r):.0%} of the samples (every 0.5 s); peak tension "
           f"{report.quantity(r.tensions.max(), 'force', case)}")
     print(f"      the winches' work {work / 1e3:.2f} kJ, E(end) - E(0) {(r.energy[-1] - r.energy[0]) / 1e3:.2f} kJ "
           f"(trapezoid on 0.5 s outputs; tests/test_winches.py checks the balance to 1e-9)")
     print(f"      R has turned {drift:.0f} deg in the spin frame: paying out slows the spin, H is kept (to "
           f"{np.abs(r.H - r.H[0]).max() / np.linalg.norm(r.H[0]):.1e} relative)")
-    plots.deployment(out / "deploy.png", r, e, "fig3 deploy: paying out all cables from 60 ft to 118 ft in 600 s")
+    plots.deployment(out / "deploy.png", r, e, f"fig3 deploy: {payout}", case=case)
     print("[8/8] a cable breaks: cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
     sc = case.scenario("cut1")
     r = st.simulate("cut1", dt=0.1)
@@ -560,15 +565,21 @@ def _demo_winches(st, out, plots, report, studies):
     after = studies.after_cut(case, [cut.cable], r.H[0][2])
     rest = [k for k in range(case.N) if k != cut.cable - 1]
     late = r.t > cut.t
-    peak, before = r.tensions[late][:, rest].max(), r.tensions[~late][:, rest].max()
+    T = r.tensions[:, rest].max(axis=1)
+    k_peak = int(np.argmax(np.where(late, T, -np.inf)))
+    peak, t_peak, before = T[k_peak], r.t[k_peak], T[~late].max()
     e2 = after.equilibrium
-    print(f"      peak tension in the remaining cables {report.quantity(peak, 'force', case)} = {peak / before:.2f} x "
-          f"the largest before the cut; the post-cut equilibrium's: {report.values(e2.tensions, 'force', case)}")
+    at_end = ("; the run's end: undamped, the motion after the cut does not settle, and later peaks are higher"
+              if t_peak >= r.t[-1] - 0.01 * r.t[-1] else "")
+    print(f"      peak tension in the remaining cables {report.quantity(peak, 'force', case)} at t = {t_peak:.4g} s of "
+          f"{r.t[-1]:.4g} s = {peak / before:.3g} x the largest before the cut{at_end}")
+    print(f"      the post-cut equilibrium's tensions: {report.values(e2.tensions, 'force', case)}")
     print(f"      new equilibrium (solved directly, same angular momentum): R_e = "
           f"{report.quantity(e2.separation, 'length', case)}, tilts phi = {report.values(e2.phi, 'angle', case)}, "
           f"theta = {report.values(e2.theta, 'angle', case)}, spin {report.quantity(after.Omega, 'rate', case)} "
           f"(was {report.quantity(case.Omega, 'rate', case)})")
-    plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I")
+    plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I",
+              case=case)
 
 
 def cmd_sweep(args):
