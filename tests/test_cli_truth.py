@@ -41,7 +41,8 @@ def test_case_command_prints_every_field_in_si_beside_the_files_units(capsys, he
     assert f"spin_rate     {4 * 2 * np.pi / 60:.6g} rad/s (4 turn/min)" in out
     assert "units declared: angle = turn, time = min" in out
     rate = 0.001 * 2 * np.pi / 60
-    assert f"scenario.kick.rates  phi' [{rate:.6g}, {rate:.6g}, {rate:.6g}] rad/s ([0.001, 0.001, 0.001] turn/min)" in out
+    assert (f"scenario.kick.rates  phi' [{rate:.6g}, {rate:.6g}, {rate:.6g}] rad/s "
+            "([0.001, 0.001, 0.001] turn/min)") in out
     assert "scenario.kick.t_end  600 s (10 min)" in out
     for field in ("body1.mass", "body2.inertia row 3", "cable[6]", "AE 3e+06 N", "l0 100 m"):
         assert field in out
