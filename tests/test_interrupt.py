@@ -67,3 +67,33 @@ def test_a_keyboard_interrupt_stops_a_long_compiled_run(start):
     fresh = compiled_propagator(*start)
     fresh.run(np.array([0.0, 1.0]))
     assert_allclose(prop.run(np.array([1.0, 50.0])), fresh.run(np.array([1.0, 50.0])), rtol=1e-8, atol=1e-10)
+
+
+class PointTimeout(Exception):
+    pass
+
+
+def test_an_exception_raised_in_the_running_thread_stops_a_compiled_run(start):
+    # What a sweep's --timeout does: PyThreadState_SetAsyncExc on the worker thread, which
+    # takes effect when the thread next runs Python, i.e. between two chunks.
+    import ctypes
+    prop = compiled_propagator(*start)
+    prop.run(np.array([0.0, 1.0]))
+    result = {}
+
+    def work():
+        t0 = time.perf_counter()
+        try:
+            prop.run(np.array([1.0, 3e6]))
+            result["outcome"] = "finished"
+        except PointTimeout:
+            result["outcome"] = "timed out"
+        result["seconds"] = time.perf_counter() - t0
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    time.sleep(0.3)
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(worker.ident), ctypes.py_object(PointTimeout))
+    worker.join(10.0)
+    assert not worker.is_alive() and result["outcome"] == "timed out"
+    assert result["seconds"] < 0.3 + 0.5
