@@ -120,8 +120,9 @@ def time_responses(path, nonlinear, linear_response, equilibrium, title, case=No
     parts += [f"{k} {report.number(v[0], 3)} rad ({report.number(np.degrees(v[0]), 3)} deg)"
               for k, v in diff.items() if k != "distance"]
     fig.suptitle(title)
-    fig.text(0.5, 0.005, "max |linear − nonlinear|: " + ", ".join(parts), ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.015, 1, 0.955))
+    fig.text(0.5, 0.003, "max |linear − nonlinear|: " + ", ".join(parts[:4]) + ",\n" + ", ".join(parts[4:]),
+             ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.025, 1, 0.955))
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -454,11 +455,11 @@ def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"
     tp = t[after_t][int(np.argmax(r.tensions[after_t][:, kp]))]
     before = r.tensions[t <= t_cut][:, rest].max()
     ax.plot([tp], [peak / 1e3], "kv")
-    late = " — the run's end: a later peak is not seen" if tp >= t[-1] - 0.01 * (t[-1] - t[0]) else ""
-    ax.text(0.02, 0.97, f"peak {report.quantity(peak, 'force', case, 4)} (cable {kp + 1}, t = {tp:.4g} s of "
-            f"{t[-1]:.4g} s{late}): {peak / before:.3g} × the largest before the cut", transform=ax.transAxes,
+    late = "\nat the run's end: a later peak is not seen" if tp >= t[-1] - 0.01 * (t[-1] - t[0]) else ""
+    ax.text(0.02, 0.97, f"peak {report.quantity(peak, 'force', case, 4)}, cable {kp + 1}, t = {tp:.4g} s of "
+            f"{t[-1]:.4g} s:\n{peak / before:.3g} × the largest before the cut{late}", transform=ax.transAxes,
             va="top", fontsize=8)
-    ax.set_ylim(top=1.12 * peak / 1e3)
+    ax.set_ylim(top=1.3 * peak / 1e3)
     ax.set_ylabel("tension [kN]")
     ax.set_title(f"tensions; cable {cable} cut at {t_cut:g} s; dashed: the post-cut equilibrium's", fontsize=9)
     ax.legend(fontsize=7, ncol=4, loc="lower right")
