@@ -26,6 +26,7 @@ EPILOG = """\
 examples:
   cablestation equilibrium fig3
   cablestation scenarios fig3
+  cablestation case fig3
   cablestation compare fig3 --scenario case2 --plot case2.png
   cablestation simulate fig3 --scenario case1 --t-end 60 --out case1.csv
   cablestation build-fmu fig3 -o CableStation.fmu"""
@@ -95,6 +96,26 @@ def _solve(case, args):
     return e
 
 
+def _compile_first():
+    """Before the first compiled run on this machine, which compiles the fast path for a minute
+    or so: say so on standard error, compile it, and show that it goes on."""
+    if os.environ.get("CABLESTATION_NUMBA", "") == "0":
+        return
+    from . import compiled
+    try:
+        path = compiled.aot_path()
+    except ImportError:          # no numba: the numpy path, nothing to compile
+        return
+    if path.is_file() or (path.parent / "failed").is_file():
+        return
+    _say("compiling the fast path (once per machine, about a minute)...")
+    with _heartbeat():
+        try:
+            compiled.sampler()
+        except (ImportError, OSError) as exc:       # the run takes the numpy path, as it would anyway
+            _say(f"cablestation: note: the fast path is not available ({exc}); running on numpy")
+
+
 def _count(n, word):
     return f"{n} {word}" + ("" if n == 1 else "s")
 
@@ -155,9 +176,56 @@ def cmd_scenarios(args):
               + (f"; {sc.description}" if sc.description else ""))
 
 
+def case_lines(case):
+    """Every field of a case, in SI and, in brackets, in the units its file declares."""
+    import numpy as np
+
+    from . import report
+
+    def q_parts(v, angle, length):
+        return (f"phi' {report.values(v[0:3], angle, case)}, r {report.values(v[3:6], length, case)}, "
+                f"theta' {report.values(v[6:9], angle, case)}")
+
+    units = ", ".join(f"{k} = {n}" for k, (n, _) in case.units.items()) or "SI (none declared)"
+    out = [f"Case {case.name}" + (f": {case.description}" if case.description else ""),
+           f"  units declared: {units}",
+           f"  tension_only  {str(case.tension_only).lower()}",
+           f"  spin_rate     {report.quantity(case.Omega, 'rate', case)}"]
+    for key in ("body1", "body2"):
+        body = getattr(case, key)
+        out.append(f"  {key}.mass    {report.quantity(body.mass, 'mass', case)}")
+        out += [f"  {key}.inertia row {i + 1}  {report.values(row, 'inertia', case)}"
+                for i, row in enumerate(body.inertia)]
+    for i in range(case.N):
+        out.append(f"  cable[{i + 1}]  a {report.values(case.a[i], 'length', case)}; "
+                   f"b {report.values(case.b[i], 'length', case)}")
+        out.append(f"            AE {report.quantity(case.AE[i], 'force', case)}; "
+                   f"l0 {report.quantity(case.l0[i], 'length', case)}; "
+                   f"damping {report.quantity(case.damping[i], 'damping', case)}")
+    for name, sc in case.scenarios.items():
+        where = f"  scenario.{name}"
+        out.append(f"{where}.t_end  {report.quantity(sc.t_end, 'time', case)}")
+        if sc.separation is not None:
+            out.append(f"{where}.separation  {report.quantity(sc.separation, 'length', case)}")
+        out.append(f"{where}.dq     {q_parts(np.asarray(sc.dq), 'angle', 'length')}")
+        out.append(f"{where}.rates  {q_parts(np.asarray(sc.rates), 'rate', 'velocity')}")
+        for w in sc.winch:
+            out.append(f"{where}.winch cable {w.cable}: t {report.values(w.t, 'time', case)}, "
+                       f"l0 {report.values(w.l0, 'length', case)}")
+        for c in sc.cut:
+            out.append(f"{where}.cut cable {c.cable} at {report.quantity(c.t, 'time', case)}")
+    return out
+
+
+def cmd_case(args):
+    print("\n".join(case_lines(_load(args))))
+
+
 def cmd_simulate(args):
     out = _output_path(args.out, "--out")
     st = _station(args)
+    if args.model == "nonlinear":
+        _compile_first()
     r = st.simulate(args.scenario, model=args.model, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
     if out is None:
         r.to_csv(sys.stdout)
@@ -178,6 +246,7 @@ def _comparison_lines(diff, case):
 def cmd_compare(args):
     plot = _plot_path(args.plot)
     st = _station(args)
+    _compile_first()
     c = st.compare(args.scenario, t_end=args.t_end, dt=args.dt, rtol=args.rtol)
     if args.json:
         print(json.dumps({k: {"max": v[0], "rms": v[1]} for k, v in c.metrics.items()}, indent=2))
@@ -189,7 +258,7 @@ def cmd_compare(args):
         from . import plots
         sc = st.scenario(args.scenario)
         _wrote(plots.time_responses(plot, c.nonlinear, c.linear, c.equilibrium,
-                                    f"{st.case.name} {args.scenario}: {sc.description}"))
+                                    f"{st.case.name} {args.scenario}: {sc.description}", case=st.case))
 
 
 def cmd_modes(args):
@@ -197,12 +266,8 @@ def cmd_modes(args):
     plot = _plot_path(args.plot)
     st = _station(args)
     modes, rows = studies.mode_table(st.linear)
-    print(f"Modes of {st.case.name} (linear model, eq 87)")
-    print("  mode  frequency [rad/s]  period [s]  dominant motion (share of modal kinetic energy)")
-    for i, (w, period, text) in enumerate(rows, 1):
-        print(f"  {i:4d}  {w:17.6f}  {period:10.2f}  {text}")
-    print(f"  + {modes.rigid_count} zero eigenvalues, two for each rigid motion: "
-          + "; ".join(studies.describe_null_vectors(st.linear, modes)))
+    print(f"Modes of {st.case.name} (linear model, eq 87): all 18 eigenvalues")
+    print("\n".join(studies.eigenvalue_lines(st.linear, modes)))
     print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
     if plot:
         from . import plots
@@ -228,23 +293,42 @@ def parse_range(text):
 def cmd_campbell(args):
     import numpy as np
 
-    from . import studies
+    from . import equilibrium as eqm
+    from . import report, studies
     rates = parse_range(args.spin_rates)
     plot = _plot_path(args.plot)
     case = _load(args)
-    from . import equilibrium as eqm
-    result = studies.spin_sweep(case, rates, tol=args.tol, max_iter=args.max_iter)
-    print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate [rad/s]")
-    print("  modes: " + "; ".join(f"{j + 1} {n}" for j, n in enumerate(result.names) if n))
+    rate_unit = report.declared(case, "rate")
+    if args.case_units:
+        if rate_unit is None:
+            raise InputError(f"--case-units: {case.name} declares no angle or time unit; give --spin-rates in rad/s")
+        rates = rates * rate_unit[1]
+    with _heartbeat():
+        result = studies.spin_sweep(case, rates, tol=args.tol, max_iter=args.max_iter)
+    extra = f" [rad/s] ({rate_unit[0]})" if rate_unit else " [rad/s]"
+    print(f"Campbell diagram of {case.name}: modal frequencies [rad/s] against spin rate{extra}; the zero "
+          "eigenvalues of the rigid motions are left out, overdamped modes show as -")
+    print("  lines: " + "; ".join(f"{j + 1} {n}" for j, n in enumerate(result.names) if n))
+
+    def spin(W):
+        return f"  {W:9.5g}" + (f" ({W / rate_unit[1]:9.5g})" if rate_unit else "")
+
     for W, row, g, u in zip(result.spin_rates, result.frequencies, result.growth, result.unstable, strict=True):
         if W in result.no_equilibrium:
-            print(f"  {W:9.5f}  no equilibrium (beyond the centrifugal limit {eqm.centrifugal_limit(case):.5g} rad/s)")
+            print(f"{spin(W)}  no equilibrium (beyond the centrifugal limit {eqm.centrifugal_limit(case):.5g} rad/s)")
             continue
         if W in result.solver_failed:
-            print(f"  {W:9.5f}  solver failed (try --max-iter, --tol)")
+            print(f"{spin(W)}  solver failed (try --max-iter, --tol)")
             continue
         freqs = " ".join(f"{w:8.4g}" if np.isfinite(w) else "       -" for w in row)
-        print(f"  {W:9.5f}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
+        print(f"{spin(W)}  {freqs}" + (f"   UNSTABLE (growth {g:.3g} 1/s)" if u else ""))
+    for c in result.crossings:
+        print(f"true crossing of lines {c.j + 1} and {c.k + 1} at {c.Omega:.6g} rad/s (their shapes pass through)")
+    for c in result.avoided:
+        print(f"avoided crossing of lines {c.j + 1} and {c.k + 1} at {c.Omega:.6g} rad/s, gap {c.gap:.3g} rad/s "
+              "(the lines repel and exchange their shapes)")
+    if result.refined:
+        print(f"({_count(result.refined, 'spin rate')} added where the mode shapes did not decide the tracking)")
     ranges = _runs(result.spin_rates, result.unstable)
     print("unstable spin-rate ranges: " + (", ".join(f"{a:.5g}..{b:.5g} rad/s" for a, b in ranges) or "none"))
     if plot:
@@ -273,6 +357,7 @@ def cmd_validity(args):
     case = _load(args)
     if args.scenario is not None:
         case.scenario(args.scenario)             # an unknown name fails now, not after the sweep
+    _compile_first()
     with _heartbeat():
         vm = studies.validity_map(case, args.scenario)
     print(f"Validity map of {case.name}, scenario {vm.scenario}: the linear model's error against the nonlinear "
@@ -281,7 +366,7 @@ def cmd_validity(args):
         print(line)
     if plot:
         from . import plots
-        _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds"))
+        _wrote(plots.validity(plot, vm, title=f"{case.name}: where the linear model holds", case=case))
 
 
 def _validity_lines(vm, case):
@@ -297,8 +382,15 @@ def _validity_lines(vm, case):
     for f, d, a in sorted(zip(vm.radial_fraction, vm.radial_distance_error, vm.radial_angle_error, strict=True)):
         out.append(f"        {100 * f:7.1f} % -> {100 * d:7.2f} %, {100 * a:7.2f} %")
     for name, (f, d, a) in vm.marks.items():
-        out.append(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error {100 * d:.1f} %, "
-                   f"angle error {100 * a:.1f} %")
+        x = vm.marks_errors[name]
+        out.append(f"      {name}: R - R_e = {100 * f:.1f} % of the stretch -> distance error "
+                   f"{report.quantity(x['distance'], 'length', case, 3)} = {100 * d:.3g} % of the excursion "
+                   f"{report.quantity(x['distance_excursion'], 'length', case, 3)}; angle error "
+                   f"{report.quantity(x['angle'], 'angle', case, 3)} = {100 * a:.3g} % of the excursion "
+                   f"{report.quantity(x['angle_excursion'], 'angle', case, 3)}")
+        if x["distance_excursion"] < vm.distance_floor:
+            out.append(f"        (the distance excursion is below the integration tolerance, rtol |R_e| = "
+                       f"{report.quantity(vm.distance_floor, 'length', case, 3)}: its relative error tells nothing)")
     return out
 
 
@@ -363,6 +455,7 @@ def cmd_demo(args):
     import numpy as np
 
     _require("fmpy", "matplotlib", "pythonfmu", extra="demo")
+    from . import equilibrium as eqm
     from . import fmu, plots, report, responses, studies
     from .api import Station
     from .caseio import load_case
@@ -374,6 +467,7 @@ def cmd_demo(args):
         raise InputError(f"--out: cannot create the folder {args.out}: {exc.strerror}") from None
     if not os.access(out, os.W_OK):
         raise InputError(f"--out: cannot write in the folder {args.out} (permission denied)")
+    _compile_first()
     st = Station(load_case("fig3"))
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
@@ -424,19 +518,19 @@ def cmd_demo(args):
               f"angles max {report.quantity(ang, 'angle', case, 4)}")
         for line in _comparison_lines(diff, case):
             print("  " + line, flush=True)
-        plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)")
+        plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)", case=case)
     print("[5/8] validity map: the linear model's error as the initial perturbation grows", flush=True)
     _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
     for line in _validity_lines(vm, case):
         print(line)
-    plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds")
+    plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds", case=case)
     print("[6/8] Campbell diagram: modal frequencies against spin rate", flush=True)
     cb = studies.spin_sweep(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
     print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
-          + (f"; no equilibrium from {min(cb.no_equilibrium):.4g} rad/s (the cables' centrifugal limit)"
+          + (f"; no equilibrium beyond {eqm.centrifugal_limit(case):.4g} rad/s (the cables' centrifugal limit)"
              if cb.no_equilibrium else "")
           + (f"; solver failed at {len(cb.solver_failed)} rates" if cb.solver_failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
@@ -451,19 +545,23 @@ def _demo_winches(st, out, plots, report, studies):
     import numpy as np
 
     case, e = st.case, st.equilibrium
-    print("[7/8] deployment: paying out all cables from 60 ft to 118 ft in 600 s (scenario deploy)", flush=True)
+    sc = case.scenario("deploy")
+    w = sc.winch[0]
+    payout = (f"paying out all cables from {report.quantity(w.l0[0], 'length', case, 4)} to "
+              f"{report.quantity(w.l0[-1], 'length', case, 4)} in {report.quantity(w.t[-1] - w.t[0], 'time', case, 4)}")
+    print(f"[7/8] deployment: {payout} (scenario deploy)", flush=True)
     r = st.simulate("deploy", dt=0.5)
     work = float(np.sum(0.5 * (r.winch_power[1:] + r.winch_power[:-1]) * np.diff(r.t)))
     drift = np.degrees(np.unwrap(np.arctan2(r.states[:, 8], r.states[:, 7])))[-1]
     print(f"      separation {report.quantity(r.separation[0], 'length', case)} -> "
           f"{report.quantity(r.separation[-1], 'length', case)}; a cable slack in "
-          f"{np.mean(np.any(r.tensions == 0, axis=1)):.0%} of the samples; peak tension "
+          f"{plots.slack_share(r):.0%} of the samples (every 0.5 s); peak tension "
           f"{report.quantity(r.tensions.max(), 'force', case)}")
     print(f"      the winches' work {work / 1e3:.2f} kJ, E(end) - E(0) {(r.energy[-1] - r.energy[0]) / 1e3:.2f} kJ "
           f"(trapezoid on 0.5 s outputs; tests/test_winches.py checks the balance to 1e-9)")
     print(f"      R has turned {drift:.0f} deg in the spin frame: paying out slows the spin, H is kept (to "
           f"{np.abs(r.H - r.H[0]).max() / np.linalg.norm(r.H[0]):.1e} relative)")
-    plots.deployment(out / "deploy.png", r, e, "fig3 deploy: paying out all cables from 60 ft to 118 ft in 600 s")
+    plots.deployment(out / "deploy.png", r, e, f"fig3 deploy: {payout}", case=case)
     print("[8/8] a cable breaks: cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
     sc = case.scenario("cut1")
     r = st.simulate("cut1", dt=0.1)
@@ -471,15 +569,21 @@ def _demo_winches(st, out, plots, report, studies):
     after = studies.after_cut(case, [cut.cable], r.H[0][2])
     rest = [k for k in range(case.N) if k != cut.cable - 1]
     late = r.t > cut.t
-    peak, before = r.tensions[late][:, rest].max(), r.tensions[~late][:, rest].max()
+    T = r.tensions[:, rest].max(axis=1)
+    k_peak = int(np.argmax(np.where(late, T, -np.inf)))
+    peak, t_peak, before = T[k_peak], r.t[k_peak], T[~late].max()
     e2 = after.equilibrium
-    print(f"      peak tension in the remaining cables {report.quantity(peak, 'force', case)} = {peak / before:.2f} x "
-          f"the largest before the cut; the post-cut equilibrium's: {report.values(e2.tensions, 'force', case)}")
+    at_end = ("; the run's end: undamped, the motion after the cut does not settle, and later peaks are higher"
+              if t_peak >= r.t[-1] - 0.01 * r.t[-1] else "")
+    print(f"      peak tension in the remaining cables {report.quantity(peak, 'force', case)} at t = {t_peak:.4g} s of "
+          f"{r.t[-1]:.4g} s = {peak / before:.3g} x the largest before the cut{at_end}")
+    print(f"      the post-cut equilibrium's tensions: {report.values(e2.tensions, 'force', case)}")
     print(f"      new equilibrium (solved directly, same angular momentum): R_e = "
           f"{report.quantity(e2.separation, 'length', case)}, tilts phi = {report.values(e2.phi, 'angle', case)}, "
           f"theta = {report.values(e2.theta, 'angle', case)}, spin {report.quantity(after.Omega, 'rate', case)} "
           f"(was {report.quantity(case.Omega, 'rate', case)})")
-    plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I")
+    plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I",
+              case=case)
 
 
 def cmd_sweep(args):
@@ -490,6 +594,7 @@ def cmd_sweep(args):
     if args.plot:
         sweep.check_plot(spec, *args.plot[:3])
         _plot_path(args.plot[3])
+    _compile_first()                             # once here, not in every worker at once
     result = sweep.run(spec, args.out, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
                        chunk=args.chunk, timeout=args.timeout, quiet=args.quiet)
     _wrote(f"{result.out}: {result.total} points ({result.failed} with an error), {result.computed} computed in "
@@ -572,6 +677,8 @@ def build_parser():
     _json_arg(s, "M, C, K and the frequencies")
     s = command("scenarios", "list the scenarios (initial conditions) of a case", cmd_scenarios)
     _case_arg(s)
+    s = command("case", "every field of a case in SI, beside the units its file declares", cmd_case)
+    _case_arg(s)
     s = _run_args(command("simulate", "time response of a scenario, as CSV", cmd_simulate))
     s.add_argument("--model", choices=["nonlinear", "linear"], default="nonlinear",
                    help="the nonlinear equations (eqs 1-15) or the linear model (eq 87); default: nonlinear")
@@ -586,7 +693,10 @@ def build_parser():
     s = command("campbell", "modal frequencies against spin rate, unstable ranges marked", cmd_campbell)
     _case_arg(s)
     s.add_argument("--spin-rates", required=True, metavar="A:B:N",
-                   help="N spin rates from A to B [rad/s], e.g. 0.01:0.8:100 (0 is not allowed)")
+                   help="N spin rates from A to B, in rad/s (or, with --case-units, in the angle/time units the "
+                        "case file declares), e.g. 0.01:0.8:100 (0 is not allowed)")
+    s.add_argument("--case-units", action="store_true",
+                   help="read A and B of --spin-rates in the case's declared rate unit (e.g. turn/min); default: rad/s")
     _plot_arg(s, "the Campbell diagram")
     s.add_argument("--log", action="store_true", help="logarithmic frequency axis in the plot; default: linear")
     _solver_args(s)
