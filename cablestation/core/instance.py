@@ -35,7 +35,7 @@ from .design import (
     tolerance_scale,
     validate,
 )
-from .invariants import inv_size, invariants
+from .invariants import INV_ENERGY, INV_H, inv_size, invariants
 from .kernel import (
     C_ALIVE,
     C_L0,
@@ -51,6 +51,9 @@ from .kernel import (
     OK,
     OUT_TENSION,
     P_CAB,
+    P_ORBIT_ANOMALY,
+    P_ORBIT_RATE,
+    P_ORBIT_TILT,
     P_T1,
     P_TO,
     P_TREF,
@@ -65,6 +68,7 @@ from .kernel import (
     params_size,
     rhs_numba,
     sample,
+    state_jacobi,
     state_outputs,
 )
 from .linear import LIN_GIMBAL, LIN_OK, MAP_WORK, NA, linear_map, linear_model, linear_outputs, tension_rows
@@ -85,7 +89,7 @@ RTOL_MIN, RTOL_MAX = 1e-14, 1e-2  # cablestation.checks.RTOL_RANGE
 MSG_NONE = -1
 (MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
  MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME,
- MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP) = range(16)
+ MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP, MSG_ORBIT_RATE, MSG_LINEAR_ORBIT) = range(18)
 MESSAGES = (
     "{field}: must be a number between 1e-14 and 0.01, got {v0}",
     "{field}: must be finite, got {v0}",
@@ -110,6 +114,9 @@ MESSAGES = (
     "the linear model cannot be built: a cable has zero length at equilibrium",
     "linear mode: the step map over h = {v0} s is not finite (M singular, or the step too long for the model's "
     "fastest mode)",
+    "{field}: must be an angular rate >= 0 (0: no orbit), got {v0}",
+    "linear: the linear model is the orbit-free system's (M, C, K about the steady spin), and orbit.rate is {v0} "
+    "rad/s; use the nonlinear model, which carries the gravity gradient (docs/orbit.md)",
 )
 N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
@@ -135,11 +142,12 @@ REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applie
            "eq_tension", "active", "eq_info", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
            "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
            "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work", "lin_G",
-           "lin_te", "names")
+           "lin_te", "names", "orbit", "orbit_out")
 (R_DESIGN, R_LINEAR, R_DQ0, R_DQDOT0, R_RTOL, R_TOL, R_INPUTS, R_APPLIED, R_EQ_P, R_EQ_SEPARATION, R_EQ_TENSION,
  R_ACTIVE, R_EQ_INFO, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
  R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB, R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H,
- R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES) = range(len(REGIONS))
+ R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES, R_ORBIT,
+ R_ORBIT_OUT) = range(len(REGIONS))
 """``names`` holds no data: its offsets stand for fields named as a whole in problems (each
 body's inertia tensor, each cable, the cables), for the host's table of field names."""
 
@@ -155,7 +163,7 @@ def region_sizes(n):
                  K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * n, work=2 * s, AB=18, kink_tol=n,
                  atol=s, scale=s, t_eval=1, row=s, x=18, Phi=18 * 18, Gam=18 * 6, map_h=1, dx=s, z=n,
                  problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=MAP_WORK * NA * NA, lin_G=9 * n,
-                 lin_te=n, names=3 + n)
+                 lin_te=n, names=3 + n, orbit=3, orbit_out=4)
     return [sizes[r] for r in REGIONS]
 
 
@@ -266,6 +274,9 @@ def initialize(m):
     o_rtol = int(m[H_REGIONS + 2 * R_RTOL])
     if not (RTOL_MIN <= rtol <= RTOL_MAX):
         count = add_problem(problems, count, MSG_RTOL, o_rtol, rtol)
+    orbit = reg(m, R_ORBIT)
+    if not orbit[0] >= 0.0:
+        count = add_problem(problems, count, MSG_ORBIT_RATE, int(m[H_REGIONS + 2 * R_ORBIT]), orbit[0])
     tol = reg(m, R_TOL)[0]
     if tol > 0.0 and not (RTOL_MIN <= tol <= RTOL_MAX):          # the host's, which the integrator takes
         count = add_problem(problems, count, MSG_RTOL, int(m[H_REGIONS + 2 * R_TOL]), tol)
@@ -277,8 +288,12 @@ def initialize(m):
     m[H_NPROBLEMS] = count
     if count > 0:
         return STATUS_ERROR
+    if reg(m, R_LINEAR)[0] != 0.0 and orbit[0] != 0.0:
+        say(m, MSG_LINEAR_ORBIT, orbit[0], 0.0, 0.0)
+        return STATUS_ERROR
     P = reg(m, R_P)
     to_params(d, n, P)
+    P[P_ORBIT_RATE], P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY] = orbit[0], orbit[1], orbit[2]
     p, tensions, active, info = reg(m, R_EQ_P), reg(m, R_EQ_TENSION), reg(m, R_ACTIVE), reg(m, R_EQ_INFO)
     status = equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, tensions, active, info)
     if status == EQ_NO_EQUILIBRIUM:
@@ -506,6 +521,11 @@ def fill_outputs(m):
         y = reg(m, R_Y)
         state_outputs(t, y, P, reg(m, R_E), out, reg(m, R_AB).reshape((2, 3, 3)))
         invariants(t, y, P, inv)
+    # the Jacobi integral (the energy off orbit) and the inertial direction of H (docs/orbit.md)
+    o, H0, H1, H2 = reg(m, R_ORBIT_OUT), inv[INV_H], inv[INV_H + 1], inv[INV_H + 2]
+    o[0] = state_jacobi(t, y, P, inv[INV_ENERGY], H0, H1, H2)
+    h = math.sqrt(H0 * H0 + H1 * H1 + H2 * H2)
+    o[1], o[2], o[3] = (H0 / h, H1 / h, H2 / h) if h > 0.0 else (0.0, 0.0, 0.0)
     m[H_FRESH] = 1.0
 
 

@@ -457,8 +457,11 @@ def tension_rows(P, p, active, G, te):
 
 
 def separation(E, x):
-    """|R| of the linear state x: |R_e + r|."""
-    return math.sqrt((E[E_R] + x[3]) ** 2 + (E[E_R + 1] + x[4]) ** 2 + (E[E_R + 2] + x[5]) ** 2)
+    """The distance between the centres of the linear state x to first order in r:
+    |R_e| + ê·r, ê = R_e / |R_e| (as :func:`cablestation.responses.first_order_separation`; the
+    exact |R_e + r| would turn the free rigid turn about z into a spurious stretch)."""
+    Rn = math.sqrt(E[E_R] ** 2 + E[E_R + 1] ** 2 + E[E_R + 2] ** 2)
+    return Rn + (E[E_R] * x[3] + E[E_R + 1] * x[4] + E[E_R + 2] * x[5]) / Rn
 
 
 def linear_outputs(t, x, P, E, G, te, out):

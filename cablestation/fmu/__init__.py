@@ -34,7 +34,9 @@ __all__ = ["ENGINES", "FmuBuildError", "FmuBuildWarning", "build", "case_data", 
 def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
     """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
     q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
-    return {"name": case.name, "Omega": case.Omega, "tension_only": bool(case.tension_only),
+    orbit = case.orbit_for(case.scenario(scenario) if isinstance(scenario, str) else scenario)
+    return {"name": case.name, "orbit": [orbit.rate, orbit.tilt, orbit.anomaly] if orbit else [0.0, 0.0, 0.0],
+            "Omega": case.Omega, "tension_only": bool(case.tension_only),
             "body1.mass": case.body1.mass, "body1.inertia": np.asarray(case.body1.inertia).tolist(),
             "body2.mass": case.body2.mass, "body2.inertia": np.asarray(case.body2.inertia).tolist(),
             "a": case.a.tolist(), "b": case.b.tolist(), "AE": case.AE.tolist(), "l0": case.l0.tolist(),

@@ -118,6 +118,9 @@ def build(data, out):
     FMI layer (FmuBuildWarning)."""
     from pythonfmu import FmuBuilder
 
+    if data.get("orbit", [0.0])[0] != 0.0:
+        raise FmuBuildError("orbit: the Python-slave FMU has no orbit (its slave predates it); build the native FMU "
+                            "(numba and a C compiler), which carries the gravity gradient")
     core_dir = Path(__file__).resolve().parents[1]
     sources = [(core_dir / f).read_text() for f in CORE_FILES]
     tag = hashlib.sha1(json.dumps(data, sort_keys=True).encode() + SLAVE_SOURCE.read_bytes()

@@ -103,6 +103,10 @@ def table(n):
         par(f"dqdot0[{i + 1}]", QDOT_UNITS[i], f"Initial rate of q{i + 1} = {Q_NAMES[i]} (angular: relative to "
             "the spin frame, body axes)", i, "dqdot0")
     par("rtol", "1", "Relative tolerance of the integrator (DOP853)", 0, "rtol")
+    par("orbit.rate", "rad/s", "Rate n of the circular orbit of the system's centre of mass (0: no orbit; "
+        "docs/orbit.md)", 0, "orbit")
+    par("orbit.tilt", "rad", "Tilt of the orbit normal from the spin axis, about x", 1, "orbit")
+    par("orbit.anomaly", "rad", "Anomaly of the local vertical at t = 0, from the line of nodes x", 2, "orbit")
 
     def calc(name, unit, description, region, index):
         add(name, "Real", "calculatedParameter", "fixed", unit, description, region, index)
@@ -153,6 +157,10 @@ def table(n):
     for i in range(3):
         out(f"H[{i + 1}]", "kg.m2/s", "Angular momentum about the system centre, inertial", "inv",
             invariants.INV_H + i)
+    out("jacobi", "J", "Jacobi integral J = T + V - n h.H, conserved on an orbit (the energy off orbit; "
+        "docs/orbit.md)", "orbit_out", 0)
+    for i in range(3):
+        out(f"spin_axis[{i + 1}]", "1", "Inertial direction of the system's angular momentum", "orbit_out", 1 + i)
 
     at = 0
     for part, size, unit, description in STATE_PARTS:
@@ -217,4 +225,5 @@ def start_block(data):
     put("dq0", data["dq0"])
     put("dqdot0", data["dqdot0"])
     put("rtol", [data["rtol"]])
+    put("orbit", data.get("orbit", [0.0, 0.0, 0.0]))
     return m
