@@ -233,3 +233,42 @@ def test_outputs_are_readable_before_initialisation_ends(native_fmu):
     fmu.terminate()
     fmu.freeInstance()
     assert np.all(np.isfinite(instantiated)) and instantiated == in_init == after
+
+
+# ---------------------------------------------------------------- the orbit (docs/orbit.md)
+LEO = {"orbit.rate": 0.00113, "orbit.tilt": np.radians(30.0), "orbit.anomaly": 0.25}   # 400 km, tilted 30 deg
+
+
+def test_the_native_fmu_carries_the_orbit_as_the_library_does(native_fmu, fig3):
+    import dataclasses
+
+    from cablestation import Station
+    from cablestation.case import Orbit
+
+    outputs = ["separation", "jacobi", "spin_axis[1]", "spin_axis[2]", "spin_axis[3]", "energy"]
+    res = fmpy.simulate_fmu(str(native_fmu), stop_time=600.0, step_size=1.0, output_interval=1.0, output=outputs,
+                            start_values=LEO)
+    orbit = Orbit(LEO["orbit.rate"], LEO["orbit.tilt"], LEO["orbit.anomaly"])
+    r = Station(dataclasses.replace(fig3, orbit=orbit)).simulate("case1", t_end=600.0, dt=1.0)
+    assert np.abs(res["separation"] - r.separation).max() <= 1e-9
+    assert np.abs(res["jacobi"] - r.jacobi).max() <= 1e-12 * np.abs(r.jacobi).max()
+    for i in range(3):
+        assert np.abs(res[f"spin_axis[{i + 1}]"] - r.spin_axis[:, i]).max() <= 1e-12
+    J = res["jacobi"]
+    assert np.abs(J - J[0]).max() <= 1e-9 * abs(J[0])              # the Jacobi integral holds ...
+    assert np.abs(res["energy"] - res["energy"][0]).max() > 1e3 * np.abs(J - J[0]).max()   # ... the energy does not
+
+
+def test_an_orbit_the_fmu_cannot_run_is_refused_with_its_reason(native_fmu):
+    log = []
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+        fmpy.simulate_fmu(str(native_fmu), stop_time=1.0, start_values={"orbit.rate": -0.001},
+                          logger=lambda *a: log.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])),
+                          debug_logging=True)
+    assert any("orbit.rate: must be an angular rate >= 0 (0: no orbit), got -0.001" in m for m in log), log
+    log.clear()
+    with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+        fmpy.simulate_fmu(str(native_fmu), stop_time=1.0, start_values=LEO | {"linear": True},
+                          logger=lambda *a: log.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])),
+                          debug_logging=True)
+    assert any("linear: the linear model is the orbit-free system's" in m for m in log), log
