@@ -58,3 +58,8 @@ class SimulationError(CablestationError, RuntimeError):
 
 class FmuBuildError(CablestationError):
     """The FMU could not be built (e.g. its native library did not compile or link)."""
+
+
+class FmuBuildWarning(UserWarning):
+    """The FMU was built, with a limitation the warning names (e.g. the Python-slave fallback,
+    or no win64 binary)."""

@@ -41,6 +41,7 @@ from cablestation.core.kernel import (
     P_NC,
     P_OM,
     P_TO,
+    cable_torques,
 )
 
 # ---------------------------------------------------------------- design layout
@@ -243,14 +244,15 @@ def _unstretched_one(dx, dy, dz, l0):
 
 # ---------------------------------------------------------------- small linear algebra
 def gauss_solve(M, X, n, m):
-    """Solve M Y = X in place (Gaussian elimination with partial pivoting): M (n, n) is
-    overwritten by its factors, X (n, m) by Y. Returns 0, or 1 if M is singular."""
+    """Solve M Y = X in place (Gaussian elimination with partial pivoting): M[:n, :n] is
+    overwritten by its factors, X[:n, :m] by Y. Returns 0, or 1 if M is singular (a pivot 0 or
+    not finite)."""
     for k in range(n):
         piv, big = k, abs(M[k, k])
         for r in range(k + 1, n):
             if abs(M[r, k]) > big:
                 piv, big = r, abs(M[r, k])
-        if big == 0.0:
+        if not (big > 0.0 and big < math.inf):
             return 1
         if piv != k:
             for c in range(n):
@@ -645,18 +647,13 @@ def balances(P, p, t, A, B, l, L, f):
         Fx += fx
         Fy += fy
         Fz += fz
-        gx = A[0, 0] * fx + A[0, 1] * fy + A[0, 2] * fz
-        gy = A[1, 0] * fx + A[1, 1] * fy + A[1, 2] * fz
-        gz = A[2, 0] * fx + A[2, 1] * fy + A[2, 2] * fz
-        T1x += ay * gz - az * gy                                 # eq 11: a × A F
-        T1y += az * gx - ax * gz
-        T1z += ax * gy - ay * gx
-        hx = B[0, 0] * fx + B[0, 1] * fy + B[0, 2] * fz
-        hy = B[1, 0] * fx + B[1, 1] * fy + B[1, 2] * fz
-        hz = B[2, 0] * fx + B[2, 1] * fy + B[2, 2] * fz
-        T2x -= by * hz - bz * hy                                 # eq 12: -b × B F
-        T2y -= bz * hx - bx * hz
-        T2z -= bx * hy - by * hx
+        t1x, t1y, t1z, t2x, t2y, t2z = cable_torques(A, B, ax, ay, az, bx, by, bz, fx, fy, fz)
+        T1x += t1x
+        T1y += t1y
+        T1z += t1z
+        T2x += t2x
+        T2y += t2y
+        T2z += t2z
     dynamic_torque(Om, P, P_I1, A, f, 0)
     dynamic_torque(Om, P, P_I2, B, f, 6)
     mW2 = P[P_M] * Om ** 2

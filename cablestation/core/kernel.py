@@ -315,19 +315,27 @@ def cable_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, tensions, k0):
         Fx += fx
         Fy += fy
         Fz += fz
-        gx = A[0, 0] * fx + A[0, 1] * fy + A[0, 2] * fz
-        gy = A[1, 0] * fx + A[1, 1] * fy + A[1, 2] * fz
-        gz = A[2, 0] * fx + A[2, 1] * fy + A[2, 2] * fz
-        T1x += ay * gz - az * gy                                 # eq 11: a × A F
-        T1y += az * gx - ax * gz
-        T1z += ax * gy - ay * gx
-        hx = B[0, 0] * fx + B[0, 1] * fy + B[0, 2] * fz
-        hy = B[1, 0] * fx + B[1, 1] * fy + B[1, 2] * fz
-        hz = B[2, 0] * fx + B[2, 1] * fy + B[2, 2] * fz
-        T2x -= by * hz - bz * hy                                 # eq 12: -b × B F
-        T2y -= bz * hx - bx * hz
-        T2z -= bx * hy - by * hx
+        t1x, t1y, t1z, t2x, t2y, t2z = cable_torques(A, B, ax, ay, az, bx, by, bz, fx, fy, fz)
+        T1x += t1x
+        T1y += t1y
+        T1z += t1z
+        T2x += t2x
+        T2y += t2y
+        T2z += t2z
     return Fx, Fy, Fz, T1x, T1y, T1z, T2x, T2y, T2z
+
+
+def cable_torques(A, B, ax, ay, az, bx, by, bz, fx, fy, fz):
+    """The torques of a cable force F (spin axes) on body 1, a × A F (eq 11), and on body 2,
+    -b × B F (eq 12), each in its body's axes."""
+    gx = A[0, 0] * fx + A[0, 1] * fy + A[0, 2] * fz
+    gy = A[1, 0] * fx + A[1, 1] * fy + A[1, 2] * fz
+    gz = A[2, 0] * fx + A[2, 1] * fy + A[2, 2] * fz
+    hx = B[0, 0] * fx + B[0, 1] * fy + B[0, 2] * fz
+    hy = B[1, 0] * fx + B[1, 1] * fy + B[1, 2] * fz
+    hz = B[2, 0] * fx + B[2, 1] * fy + B[2, 2] * fz
+    return (ay * gz - az * gy, az * gx - ax * gz, ax * gy - ay * gx,
+            -(by * hz - bz * hy), -(bz * hx - bx * hz), -(bx * hy - by * hx))
 
 
 def body_axes(M, x, y, z):
@@ -894,5 +902,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-INLINE = ("quat_fill", "relative_rotation", "cable_sums")
+INLINE = ("quat_fill", "relative_rotation", "cable_sums", "cable_torques")
 """The functions the compiled path inlines where they are called."""

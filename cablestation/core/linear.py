@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from cablestation.core.design import euler123, euler123_partials
+from cablestation.core.design import euler123, euler123_partials, gauss_solve
 from cablestation.core.kernel import (
     C_AE,
     C_ALIVE,
@@ -264,37 +264,6 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
 
 
 # ---------------------------------------------------------------- the exact zero-order-hold map
-def gauss_solve(A, B, n, m):
-    """B[:n, :m] = A⁻¹ B by Gaussian elimination with partial pivoting (A[:n, :n] is destroyed).
-    Returns LIN_OK, or LIN_SINGULAR where a pivot is 0 (or not finite)."""
-    for k in range(n):
-        piv, big = k, abs(A[k, k])
-        for r in range(k + 1, n):
-            if abs(A[r, k]) > big:
-                piv, big = r, abs(A[r, k])
-        if not (big > 0.0 and big < math.inf):
-            return LIN_SINGULAR
-        if piv != k:
-            for c in range(n):
-                A[k, c], A[piv, c] = A[piv, c], A[k, c]
-            for c in range(m):
-                B[k, c], B[piv, c] = B[piv, c], B[k, c]
-        for r in range(k + 1, n):
-            f = A[r, k] / A[k, k]
-            if f != 0.0:
-                for c in range(k + 1, n):
-                    A[r, c] -= f * A[k, c]
-                for c in range(m):
-                    B[r, c] -= f * B[k, c]
-    for k in range(n - 1, -1, -1):
-        for c in range(m):
-            acc = B[k, c]
-            for j in range(k + 1, n):
-                acc -= A[k, j] * B[j, c]
-            B[k, c] = acc / A[k, k]
-    return LIN_OK
-
-
 def matmul(X, Y, out, n):
     """out[:n, :n] = X Y (out must not be X or Y)."""
     for r in range(n):
@@ -357,7 +326,7 @@ def expm(W, n):
             u, v = U[r, c], V[r, c]
             T[r, c] = v - u
             V[r, c] = v + u
-    status = gauss_solve(T, V, n, n)
+    status = LIN_SINGULAR if gauss_solve(T, V, n, n) else LIN_OK
     if status != LIN_OK:
         return status
     for _ in range(s):
@@ -403,7 +372,7 @@ def linear_map(M, C, K, Bu, h, Phi, Gam, W):
             X[r, NQ + c] = C[r, c]
         for c in range(NU):
             X[r, NX + c] = Bu[r, c]
-    status = gauss_solve(A, X, NQ, NA)                             # X = M⁻¹ [K, C, B_u]
+    status = LIN_SINGULAR if gauss_solve(A, X, NQ, NA) else LIN_OK      # X = M⁻¹ [K, C, B_u]
     if status != LIN_OK:
         return status
     Z = W[0]

@@ -23,8 +23,7 @@ from .. import responses
 from ..api import Station
 from ..caseio import load_case
 from ..defaults import DT, RTOL, T_END
-from ..errors import CaseError, FmuBuildError, InputError
-from .python_slave import FmuBuildWarning
+from ..errors import CaseError, FmuBuildError, FmuBuildWarning, InputError
 
 DEFAULT_RTOL = RTOL
 ENGINES = ("native", "python")

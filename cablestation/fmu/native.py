@@ -32,7 +32,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 from .. import __version__ as VERSION
 from .. import compiled
-from ..errors import FmuBuildError
+from ..errors import FmuBuildError, FmuBuildWarning
 from . import variables
 
 MODEL_IDENTIFIER = "CableStation"
@@ -71,7 +71,8 @@ def _nrt_source():
     return Path(numba.__file__).parent / "core" / "runtime" / "nrt.cpp"
 
 
-def _fmi_headers():
+def fmi_headers():
+    """fmpy's folder of the FMI 2.0 headers (fmi2Functions.h ...), or None."""
     try:
         import fmpy
     except ImportError:
@@ -103,7 +104,7 @@ def missing(platform="linux64"):
     cc = _compiler(platform)
     if not shutil.which(cc[0]):
         return f"no C compiler for {platform} ({cc[0]!r} not found)"
-    if _fmi_headers() is None:
+    if fmi_headers() is None:
         return "no FMI 2.0 headers (fmpy's c-code/fmi2Functions.h not found)"
     probe = _probe_cxx(platform)
     if probe:
@@ -395,7 +396,7 @@ def link(platform, header_text, out):
     cc = _compiler(platform)
     nrt = _nrt_source()
     numba_dir = Path(numba.__file__).parent
-    headers = _fmi_headers()
+    headers = fmi_headers()
     with tempfile.TemporaryDirectory(prefix="cablestation_link_") as tmp:
         tmp = Path(tmp)
         (tmp / "cs_model.h").write_text(header_text)
@@ -432,8 +433,6 @@ def link(platform, header_text, out):
 def build(case, data, out, stop_time, step):
     """Build the native FMU at ``out`` (linux64, and win64 where MinGW-w64 is installed)."""
     import warnings
-
-    from .python_slave import FmuBuildWarning
 
     guid = "{" + hashlib.sha256(json.dumps(data, sort_keys=True).encode() + core_tag().encode()
                                 + _src("fmi2.c").read_bytes()).hexdigest()[:32] + "}"

@@ -26,7 +26,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from ..errors import FmuBuildError
+from ..errors import FmuBuildError, FmuBuildWarning
+from .native import fmi_headers
 
 CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
                 "coords", "checks", "compiled", "propagator", "responses")
@@ -41,10 +42,6 @@ NATIVE_LIBRARY = "binaries/linux64/CableStation.so"
 FMU_OPTIONS = dict(needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
                    canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-
-
-class FmuBuildWarning(UserWarning):
-    """The FMU was built, with a limitation the warning names."""
 
 
 def _fmu_src(name):
@@ -81,7 +78,7 @@ def compile_native(out):
     """
     cc = shlex.split(os.environ.get("CC") or "cc")
     include = Path(sysconfig.get_paths()["include"])
-    headers = _fmi_headers()
+    headers = fmi_headers()
     missing = None
     if not shutil.which(cc[0]):
         missing = f"no C compiler ({cc[0]!r} not found)"
@@ -101,15 +98,6 @@ def compile_native(out):
     if proc.stderr.strip():
         warnings.warn(f"the native FMI layer compiled with warnings:\n{proc.stderr}", FmuBuildWarning, stacklevel=3)
     return True
-
-
-def _fmi_headers():
-    try:
-        import fmpy
-    except ImportError:
-        return None
-    folder = Path(fmpy.__file__).parent / "c-code"
-    return folder if (folder / "fmi2Functions.h").is_file() else None
 
 
 def build(data, out):
