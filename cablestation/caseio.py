@@ -2,10 +2,10 @@
 
 This is the one place where units are converted. Unit names are parsed by pint, which is
 imported only when a file declares a unit other than SI whose factor is not yet in the unit
-cache (importing pint costs 0.4-0.7 s of start-up, more than the rest of a short command): each
-factor pint gives is kept in ``units-<hash>.json`` in the user's cache folder (that of
-:func:`cablestation.compiled.cache_dir`), keyed by the hash of pint's own definition files, so a
-pint with other definitions starts a new cache. The bundled cases live in
+cache (importing pint takes longer than the rest of a short command): each factor pint gives is
+kept in ``units-<hash>.json`` in the user's cache folder (:func:`cablestation.defaults.cache_dir`),
+keyed by the hash of pint's own definition files, so a pint with other definitions starts a new
+cache. The bundled cases live in
 ``cablestation/cases/*.toml`` and load by name.
 """
 
@@ -22,9 +22,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .case import Body, Case, Cut, Scenario, Winch, input_problems, validate
+from .case import Body, Case, Cut, Orbit, Scenario, Winch, input_problems, validate
 from .cases import bundled_cases
-from .defaults import T_END
+from .defaults import T_END, cache_dir
 from .errors import CaseError
 
 # Each unit key, its SI default and the dimensionality it must have.
@@ -36,10 +36,12 @@ UNIT_KEYS = {
     "angle": ("rad", ""),
     "time": ("s", "[time]"),
 }
-TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario"}
+TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario",
+            "orbit"}
 BODY_KEYS = {"mass", "inertia"}
 CABLE_KEYS = {"a", "b", "AE", "l0", "damping"}
-SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut"}
+SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut", "orbit"}
+ORBIT_KEYS = {"rate", "tilt", "anomaly"}
 WINCH_KEYS = {"cable", "t", "l0"}
 CUT_KEYS = {"cable", "t"}
 
@@ -51,8 +53,8 @@ def _registry():
     if _ureg is None:
         import pint
         try:
-            # pint's own cache of its parsed definitions (in the user's cache folder) cuts the
-            # registry's set-up from ~0.3 s to ~0.03 s; without a writable cache folder, parse.
+            # pint's own cache of its parsed definitions (in the user's cache folder) spares it
+            # parsing them in every process; without a writable cache folder, parse.
             _ureg = pint.UnitRegistry(cache_folder=":auto:")
         except OSError:
             _ureg = pint.UnitRegistry()
@@ -76,7 +78,6 @@ def _cache():
                     digest.update((folder / name).read_bytes())
                 except OSError:
                     digest.update(name.encode())
-            from .compiled import cache_dir
             path = cache_dir() / f"units-{digest.hexdigest()[:16]}.json"
             try:
                 table = json.loads(path.read_text())
@@ -108,8 +109,8 @@ def load_case(name_or_path: "str | Path") -> Case:
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        A name from :func:`bundled_cases`, or the path of a TOML case file (see the README's
-        "Case files").
+        A name from :func:`bundled_cases`, or the path of a TOML case file (see
+        docs/case-files.md).
 
     Returns
     -------
@@ -164,7 +165,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
     problems = []
     typos = set()                       # "where.key" of required keys for which a typo was reported
     _unknown(problems, "", data, TOP_KEYS, typos)
-    factor = _unit_factors(problems, data.get("units", {}))
+    factor = unit_factors(problems, data.get("units", {}))
 
     def number(where, value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -242,7 +243,9 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
             problems.append(f"{where}t_end: must be a finite time > 0, got {sc['t_end']}")
         sc["description"] = str(table.get("description", ""))
         sc["winch"], sc["cut"] = _inputs(problems, where, table, number, len(cable_list), typos)
+        sc["orbit"] = _orbit(problems, where, table, typos)
         raw_scenarios[sname] = sc
+    orbit = _orbit(problems, "", data, typos)
     # The physical checks (signs, symmetry, definiteness, triangle inequality, zero lengths)
     # do not change under positive unit factors: run them on the values as written.
     raw = SimpleNamespace(body1=Body(*bodies[0]), body2=Body(*bodies[1]), Omega=Omega,
@@ -261,20 +264,25 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         return x * factor[unit]
 
     per_q = np.array([factor["angle"]] * 3 + [factor["length"]] * 3 + [factor["angle"]] * 3)
+
+    def orbit_si(o):
+        return None if o is None else Orbit(si(o["rate"], "rate"), si(o["tilt"], "angle"), si(o["anomaly"], "angle"))
+
     scenarios = {
         n: Scenario(dq=sc["dq"] * per_q, rates=sc["rates"] * per_q / factor["time"],
                     separation=None if sc["separation"] is None else si(sc["separation"], "length"),
                     t_end=si(sc["t_end"], "time"), description=sc["description"],
                     winch=[Winch(w.cable, si(w.t, "time"), si(w.l0, "length")) for w in sc["winch"]],
-                    cut=[Cut(c.cable, si(c.t, "time")) for c in sc["cut"]])
+                    cut=[Cut(c.cable, si(c.t, "time")) for c in sc["cut"]], orbit=orbit_si(sc["orbit"]))
         for n, sc in raw_scenarios.items()}
     try:
         return Case(name=str(name), body1=Body(si(bodies[0][0], "mass"), si(bodies[0][1], "inertia")),
                     body2=Body(si(bodies[1][0], "mass"), si(bodies[1][1], "inertia")),
                     a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
-                    damping=raw.damping * factor["force"] / factor["velocity"], Omega=si(Omega, "rate"),
+                    damping=si(raw.damping, "damping"), Omega=si(Omega, "rate"),
                     tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")),
-                    units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS})
+                    units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS},
+                    orbit=orbit_si(orbit))
     except CaseError as exc:
         raise CaseError(exc.problems, source) from None
 
@@ -315,6 +323,36 @@ def _inputs(problems, where, table, number, N, typos):
     return winch, cut
 
 
+def _orbit(problems, where, table, typos):
+    """The ``[orbit]`` table of a case or of a scenario (``where`` its prefix), as written (rate in
+    the case's angle/time, tilt and anomaly in its angle), checked; None if there is none or it
+    is invalid (the problems then say why)."""
+    if "orbit" not in table:
+        return None
+    at = f"{where}orbit"
+    entry = table["orbit"]
+    if not isinstance(entry, dict):
+        problems.append(f"{at}: expected a table [{at}] with rate, tilt, anomaly")
+        return None
+    _unknown(problems, at + ".", entry, ORBIT_KEYS, typos)
+    if "rate" not in entry:
+        if at + ".rate" not in typos:
+            problems.append(f"{at}.rate: missing (the orbit's angular rate, in the case's angle/time)")
+        return None
+    o = {}
+    for k in ("rate", "tilt", "anomaly"):
+        v = entry.get(k, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            problems.append(f"{at}.{k}: expected a number, got {v!r}")
+        elif not np.isfinite(v):
+            problems.append(f"{at}.{k}: must be finite, got {v}")
+        elif k == "rate" and v < 0:
+            problems.append(f"{at}.rate: must be an angular rate >= 0 (0: no orbit), got {v}")
+        else:
+            o[k] = float(v)
+    return o if len(o) == 3 else None
+
+
 def _unknown(problems, where, table, allowed, typos=None):
     """Report each key of ``table`` not in ``allowed``; a key close to an allowed one that is
     absent is reported as its typo (one message, and ``typos`` records the intended key)."""
@@ -327,8 +365,10 @@ def _unknown(problems, where, table, allowed, typos=None):
                 typos.add(where + close[0])
 
 
-def _unit_factors(problems, units):
-    """Exact SI factors of the declared units, plus the derived ones the fields need."""
+def unit_factors(problems, units):
+    """Exact SI factors of the declared ``units`` (the ``[units]`` table), by kind: the keys of
+    UNIT_KEYS and the derived ``rate``, ``velocity`` and ``damping``; each bad entry is appended
+    to ``problems`` (its factor then 1, so that the other fields are still checked)."""
     if not isinstance(units, dict):
         problems.append("units: expected a table [units]")
         units = {}
@@ -364,4 +404,5 @@ def _unit_factors(problems, units):
         _remember(entry, factor[key])
     factor["rate"] = factor["angle"] / factor["time"]
     factor["velocity"] = factor["length"] / factor["time"]
+    factor["damping"] = factor["force"] / factor["velocity"]
     return factor

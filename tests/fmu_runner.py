@@ -44,8 +44,9 @@ def _open(path, name="instance"):
     return fmu, vr, log, unzipdir, callbacks
 
 
-def _close(fmu, unzipdir):
-    fmu.terminate()
+def _close(fmu, unzipdir, terminate=True):
+    if terminate:                # not after fmi2Reset: an instantiated FMU is freed, not terminated (FMI 2.0)
+        fmu.terminate()
     fmu.freeInstance()
     fmu.freeLibrary()
     shutil.rmtree(unzipdir, ignore_errors=True)
@@ -109,13 +110,17 @@ def crosscheck(path, args):
     reference = read_csv(str(fmu.parent / f"{fmu.stem}_ref.csv"))
     inputs = read_csv(str(fmu.parent / f"{fmu.stem}_in.csv"))
     stop = float(opt["StopTime"])
-    result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop, step_size=float(opt["StepSize"]),
-                          output_interval=float(opt["StepSize"]), input=inputs, output=list(reference.dtype.names[1:]))
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = simulate_fmu(path, start_time=float(opt["StartTime"]), stop_time=stop,
+                              step_size=float(opt["StepSize"]), output_interval=float(opt["StepSize"]), input=inputs,
+                              output=list(reference.dtype.names[1:]))
     deviation = {}
     for name in reference.dtype.names[1:]:
         deviation[name] = float(np.abs(result[name] - reference[name]).max() / np.abs(reference[name]).max())
     return {"rel_out": float(validate_result(result, reference, stop_time=stop)), "end": float(result["time"][-1]),
-            "stop": stop, "deviation": deviation}
+            "stop": stop, "deviation": deviation, "warnings": [str(w.message) for w in caught]}
 
 
 def state(path, args):
@@ -147,7 +152,7 @@ def reset(path, args):
         _init(fmu, vr, args.get("start_values"))
         runs.append(_run(fmu, vr, names, 0.0, 10.0, 0.1))
         fmu.reset()
-    _close(fmu, unzipdir)
+    _close(fmu, unzipdir, terminate=False)
     return {"runs": runs, "log": log}
 
 
@@ -200,10 +205,17 @@ def fixed_after_init(path, args):
     except FMICallException as exc:
         status = exc.status
     after = fmu.getReal([vr[args["name"]]])[0]
-    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)   # the instance goes on
+    try:
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
+        step = "ok"
+    except FMICallException as exc:
+        step = str(exc)
+    fmu.reset()
+    _init(fmu, vr, {})
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
     q = fmu.getReal([vr["q[1]"]])
     _close(fmu, unzipdir)
-    return {"status": int(status), "before": before, "after": after, "q1": q, "log": log}
+    return {"status": int(status), "before": before, "after": after, "step": step, "q1_after_reset": q, "log": log}
 
 
 def step_failure(path, args):
@@ -258,7 +270,8 @@ def inputs(path, args):
         except Exception as exc:
             if not args.get("expect_error"):
                 raise
-            _close(fmu, unzipdir)
+            # after fmi2Error an FMU is freed, not terminated (FMI 2.0); after fmi2Discard it may be
+            _close(fmu, unzipdir, terminate=getattr(exc, "status", 3) < 3)
             return {"rows": rows, "error": str(exc), "time": k * h, "log": log}
         rows.append(fmu.getReal(refs))
     cut = fmu.getBoolean([vr[name] for name in args.get("booleans", [])])
