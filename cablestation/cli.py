@@ -484,12 +484,10 @@ def cmd_demo(args):
     print(f"      tensions: {report.values(e.tensions, 'force', case)}")
     lm = st.linear
     modes, rows = studies.mode_table(lm)
-    print("[3/8] modes of the linear model (eq 87)")
-    print("      mode  freq [rad/s]  period [s]  dominant motion")
-    for i, (w, period, text) in enumerate(rows, 1):
-        print(f"      {i:4d}  {w:12.5f}  {period:10.2f}  {text}")
-    print(f"      + {modes.rigid_count} zero eigenvalues ({'; '.join(studies.describe_null_vectors(lm, modes))}); "
-          + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
+    print("[3/8] modes of the linear model (eq 87): all 18 eigenvalues")
+    for line in studies.eigenvalue_lines(lm, modes):
+        print("    " + line)
+    print("      " + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
     plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
     print("[4/8] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
     outputs = ([f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
