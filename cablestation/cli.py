@@ -359,7 +359,13 @@ def cmd_validity(args):
         case.scenario(args.scenario)             # an unknown name fails now, not after the sweep
     _compile_first()
     with _heartbeat():
-        vm = studies.validity_map(case, args.scenario)
+        if args.workers is not None or args.scheduler:
+            _require("distributed", extra="sweep")
+            from .sweep import driver
+            with driver.pool(args.workers, args.scheduler) as pool_map:
+                vm = studies.validity_map(case, args.scenario, map=pool_map)
+        else:
+            vm = studies.validity_map(case, args.scenario)
     print(f"Validity map of {case.name}, scenario {vm.scenario}: the linear model's error against the nonlinear "
           f"model over {vm.t_end:g} s (largest |difference| / largest nonlinear excursion)")
     for line in _validity_lines(vm, case):
@@ -704,6 +710,9 @@ def build_parser():
     s.add_argument("--scenario", default=None,
                    help="scenario whose rates are swept; default: case1 if the case has it, else its first")
     _plot_arg(s, "the validity map")
+    s.add_argument("--workers", type=int, metavar="N", help="run the map's simulations on a local dask cluster of N "
+                   "worker processes (needs the sweep extra); default: in this process")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="run them on the dask cluster at ADDRESS instead")
     s = command("build-fmu", "build the FMI 2.0 co-simulation FMU of a case (needs the fmu extra)", cmd_build_fmu)
     _case_arg(s, optional=True)
     s.add_argument("-o", "--out", default="dist/CableStation.fmu", metavar="FILE.fmu",

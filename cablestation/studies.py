@@ -529,14 +529,24 @@ def relative_errors(nonlinear, linear_response, equilibrium):
     return x["distance_rel"], x["angle_rel"], x["angle_excursion"]
 
 
+def _validity_run(job):
+    """One run of the validity map: both models from one initial condition, and their errors."""
+    case, e, lm, t, rtol, q0, qdot0, full = job
+    nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
+    li = responses.simulate_linear(lm, q0, qdot0, t)
+    return errors(nl, li, e) if full else relative_errors(nl, li, e)
+
+
 def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
                  scales=(0.1, 0.3, 1, 3, 10, 30), fractions=(-1.2, -1.0, -0.6, -0.3, -0.1, 0.1, 0.3, 0.6, 1.0),
-                 marks=None):
+                 marks=None, map=map):
     """Sweep the initial perturbation of ``scenario`` and measure the linear model's error.
 
     ``scenario`` defaults to the case's "case1" or else its first scenario; ``t_end`` to that
     scenario's; ``marks`` to all the case's scenarios. The angular sweep scales the scenario's
-    angular dq and its rates, so a scenario with neither is refused (CaseError).
+    angular dq and its rates, so a scenario with neither is refused (CaseError). The runs are
+    independent: ``map(function, jobs)`` runs them (the built-in map, or a pool's, e.g.
+    :func:`cablestation.sweep.driver.pool`), with the same results either way.
     """
     if not case.scenarios:
         raise CaseError(["scenario: the case has no scenarios; add a [scenario.NAME] table with rates"], case.name)
@@ -558,30 +568,24 @@ def validity_map(case, scenario=None, t_end=None, dt=0.5, rtol=1e-9,
     e_hat = np.asarray(e.R) / e.separation
     dq_ang = np.where(np.isin(np.arange(9), ang), np.asarray(sc.dq, float), 0.0)
 
-    def run(q0, qdot0, full=False):
-        nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
-        li = responses.simulate_linear(lm, q0, qdot0, t)
-        return errors(nl, li, e) if full else relative_errors(nl, li, e)
-
-    ang_amp, ang_err = [], []
-    for s in scales:
-        d, a, amp = run(s * dq_ang, s * np.asarray(sc.rates))
-        ang_amp.append(amp)
-        ang_err.append(a)
-    rad_d, rad_a = [], []
+    jobs = [(s * dq_ang, s * np.asarray(sc.rates), False) for s in scales]
     for f in fractions:
         q0 = np.zeros(9)
         q0[Q_R] = f * stretch * e_hat
-        d, a, _ = run(q0, np.asarray(sc.rates))
-        rad_d.append(d)
-        rad_a.append(a)
+        jobs.append((q0, np.asarray(sc.rates), False))
+    names = [name for name in marks if name in case.scenarios]
+    for name in names:
+        jobs.append((*responses.initial_q(e, case.scenario(name)), True))
+    results = list(map(_validity_run, [(case, e, lm, t, rtol, q0, qdot0, full) for q0, qdot0, full in jobs]))
+    ang_amp = [r[2] for r in results[:len(scales)]]
+    ang_err = [r[1] for r in results[:len(scales)]]
+    rad = results[len(scales):len(scales) + len(fractions)]
+    rad_d, rad_a = [r[0] for r in rad], [r[1] for r in rad]
     marked, full = {}, {}
-    for name in marks:
-        if name in case.scenarios:
-            q0, qdot0 = responses.initial_q(e, case.scenario(name))
-            f = float(q0[Q_R] @ e_hat / stretch)
-            full[name] = run(q0, qdot0, full=True)
-            marked[name] = (f, full[name]["distance_rel"], full[name]["angle_rel"])
+    for name, (q0, _, _), r in zip(names, jobs[len(scales) + len(fractions):], results[len(scales) + len(fractions):],
+                                   strict=True):
+        full[name] = r
+        marked[name] = (float(q0[Q_R] @ e_hat / stretch), r["distance_rel"], r["angle_rel"])
     return ValidityMap(np.array(scales, float), np.array(ang_amp), np.array(ang_err), np.array(fractions, float),
                        np.array(rad_d), np.array(rad_a), float(stretch), marked, scenario, float(t[-1]), full,
                        float(rtol), float(rtol * e.separation))

@@ -193,3 +193,20 @@ def test_sweep_of_a_damped_design_keeps_the_zero_eigenvalues_out():
     finite = sweep.frequencies[np.isfinite(sweep.frequencies)]
     assert finite.min() > 0.05
     assert np.isfinite(sweep.damping_rates[np.isfinite(sweep.frequencies)]).all()
+
+
+def test_the_validity_map_runs_on_a_dask_pool_with_the_same_results(fig3, monkeypatch):
+    # issue 18: validity on the same pool as sweeps; a real LocalCluster, the runs spread over
+    # its worker processes, which import this checkout
+    pytest.importorskip("distributed")
+    from cablestation.sweep import driver
+
+    root = str(Path(__file__).resolve().parent.parent)
+    monkeypatch.setenv("PYTHONPATH", root)
+    kw = dict(t_end=20.0, dt=0.5, scales=(0.3, 3.0), fractions=(-0.3, 0.3), marks=("case1",))
+    serial = studies.validity_map(fig3, "case1", **kw)
+    with driver.pool(workers=2) as pool_map:
+        pooled = studies.validity_map(fig3, "case1", map=pool_map, **kw)
+    for name in ("angular_amplitude", "angular_error", "radial_distance_error", "radial_angle_error"):
+        assert np.array_equal(getattr(serial, name), getattr(pooled, name)), name
+    assert serial.marks == pooled.marks and serial.marks["case1"][1] > 0

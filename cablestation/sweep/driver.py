@@ -1,6 +1,7 @@
 """The driver: a sweep's points in chunks, as tasks on dask.distributed, each finished chunk
 written at once to the result store."""
 
+import contextlib
 import math
 import os
 import sys
@@ -53,6 +54,24 @@ def _start_client(workers, scheduler):
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster), cluster
+
+
+@contextlib.contextmanager
+def pool(workers=None, scheduler=None):
+    """A ``map(function, items)`` that runs on dask.distributed (the cluster at ``scheduler``, or
+    a new local one of ``workers`` processes), for studies whose runs are independent
+    (:func:`cablestation.studies.validity_map`); the results come back in order."""
+    if workers is not None and scheduler:
+        raise InputError("--workers, --scheduler: give one or the other (the cluster at --scheduler has its own)")
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers: must be >= 1, got {workers}")
+    client, cluster = _start_client(workers, scheduler)
+    try:
+        yield lambda function, items: client.gather(client.map(function, list(items), pure=False))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def run(sweep, out, engine="library", workers=None, scheduler=None, chunk=None, timeout=None, quiet=False,
