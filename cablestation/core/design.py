@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from cablestation.core.kernel import (
+from .kernel import (
     C_AE,
     C_ALIVE,
     C_C,

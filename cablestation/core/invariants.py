@@ -7,7 +7,7 @@ by numba or run as plain Python (tests/test_core_linear.py holds them equal to t
 
 import math
 
-from cablestation.core.kernel import (
+from .kernel import (
     C_AE,
     C_ALIVE,
     C_L0,

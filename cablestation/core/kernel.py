@@ -38,7 +38,7 @@ import os
 
 import numpy as np
 
-from cablestation.core.orbit import (
+from .orbit import (
     body_potential,
     body_torque,
     jacobi,

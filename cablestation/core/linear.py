@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from cablestation.core.design import euler123, euler123_partials, gauss_solve
-from cablestation.core.kernel import (
+from .design import euler123, euler123_partials, gauss_solve
+from .kernel import (
     C_AE,
     C_ALIVE,
     C_C,
