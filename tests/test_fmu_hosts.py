@@ -20,7 +20,8 @@ fmpy = pytest.importorskip("fmpy")
 pytest.importorskip("pythonfmu")
 pytestmark = pytest.mark.fmu
 
-RUNS = 20            # consecutive runs per host in the default test run (each ~1-2 s)
+RUNS = {"native": 20, "python": 5}   # consecutive runs per host in the default test run: the Python
+                                      # slave's take 1-2 s each (tests/stress_hosts.py makes it 100)
 STOP = 5.0
 COMPARED = [f"q[{i}]" for i in range(1, 10)] + ["separation", "tension[1]", "omega1[3]", "energy"]
 
@@ -101,7 +102,7 @@ def assert_matches(cols, reference, times):
 
 
 def test_fmucheck_runs_consecutively_and_matches_fmpy(fmu_path, fmucheck, reference, tmp_path):
-    for k in range(RUNS):
+    for k in range(RUNS[engine_of(fmu_path)]):
         proc, log, out = hosts.fmucheck(fmu_path, tmp_path, stop=STOP)
         assert proc.returncode == 0, f"run {k}: {hosts.describe(proc)}\n{log[-2000:]}"
         assert "Simulation finished successfully" in log and "0 warning(s) and error(s)" in log, log[-2000:]
@@ -111,7 +112,7 @@ def test_fmucheck_runs_consecutively_and_matches_fmpy(fmu_path, fmucheck, refere
 
 
 def test_fmpy_in_fresh_processes_exits_normally_and_reproduces_itself(fmu_path, reference):
-    for k in range(RUNS):
+    for k in range(RUNS[engine_of(fmu_path)]):
         proc, cols = hosts.fmpy_simulate(fmu_path, STOP, COMPARED)
         assert proc.returncode == 0 and cols is not None, f"run {k}: {hosts.describe(proc)}"
         for name in ["time", *COMPARED]:
@@ -151,7 +152,7 @@ def test_fmucheck_gets_fmi2error_for_a_fixed_parameter_changed_after_initialisat
 
 
 def test_omsimulator_runs_consecutively_and_matches_fmpy(fmu_path, oms, reference, tmp_path):
-    for k in range(RUNS):
+    for k in range(RUNS[engine_of(fmu_path)]):
         proc = hosts.omsimulator(oms, [fmu_path, "--mode=cs", f"--stopTime={STOP}", "--stepSize=0.1",
                                        "--resultFile=out.mat"], tmp_path)
         assert proc.returncode == 0, f"run {k}: {hosts.describe(proc)}"
