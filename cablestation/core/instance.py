@@ -63,7 +63,11 @@ from .kernel import (
     ST_GVALID,
     ST_SIZE,
     ST_SPAN,
+    ST_SPAN_H,
+    ST_SPAN_T0,
+    ST_SPAN_T1,
     ST_T,
+    dense_fill,
     gaps_numba,
     params_size,
     rhs_numba,
@@ -450,6 +454,14 @@ def do_step(m, t1):
         return STATUS_DISCARD
     t_eval, row, y = reg(m, R_T_EVAL), reg2(m, R_ROW, NSTATE), reg(m, R_Y)
     t_eval[0] = t1
+    if st[ST_SPAN] != 0.0 and st[ST_SPAN_T0] < t1 <= st[ST_SPAN_T1]:
+        # within the last step's dense output (communication steps shorter than the solver's):
+        # the interpolant alone, as kernel.sample reads it, without the solver's other arrays
+        dense_fill(row, 0, 1, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], reg2(m, R_D, NSTATE))
+        y[:] = row[0]
+        st[ST_T] = t1
+        m[H_FRESH] = 0.0
+        return STATUS_OK
     P = reg(m, R_P)
     status = sample(t_eval, 0, row, y, st, reg(m, R_SOL), reg2(m, R_SV, NSTATE), reg2(m, R_KSTAGES, NSTATE),
                     reg2(m, R_D, NSTATE), reg2(m, R_G, max(int(m[H_N]), 1)), reg(m, R_SUB),

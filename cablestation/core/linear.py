@@ -39,6 +39,7 @@ from .kernel import (
     P_M,
     P_NC,
     P_OM,
+    cable_torques,
     cable_vector,
 )
 
@@ -121,16 +122,12 @@ def cable_row(P, i, A, B, ux, uy, uz, g):
     """g[:] = G_iᵀ u_i (9,), G_i = ∂l_i/∂q = [A_eᵀ ã_i, E, -B_eᵀ b̃_i] (from eqs 15, 71), u_i the
     unit vector of cable i: g = ((A u) × a, u, b × (B u)), the change of L_i per unit q."""
     o = P_CAB + CAB * i
-    ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-    gx = A[0, 0] * ux + A[0, 1] * uy + A[0, 2] * uz
-    gy = A[1, 0] * ux + A[1, 1] * uy + A[1, 2] * uz
-    gz = A[2, 0] * ux + A[2, 1] * uy + A[2, 2] * uz
-    hx = B[0, 0] * ux + B[0, 1] * uy + B[0, 2] * uz
-    hy = B[1, 0] * ux + B[1, 1] * uy + B[1, 2] * uz
-    hz = B[2, 0] * ux + B[2, 1] * uy + B[2, 2] * uz
-    g[0], g[1], g[2] = gy * az - gz * ay, gz * ax - gx * az, gx * ay - gy * ax
+    # the torques of a unit force u: a × A u and -b × B u (kernel.cable_torques), negated
+    t1x, t1y, t1z, t2x, t2y, t2z = cable_torques(A, B, P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5],
+                                                 ux, uy, uz)
+    g[0], g[1], g[2] = -t1x, -t1y, -t1z
     g[3], g[4], g[5] = ux, uy, uz
-    g[6], g[7], g[8] = by * hz - bz * hy, bz * hx - bx * hz, bx * hy - by * hx
+    g[6], g[7], g[8] = -t2x, -t2y, -t2z
 
 
 def carries(P, i, active):
