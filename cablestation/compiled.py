@@ -115,6 +115,11 @@ def _load_core(cache):
                     setattr(mod, attr, compiled[f])
                 elif f.__module__.startswith("cablestation.core."):     # an absolute import of a sibling
                     setattr(mod, attr, by_name[f.__module__.rsplit(".", 1)[1], f.__name__])
+                elif f.__module__.startswith(package + "."):
+                    # the kernel's numpy-path primitives (rhs, gaps, combo, sumsq, dense_fill) are
+                    # rebound above; a sibling must call their compiled statements by name
+                    raise ImportError(f"{mod.__name__}.{attr}: {f.__module__}.{f.__name__} has no compiled "
+                                      "statement (import its *_numba or *_loop form)")
     k._compiled = True
     return types.SimpleNamespace(**mods)
 

@@ -67,7 +67,7 @@ from .kernel import (
     ST_SPAN_T0,
     ST_SPAN_T1,
     ST_T,
-    dense_fill,
+    dense_fill_loop,
     gaps_numba,
     params_size,
     rhs_numba,
@@ -457,7 +457,7 @@ def do_step(m, t1):
     if st[ST_SPAN] != 0.0 and st[ST_SPAN_T0] < t1 <= st[ST_SPAN_T1]:
         # within the last step's dense output (communication steps shorter than the solver's):
         # the interpolant alone, as kernel.sample reads it, without the solver's other arrays
-        dense_fill(row, 0, 1, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], reg2(m, R_D, NSTATE))
+        dense_fill_loop(row, 0, 1, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], reg2(m, R_D, NSTATE))
         y[:] = row[0]
         st[ST_T] = t1
         m[H_FRESH] = 0.0

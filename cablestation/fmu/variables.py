@@ -7,6 +7,7 @@ modelDescription.xml, the FMI layer's C header, the start values of a build and 
 parameter grammar (:func:`parameter_names`).
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -227,3 +228,18 @@ def start_block(data):
     put("rtol", [data["rtol"]])
     put("orbit", data.get("orbit", [0.0, 0.0, 0.0]))
     return m
+
+
+def start_values(data):
+    """{name: start value} of every parameter for the start values ``data`` (:func:`cablestation.fmu.case_data`),
+    read off the start block, so that a host can set a case's values by the FMU's names."""
+    n = len(data["l0"])
+    block = start_block(data)
+    table = [v for v in _table(n) if v.causality == "parameter"]
+    return {v.name: bool(block[o]) if v.type == "Boolean" else float(block[o])
+            for v, o in zip(table, offsets(table, n), strict=True)}
+
+
+@functools.lru_cache(maxsize=8)
+def _table(n):
+    return table(n)

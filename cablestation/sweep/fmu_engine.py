@@ -176,21 +176,11 @@ def fmu_instance(blob):
 
 
 def fmu_start_values(case, q0, qdot0, rtol, linear_model=False):
-    """The FMU's parameters for ``case`` (SI), by the FMU's variable names."""
-    v = {"spin_rate": case.Omega, "tension_only": bool(case.tension_only), "linear": bool(linear_model),
-         "rtol": rtol}
-    for body in ("body1", "body2"):
-        b = getattr(case, body)
-        v[f"{body}.mass"] = b.mass
-        v.update({f"{body}.inertia[{i + 1},{j + 1}]": b.inertia[i, j] for i in range(3) for j in range(3)})
-    for k in range(case.N):
-        v.update({f"cable[{k + 1}].a[{i + 1}]": case.a[k, i] for i in range(3)})
-        v.update({f"cable[{k + 1}].b[{i + 1}]": case.b[k, i] for i in range(3)})
-        v.update({f"cable[{k + 1}].AE": case.AE[k], f"cable[{k + 1}].l0": case.l0[k],
-                  f"cable[{k + 1}].damping": case.damping[k]})
-    v.update({f"dq0[{i + 1}]": q0[i] for i in range(9)})
-    v.update({f"dqdot0[{i + 1}]": qdot0[i] for i in range(9)})
-    return v
+    """The FMU's parameters for ``case`` (SI), by the FMU's variable names (the variable table's)."""
+    from ..fmu import case_data, variables
+
+    data = case_data(case, None, rtol) | {"dq0": list(q0), "dqdot0": list(qdot0)}
+    return variables.start_values(data) | {"linear": bool(linear_model)}
 
 
 def _inputs(schedule, t):
