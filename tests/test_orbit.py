@@ -312,15 +312,17 @@ def test_jacobi_is_conserved_over_a_day_on_fig3(fig3, compiled_path):
 
 @pytest.mark.slow
 def test_jacobi_is_conserved_over_a_day_on_generated_designs():
-    # rtol 1e-13: at 1e-12 the integrator itself lets design32's energy drift by 2.6e-9 over a
-    # day off orbit (J on the orbit: 2.5e-9), at 1e-13 J keeps to 2e-10. ~15 min.
+    # rtol 1e-13 for two-sided cables: at 1e-12 the integrator itself lets design32's energy
+    # drift by 2.6e-9 over a day off orbit (J on the orbit: 2.5e-9), at 1e-13 J keeps to 2e-10.
+    # rtol 1e-12 for tension-only ones: at 1e-13 their kinks are asked for to within less than
+    # the spacing of floating-point times late in a day, and the integrator crawls. ~15 min.
     compiled_kernel()
     designs = affordable_designs()
     assert len(designs) == 10
     for c, e in designs:
         q0, qdot0 = design_start(e)
         _, J, _, _, _ = run(on_orbit(c, tilt_deg=28.6, anomaly=1.0), q0, qdot0, np.linspace(0.0, DAY, 97),
-                            rtol=1e-13)
+                            rtol=1e-12 if c.tension_only else 1e-13)
         assert drift(J) < 1e-9, c.name
 
 
