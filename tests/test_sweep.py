@@ -597,3 +597,46 @@ def test_sweeping_the_length_of_a_winched_cable_is_refused(tmp_path):
     with pytest.raises(CaseError, match=r'grid\."cable\[2\]\.l0": the winch of scenario .deploy. sets the unstretched '
                                         r"length of cable 2 during the run"):
         sweep.load_sweep(write(tmp_path / "w.toml", text))
+
+
+# ----------------------------------------------------------------------------- the orbit (issue 20)
+ORBITING = """
+case = "fig3"
+scenario = "case1"
+t_end = 60.0
+[grid]
+"orbit.rate" = { values = [0.0, 0.00113] }
+"orbit.tilt" = { values = [0.5236] }
+"""
+
+
+@pytest.mark.parametrize("engine", ["library", pytest.param("fmu", marks=[pytest.mark.fmu, pytest.mark.slow])])
+def test_a_sweep_puts_its_points_on_the_orbit_they_name(tmp_path, cluster, engine):
+    import dataclasses
+
+    from cablestation import Station
+    from cablestation.case import Orbit
+
+    s = sweep.load_sweep(write(tmp_path / "o.toml", ORBITING))
+    out = tmp_path / "o.parquet"
+    result = sweep.run(s, out, engine=engine, scheduler=cluster.scheduler_address, quiet=True)
+    assert (result.computed, result.failed) == (2, 0)
+    rows = rows_of(out)
+    assert "linear_error" not in rows[0]              # the linear model is the orbit-free system's
+    tensions = []
+    for row in rows:
+        orbit = Orbit(row["orbit.rate"], row["orbit.tilt"], 0.0)
+        r = Station(dataclasses.replace(load_case("fig3"), orbit=orbit)).simulate("case1", t_end=60.0)
+        assert row["max_tension"] == pytest.approx(r.tensions.max(), rel=1e-6)
+        J = r.jacobi                                  # the orbit's invariant, what energy_drift measures there
+        assert row["energy_drift"] == pytest.approx(np.abs(J - J[0]).max() / abs(J[0]), rel=1e-3, abs=1e-15)
+        tensions.append(row["max_tension"])
+    assert tensions[0] != tensions[1]                 # the orbit changes the motion
+
+
+def test_an_orbit_parameter_is_read_in_the_sweeps_units(tmp_path):
+    text = 'case = "fig3"\nscenario = "case1"\n[units]\nangle = "deg"\n[grid]\n"orbit.tilt" = { values = [30.0] }\n'
+    s = sweep.load_sweep(write(tmp_path / "u.toml", text))
+    case, scenario = s.design(np.array([np.radians(30.0)]))
+    assert case.orbit_for(scenario).tilt == pytest.approx(np.radians(30.0), rel=1e-15)
+    assert s.grid["orbit.tilt"][0] == pytest.approx(np.radians(30.0), rel=1e-15)

@@ -21,14 +21,14 @@ from .metrics import equilibrium_metrics, response_metrics
 def library_point(sweep, values, row, prepared=None):
     """Evaluate one point with the library, as :class:`~cablestation.api.Station` does for a case:
     the equilibrium, the modes and, with a scenario, its nonlinear run (winches and cuts
-    included) and, unless winches or cuts act, the linear run."""
+    included) and, unless winches or cuts act or the point is on an orbit, the linear run."""
     case, scenario = sweep.design(values)
     row["spin_limit"] = eqm.centrifugal_limit(case)
     st = Station(case)
     row.update(equilibrium_metrics(st.equilibrium, st.modes()))
     if scenario is not None:
         nl = st.simulate(sweep.scenario, t_end=sweep.t_end, dt=sweep.dt, rtol=sweep.rtol)
-        li = None if sweep.inputs else st.simulate(sweep.scenario, "linear", t=nl.t)
+        li = st.simulate(sweep.scenario, "linear", t=nl.t) if sweep.runs_linear else None
         row.update(response_metrics(nl, li, st.equilibrium))
 
 

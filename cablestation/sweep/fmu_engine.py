@@ -175,11 +175,13 @@ def fmu_instance(blob):
     return _INSTANCES[key]
 
 
-def fmu_start_values(case, q0, qdot0, rtol, linear_model=False):
-    """The FMU's parameters for ``case`` (SI), by the FMU's variable names (the variable table's)."""
+def fmu_start_values(case, q0, qdot0, rtol, linear_model=False, orbit=None):
+    """The FMU's parameters for ``case`` (SI) on ``orbit`` (None: none), by the FMU's variable
+    names (the variable table's)."""
     from ..fmu import case_data, variables
 
-    data = case_data(case, None, rtol) | {"dq0": list(q0), "dqdot0": list(qdot0)}
+    data = case_data(case, None, rtol) | {"dq0": list(q0), "dqdot0": list(qdot0),
+                                         "orbit": [orbit.rate, orbit.tilt, orbit.anomaly] if orbit else [0.0] * 3}
     return variables.start_values(data) | {"linear": bool(linear_model)}
 
 
@@ -228,7 +230,8 @@ def fmu_point(sweep, values, row, blob):
     schedule = Schedule(scenario, case.l0) if scenario is not None else None
     inputs = {} if scenario is None else {k: v for k, v in _inputs(schedule, 0.0).items() if v}
     q0, qdot0 = (zeros, zeros) if scenario is None else (np.array(scenario.dq), np.array(scenario.rates))
-    inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol) | inputs)
+    orbit = case.orbit_for(scenario)
+    inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol, orbit=orbit) | inputs)
     N = case.N
     e = _equilibrium(inst, N)
     M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, 10) for j in range(1, 10)]).reshape(9, 9)
@@ -244,17 +247,19 @@ def fmu_point(sweep, values, row, blob):
     start, e_run, q_run = case, e, q0
     if not np.array_equal(schedule.l0(t[0]), case.l0):
         start = dataclasses.replace(case, l0=schedule.l0(t[0]), scenarios={})
-        inst.initialize(fmu_start_values(start, zeros, zeros, sweep.rtol))
+        inst.initialize(fmu_start_values(start, zeros, zeros, sweep.rtol, orbit=orbit))
         e_run = _equilibrium(inst, N)
         q_run = _q_about(e_run, e, q0[None])[0]
     if scenario.separation is not None or e_run is not e:
-        inst.initialize(fmu_start_values(start, q_run, qdot0, sweep.rtol) | inputs)
+        inst.initialize(fmu_start_values(start, q_run, qdot0, sweep.rtol, orbit=orbit) | inputs)
     # The FMU steps to every output time and every breakpoint, and takes the inputs there.
     inside = schedule.breakpoints[(schedule.breakpoints > t[0]) & (schedule.breakpoints < t[-1])]
     times = np.union1d(t, inside)
     at = {int(np.searchsorted(times, b)): _inputs(schedule, b) for b in inside}
     qn = [f"q[{i}]" for i in range(1, 10)]
-    Y = inst.run(times, qn + ["separation", "energy"] + [f"tension[{k}]" for k in range(1, N + 1)], at)
+    # on an orbit the conserved quantity is the Jacobi integral (metrics' energy_drift)
+    E = "jacobi" if orbit is not None and orbit.rate > 0 else "energy"
+    Y = inst.run(times, qn + ["separation", E] + [f"tension[{k}]" for k in range(1, N + 1)], at)
     Y = Y[np.searchsorted(times, t)]
     q = Y[:, :9] if e_run is e else _q_about(e, e_run, Y[:, :9])
     # At a time where an input changes, the outputs are those of the interval that ends there.
@@ -262,7 +267,7 @@ def fmu_point(sweep, values, row, blob):
     nl = responses.Response(model="nonlinear", t=t, q=q, qdot=None, separation=Y[:, 9], omega1=None,
                             omega2=None, tensions=Y[:, 11:], energy=Y[:, 10], cut=cut)
     li = None
-    if not sweep.inputs:
+    if sweep.runs_linear:
         inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol, linear_model=True))
         X = inst.run(t, qn + ["separation"])
         li = responses.Response(model="linear", t=t, q=X[:, :9], qdot=None, separation=X[:, 9], omega1=None,

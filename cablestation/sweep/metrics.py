@@ -23,7 +23,7 @@ def columns(sweep):
     """The results table's columns in order: point, the parameters, error, the metrics, seconds."""
     metrics = EQUILIBRIUM_COLUMNS
     if sweep.scenario:
-        metrics += tuple(c for c in RESPONSE_COLUMNS if not (sweep.inputs and c in LINEAR_COLUMNS))
+        metrics += tuple(c for c in RESPONSE_COLUMNS if sweep.runs_linear or c not in LINEAR_COLUMNS)
     return ("point", *sweep.names, "error", *metrics, "seconds")
 
 
@@ -44,7 +44,8 @@ def response_metrics(nonlinear, linear_response, equilibrium):
     of output times at which some cable that is not cut pulls with no force; ``linear_error`` the largest
     |linear − nonlinear| distance between the centres [m]; ``energy_drift`` the largest
     |E(t) − E(0)| / |E(0)| of the nonlinear run (zero but for integration error when the cables
-    are undamped and no winch or cut acts: a winch's work and a cut cable's strain energy are in it).
+    are undamped and no winch or cut acts: a winch's work and a cut cable's strain energy are in it);
+    on an orbit E is the Jacobi integral, which the orbit conserves (docs/orbit.md).
     """
     q = responses.paper_quantities(nonlinear, equilibrium)
     # The z angles are differences of angles each in (-pi, pi]: unwrap the jumps of 2 pi that a
@@ -52,7 +53,8 @@ def response_metrics(nonlinear, linear_response, equilibrium):
     angle = max(float(np.abs(np.unwrap(q[k]) if k in ("phi3", "theta3") else q[k]).max())
                 for k in responses.PAPER_QUANTITIES if k != "distance")
     T = np.asarray(nonlinear.tensions)
-    E = np.asarray(nonlinear.energy)
+    orbit = getattr(nonlinear, "orbit", None)
+    E = np.asarray(nonlinear.jacobi if orbit is not None and orbit.rate > 0 else nonlinear.energy)
     slack = (T <= 0) if nonlinear.cut is None else (T <= 0) & ~np.asarray(nonlinear.cut, bool)
     out = {"max_angle": angle, "max_tension": float(T.max()), "slack_fraction": float(np.mean(slack.any(axis=1))),
            "energy_drift": float(np.abs(E - E[0]).max() / abs(E[0]))}

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import checks, defaults, responses
-from ..case import Body, Case
+from ..case import Body, Case, Orbit
 from ..caseio import case_from_dict, unit_factors
 from ..errors import CablestationError, CaseError, InputError
 
@@ -45,7 +45,9 @@ class Parameter:
 _NAME = re.compile(r"""^(?:(?P<spin>spin_rate)
     | (?P<body>body[12])\.(?:(?P<mass>mass)|inertia\[(?P<i>\d+),(?P<j>\d+)\])
     | cable\[(?P<k>\d+|\*)\]\.(?:(?P<scalar>AE|l0|damping)|(?P<vec>[ab])\[(?P<c>\d+)\])
+    | orbit\.(?P<orbit>rate|tilt|anomaly)
     | scenario\.(?P<sfield>rates|dq)\[(?P<s>\d+)\])$""", re.X)
+_ORBIT = ("rate", "tilt", "anomaly")
 _CABLE_UNITS = {"AE": "force", "l0": "length", "damping": "damping", "a": "length", "b": "length"}
 
 
@@ -62,7 +64,7 @@ def parse_parameter(name, case, has_scenario=True):
     if not m:
         raise ValueError("unknown parameter (expected spin_rate, body1.mass, body2.inertia[i,j], cable[k].AE, "
                          "cable[k].l0, cable[k].damping, cable[k].a[i], cable[k].b[i], cable[*]..., "
-                         "scenario.rates[i] or scenario.dq[i])")
+                         "orbit.rate, orbit.tilt, orbit.anomaly, scenario.rates[i] or scenario.dq[i])")
 
     def index(text, n, what):
         i = int(text)
@@ -72,6 +74,8 @@ def parse_parameter(name, case, has_scenario=True):
 
     if m["spin"]:
         return Parameter(name, "Omega", ((),), "rate")
+    if m["orbit"]:
+        return Parameter(name, "orbit", ((_ORBIT.index(m["orbit"]),),), "rate" if m["orbit"] == "rate" else "angle")
     if m["body"]:
         if m["mass"]:
             return Parameter(name, f"{m['body']}.mass", ((),), "mass")
@@ -129,6 +133,16 @@ class Sweep:
         return bool(sc is not None and (sc.winch or sc.cut))
 
     @property
+    def runs_linear(self):
+        """Whether the points have a linear response: not where winches or cuts act, nor on an
+        orbit (the case's, the scenario's or a swept one: the linear model is the orbit-free
+        system's)."""
+        sc = self.case.scenarios.get(self.scenario) if self.scenario else None
+        orbit = self.case.orbit_for(sc)
+        on_orbit = (orbit is not None and orbit.rate > 0) or any(p.field == "orbit" for p in self.parameters)
+        return not self.inputs and not on_orbit
+
+    @property
     def size(self):
         """Number of points: the grid's size times the number of draws."""
         return math.prod(len(v) for v in self.grid.values()) * self.n
@@ -163,16 +177,22 @@ class Sweep:
              "AE": np.array(c.AE), "l0": np.array(c.l0), "damping": np.array(c.damping)}
         if sc is not None:
             f["rates"], f["dq"] = np.array(sc.rates, float), np.array(sc.dq, float)
+        orbit = c.orbit_for(sc)
+        f["orbit"] = np.array([orbit.rate, orbit.tilt, orbit.anomaly] if orbit else [0.0, 0.0, 0.0])
         for p, v in zip(self.parameters, values, strict=True):
             for entry in p.entries:
                 f[p.field][entry] = v
+        swept = any(p.field == "orbit" for p in self.parameters)
+        orbit = Orbit(*map(float, f["orbit"])) if swept or orbit is not None else None
         scenarios = {}
-        if sc is not None:
-            scenarios[self.scenario] = dataclasses.replace(sc, rates=f["rates"], dq=f["dq"])
+        if sc is not None:      # a scenario's own orbit wins over the case's (Case.orbit_for): it takes the values
+            scenarios[self.scenario] = dataclasses.replace(sc, rates=f["rates"], dq=f["dq"],
+                                                           orbit=orbit if sc.orbit is not None else None)
         case = Case(name=c.name, body1=Body(float(f["body1.mass"]), f["body1.inertia"]),
                     body2=Body(float(f["body2.mass"]), f["body2.inertia"]), a=f["a"], b=f["b"], AE=f["AE"],
                     l0=f["l0"], damping=f["damping"], Omega=float(f["Omega"]), tension_only=c.tension_only,
-                    scenarios=scenarios, description=c.description)
+                    scenarios=scenarios, description=c.description,
+                    orbit=orbit if (sc is None or sc.orbit is None) else c.orbit)
         return case, scenarios.get(self.scenario)
 
     def fingerprint(self, engine):
