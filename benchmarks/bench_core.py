@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from cablestation import CablestationError, coords, propagator, responses
-from cablestation.core import kernel
 from cablestation import equilibrium as eqm
 from cablestation.case import Case
 from cablestation.caseio import load_case
+from cablestation.core import kernel
 from cablestation.nonlinear import SLICES, Model
 
 
