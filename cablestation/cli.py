@@ -712,7 +712,8 @@ def build_parser():
     _plot_arg(s, "the validity map")
     s.add_argument("--workers", type=int, metavar="N", help="run the map's simulations on a local dask cluster of N "
                    "worker processes (needs the sweep extra); default: in this process")
-    s.add_argument("--scheduler", metavar="ADDRESS", help="run them on the dask cluster at ADDRESS instead")
+    s.add_argument("--scheduler", metavar="ADDRESS", help="run them on the dask cluster at ADDRESS instead; "
+                   "default: none")
     s = command("build-fmu", "build the FMI 2.0 co-simulation FMU of a case (needs the fmu extra)", cmd_build_fmu)
     _case_arg(s, optional=True)
     s.add_argument("-o", "--out", default="dist/CableStation.fmu", metavar="FILE.fmu",

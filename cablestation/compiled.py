@@ -49,21 +49,21 @@ def kernel():
 
 
 def core_path():
-    """Where the core's sources are copied: cache_dir()/core-<hash>/, the hash covering every
+    """Where the core's sources are copied: cache_dir()/compiled-<hash>/, the hash covering every
     source of the core and numba's version (numba's cache does not notice a change in a
-    function that a cached one calls, so a change anywhere gives a new folder)."""
+    function that a cached one calls, nor in its module's name, so a change gives a new folder)."""
     import numba
 
     digest = hashlib.sha256(numba.__version__.encode())
     for name, data in CORE_SOURCES.items():
         digest.update(name.encode() + b"\0" + data)
     tag = digest.hexdigest()[:16]
-    return cache_dir() / f"core-{tag}", tag
+    return cache_dir() / f"compiled-{tag}", tag
 
 
 def core(cache=True):
     """The compiled core: every module of :mod:`cablestation.core`, copied to :func:`core_path`
-    and imported there as the package ``cablestation_core_<hash>``, with each of its functions
+    and imported there as the package ``cablestation_compiled_<hash>``, with each of its functions
     compiled by numba (lazily, on first call) and every call between them bound to the compiled
     copies. The kernel's primitives are bound to the compiled path's (``rhs = rhs_numba`` ...).
     ``cache=False`` gives a separate copy compiled afresh, whose LLVM IR is complete (numba's
@@ -87,7 +87,8 @@ def _load_core(cache):
             tmp = target.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_bytes(data)
             os.replace(tmp, target)    # atomic: a concurrent process sees the old file or the new
-    package = f"cablestation_core_{tag}" + ("" if cache else "_fresh")
+    # not cablestation_core_<tag>: that is the name a Python-slave FMU gives the core it carries
+    package = f"cablestation_compiled_{tag}" + ("" if cache else "_fresh")
     if package not in sys.modules:
         pkg = types.ModuleType(package)
         pkg.__path__, pkg.__package__ = [str(folder)], package

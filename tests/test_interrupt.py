@@ -51,7 +51,17 @@ def test_chunks_give_the_same_states_to_the_bit(start, monkeypatch):
     assert np.array_equal(Y1, Y2) and whole.nfev == chunked.nfev and whole.events == chunked.events
 
 
-def test_a_keyboard_interrupt_stops_a_long_compiled_run(start):
+@pytest.fixture
+def python_sigint_handler():
+    """Python's own SIGINT handler, as a command has it, for the test's duration (interrupt_main
+    does nothing where SIGINT is ignored or at the system's default)."""
+    import signal
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_a_keyboard_interrupt_stops_a_long_compiled_run(start, python_sigint_handler):
     prop = compiled_propagator(*start)
     prop.run(np.array([0.0, 1.0]))               # the compiled module is loaded, not timed here
     timer = threading.Timer(0.3, _thread.interrupt_main)     # SIGINT's handler, as Ctrl-C calls it

@@ -172,7 +172,7 @@ def test_a_point_past_its_time_limit_is_recorded_and_the_next_one_runs(tmp_path,
     s = sweep.load_sweep(write(tmp_path / "s.toml", """
 case = "fig3"
 scenario = "case1"
-t_end = 3000.0
+t_end = 300000.0
 [units]
 angle = "deg"
 [grid]
