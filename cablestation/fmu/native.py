@@ -18,6 +18,7 @@ The object is the same for every case (the number of cables is read from the blo
 time), so it is emitted once per machine and core version and kept in the cache folder.
 """
 
+import functools
 import hashlib
 import json
 import os
@@ -115,15 +116,22 @@ def missing(platform="linux64"):
 def _probe_cxx(platform):
     """numba's runtime is C++: the C compiler must also compile C++ (gcc needs its g++ part)."""
     cc = _compiler(platform)
+    if not _compiles_cxx(tuple(cc)):
+        package = "g++" if platform == "linux64" else "g++-mingw-w64-x86-64"
+        return f"{cc[0]} cannot compile C++ for numba's runtime (install {package})"
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def _compiles_cxx(cc):
+    """Whether the compiler command ``cc`` compiles a C++ probe (asked once per command: a build
+    asks for each platform, and before it the build's notice does)."""
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "probe.cpp"
         src.write_text("#include <atomic>\nstd::atomic_size_t n;\nextern \"C\" int probe(void) { return (int)++n; }\n")
         proc = subprocess.run([*cc, "-x", "c++", "-c", str(src), "-o", str(Path(tmp) / "probe.o")],
                               capture_output=True, text=True)
-    if proc.returncode != 0:
-        package = "g++" if platform == "linux64" else "g++-mingw-w64-x86-64"
-        return f"{cc[0]} cannot compile C++ for numba's runtime (install {package})"
-    return None
+    return proc.returncode == 0
 
 
 # ---------------------------------------------------------------- the core as an object file
