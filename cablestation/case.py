@@ -11,6 +11,8 @@ import numpy as np
 from .defaults import T_END
 from .errors import CaseError
 
+MAX_SEGMENTS = 1000
+"""The most segments a cable may have (docs/cables.md)."""
 Q_NAMES = ("phi1", "phi2", "phi3", "r1", "r2", "r3", "theta1", "theta2", "theta3")
 """Names of the linear model's coordinates q = (φ', r, θ') (eq 80)."""
 Q_PHI, Q_R, Q_THETA = slice(0, 3), slice(3, 6), slice(6, 9)
@@ -152,6 +154,20 @@ class Scenario:
 
 
 @dataclass(frozen=True)
+class Declared:
+    """A heavy-cable case's bodies and attachments as declared, before the cables' end halves
+    were lumped into the bodies (docs/cables.md); ``c1``, ``c2`` are where the new centres of
+    mass are in each body's axes relative to the declared ones [m]."""
+
+    body1: Body
+    body2: Body
+    a: np.ndarray
+    b: np.ndarray
+    c1: np.ndarray
+    c2: np.ndarray
+
+
+@dataclass(frozen=True)
 class Case:
     """Two bodies joined by N cables, spinning at Omega about z (Fig. 2).
 
@@ -178,17 +194,48 @@ class Case:
     description: str = ""
     units: dict = field(default_factory=dict, compare=False)
     orbit: Orbit | None = None
+    cable_mass: np.ndarray | None = None
+    segments: np.ndarray | None = None
+    declared: "Declared | None" = None
 
     def __post_init__(self):
-        if self.damping is None:
-            object.__setattr__(self, "damping", np.zeros(len(np.atleast_1d(self.l0))))
+        n = len(np.atleast_1d(self.l0))
+        for name, default in (("damping", 0.0), ("cable_mass", 0.0), ("segments", 1)):
+            value = getattr(self, name)
+            # a massless case's defaults follow a change of N (dataclasses.replace with new cables)
+            if value is None or (name != "damping" and _all_equal(value, default) and np.shape(value) != (n,)):
+                object.__setattr__(self, name, np.full(n, default))
         problems = validate(self)
         if problems:
             raise CaseError(problems, source=self.name)
-        for name in ("a", "b", "AE", "l0", "damping"):
+        for name in ("a", "b", "AE", "l0", "damping", "cable_mass"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        seg = np.array(self.segments, dtype=int)
+        seg.setflags(write=False)
+        object.__setattr__(self, "segments", seg)
+        if self.declared is None and np.any(self.cable_mass > 0):
+            self._lump()
+
+    def _lump(self):
+        """Put the cables' end halves into the bodies (chains.lump) and keep what was declared."""
+        from .chains import lump
+
+        m1, I1, c1, m2, I2, c2 = lump(self.body1.mass, self.body1.inertia, self.body2.mass, self.body2.inertia,
+                                      self.a, self.b, self.cable_mass, self.segments)
+        object.__setattr__(self, "declared", Declared(self.body1, self.body2, self.a, self.b, c1, c2))
+        for name, value in (("body1", Body(m1, I1)), ("body2", Body(m2, I2)), ("a", self.a - c1),
+                            ("b", self.b - c2)):
+            if isinstance(value, np.ndarray):
+                value = np.array(value)
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @property
+    def heavy(self) -> bool:
+        """Whether any cable has interior nodes (chains.py); False: the paper's massless model."""
+        return bool(np.any((self.cable_mass > 0) & (self.segments > 1)))
 
     @property
     def N(self) -> int:
@@ -219,6 +266,13 @@ class Case:
         except KeyError:
             known = ", ".join(sorted(self.scenarios)) or "none"
             raise CaseError([f"scenario: unknown scenario {name!r} (known: {known})"], self.name) from None
+
+
+def _all_equal(value, default):
+    try:
+        return bool(np.all(np.asarray(value, float) == default))
+    except (TypeError, ValueError):
+        return False
 
 
 def _finite_array(problems, field_name, value, shape):
@@ -280,6 +334,17 @@ def validate(case):
     if damping is not None:
         for i in np.flatnonzero(damping < 0):
             problems.append(f"cable[{i + 1}].damping: must be >= 0, got {damping[i]}")
+    mass = getattr(case, "cable_mass", None)
+    mass = None if mass is None else _finite_array(problems, "cable.mass", mass, (N,))
+    if mass is not None:
+        for i in np.flatnonzero(mass < 0):
+            problems.append(f"cable[{i + 1}].mass: must be >= 0, got {mass[i]}")
+    segments = getattr(case, "segments", None)
+    segments = None if segments is None else _finite_array(problems, "cable.segments", segments, (N,))
+    if segments is not None:
+        for i in np.flatnonzero(~((segments >= 1) & (segments == np.round(segments)) & (segments <= MAX_SEGMENTS))):
+            problems.append(f"cable[{i + 1}].segments: must be a whole number from 1 to {MAX_SEGMENTS}, "
+                            f"got {segments[i]}")
     orbit = getattr(case, "orbit", None)
     if orbit is not None and not isinstance(orbit, Orbit):
         problems.append(f"orbit: expected an Orbit or None, got {orbit!r}")

@@ -39,7 +39,7 @@ UNIT_KEYS = {
 TOP_KEYS = {"name", "description", "tension_only", "spin_rate", "units", "body1", "body2", "cable", "scenario",
             "orbit"}
 BODY_KEYS = {"mass", "inertia"}
-CABLE_KEYS = {"a", "b", "AE", "l0", "damping"}
+CABLE_KEYS = {"a", "b", "AE", "l0", "damping", "mass", "segments"}
 SCENARIO_KEYS = {"description", "separation", "rates", "dq", "t_end", "winch", "cut", "orbit"}
 ORBIT_KEYS = {"rate", "tilt", "anomaly"}
 WINCH_KEYS = {"cable", "t", "l0"}
@@ -206,7 +206,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
     if not isinstance(cable_list, list) or not cable_list:
         problems.append("cable: at least one [[cable]] table is needed")
         cable_list = []
-    cab = {"a": [], "b": [], "AE": [], "l0": [], "damping": []}
+    cab = {"a": [], "b": [], "AE": [], "l0": [], "damping": [], "cable_mass": [], "segments": []}
     for i, table in enumerate(cable_list, start=1):
         where = f"cable[{i}]."
         if not isinstance(table, dict):
@@ -216,6 +216,8 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         for key, shape in (("a", (3,)), ("b", (3,)), ("AE", ()), ("l0", ())):
             cab[key].append(required(table, key, where, shape))
         cab["damping"].append(number(where + "damping", table.get("damping", 0.0)))
+        cab["cable_mass"].append(number(where + "mass", table.get("mass", 0.0)))
+        cab["segments"].append(number(where + "segments", table.get("segments", 1)))
     Omega = required(data, "spin_rate", "")
     tension_only = data.get("tension_only", True)
     if not isinstance(tension_only, bool):
@@ -280,6 +282,7 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
                     body2=Body(si(bodies[1][0], "mass"), si(bodies[1][1], "inertia")),
                     a=si(raw.a, "length"), b=si(raw.b, "length"), AE=si(raw.AE, "force"), l0=si(raw.l0, "length"),
                     damping=si(raw.damping, "damping"), Omega=si(Omega, "rate"),
+                    cable_mass=si(raw.cable_mass, "mass"), segments=raw.segments,
                     tension_only=tension_only, scenarios=scenarios, description=str(data.get("description", "")),
                     units={k: (v, factor[k]) for k, v in data.get("units", {}).items() if k in UNIT_KEYS},
                     orbit=orbit_si(orbit))

@@ -21,16 +21,18 @@ orientation; where Newton from the design orientation reached another one (flipp
 compressed cables), :attr:`Equilibrium.notes` says so.
 """
 
+import dataclasses
 from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
 
 from . import cables
+from . import chains as lumped
 from .case import Q_PHI, Q_R, Q_THETA, unstretched_x
 from .defaults import EQ_MAX_ITER, EQ_TOL
 from .errors import ConvergenceError, InputError, NoEquilibriumError
-from .rotations import euler123, euler123_partials
+from .rotations import S_matrix, euler123, euler123_partials
 
 Y_INDEX = 4
 """Index of y in p. A rigid turn of the whole system about z changes (φ3, y, θ3) together
@@ -222,6 +224,10 @@ class Equilibrium(EquilibriumPoint):
     notes : tuple of str
         What the caller should know: another equilibrium reached first, compressed two-sided
         cables, bodies turned past 90°.
+    nodes : ndarray, shape (n, 3), or None
+        With heavy cables (docs/cables.md): the interior nodes' positions, spin frame about the
+        system's centre of mass [m]; ``tensions`` are then at body 1's ends, ``tensions_b`` at
+        body 2's, ``segment_tensions`` (S,) every segment's, ``lengths`` along each chain.
     """
 
     lengths: np.ndarray
@@ -233,6 +239,9 @@ class Equilibrium(EquilibriumPoint):
     tol: float
     history: tuple
     notes: tuple = ()
+    nodes: np.ndarray = None
+    segment_tensions: np.ndarray = None
+    tensions_b: np.ndarray = None
 
     @property
     def slack(self):
@@ -305,6 +314,8 @@ def solve(case, p0=None, tol=DEFAULT_TOL, max_iter=DEFAULT_MAX_ITER):
         p = np.array(p0, dtype=float)
         if p.shape != (9,) or not np.all(np.isfinite(p)):
             raise InputError(f"p0: expected 9 finite numbers, got {np.asarray(p0).tolist()!r}")
+    if case.heavy:
+        return _solve_heavy(case, solve(_massless(case), p0, tol, max_iter), tol, max_iter)
     direct = _solve_active(case, p, np.ones(case.N, bool), tol, max_iter, log, "newton")
     notes = []
     if direct is not None and _on_design_branch(case, *direct):
@@ -670,3 +681,194 @@ def _result(case, p, active, tol, log, stretch, steps, notes):
     return Equilibrium(p=p, A=A, B=B, tensions=t, lengths=L, active=active, iterations=log.newton,
                        stretch_iterations=stretch, continuation_steps=steps, residual_norm=norm, tol=tol,
                        history=tuple(log.entries), notes=tuple(notes))
+
+
+# ---------------------------------------------------------------- heavy cables (docs/cables.md)
+def _massless(case):
+    """The case with its bodies as lumped (end halves in) and massless cables: the start of
+    :func:`_solve_heavy`."""
+    return dataclasses.replace(case, cable_mass=np.zeros(case.N))
+
+
+def heavy_residual(case, ch, z):
+    """f(z) of the steady spin with heavy cables, z = (p, x_1 .. x_n) (9 + 3n,): eq 26's rows
+    for the bodies with the end segments' forces (the R rows μ (F1/m1 - F2/m2) - μ Ω² (x, y, 0),
+    which are eq 26's when F2 = -F1), then per node -f_j - μ_j Ω² (x_j, y_j, 0). Two-sided
+    segments; complex-safe (complex-step derivatives)."""
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    A, B = euler123(p[0:3]), euler123(p[6:9])
+    f, _, _, _ = _heavy_forces(case, ch, A, B, p[3:6], X)
+    N, W2 = case.N, case.Omega**2
+    mu = ch.m1 * ch.m2 / (ch.m1 + ch.m2)
+    F1, F2 = f[:N].sum(axis=0), f[N:2 * N].sum(axis=0)
+    perp = np.array([1.0, 1.0, 0.0])
+    return np.concatenate([
+        _dynamic_torque(case.Omega, case.body1.inertia, A) - _cross(case.a, f[:N] @ A.T).sum(axis=0),
+        mu * (F1 / ch.m1 - F2 / ch.m2) - mu * W2 * p[3:6] * perp,
+        _dynamic_torque(case.Omega, case.body2.inertia, B) - _cross(case.b, f[N:2 * N] @ B.T).sum(axis=0),
+        (-f[2 * N:] - W2 * ch.mu[:, None] * X * perp).ravel()])
+
+
+def _heavy_forces(case, ch, A, B, R, X):
+    """Forces on the points, the points, the segment vectors and tensions (two-sided) at a
+    configuration (chains.py)."""
+    P = lumped.points(ch, case.a, case.b, A, B, R, X)
+    l = P[ch.to] - P[ch.frm]
+    L = np.sqrt(np.sum(l * l, axis=1))
+    AE, l0 = case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable]
+    t = AE / l0 * (L - l0)
+    return lumped.point_forces(ch, P, l * (t / L)[:, None]), P, l, t
+
+
+def heavy_jacobian(case, ch, z):
+    """∂f/∂z of :func:`heavy_residual`, analytic: the segments' part from chains.stiffness_partials
+    (in q, its rotation columns turned to Euler angles by S(φ), S(θ), eqs 69, 85-86), the
+    bodies' dynamic part ∇d (eq 32) and the nodes' centrifugal -μ_j Ω² (1, 1, 0)."""
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    A, B = euler123(p[0:3]), euler123(p[6:9])
+    f, P, l, t = _heavy_forces(case, ch, A, B, p[3:6], X)
+    L = np.linalg.norm(l, axis=1)
+    Kseg = lumped.axial_stiffness(case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable], l, L,
+                                  np.ones(ch.S, bool))
+    J, _ = lumped.stiffness_partials(ch, case.a, case.b, A, B, P, l * (t / L)[:, None], Kseg)
+    J[:, 0:3] = J[:, 0:3] @ S_matrix(p[0:3])
+    J[:, 6:9] = J[:, 6:9] @ S_matrix(p[6:9])
+    J[:9, :9] += grad_d(case, p)
+    W2 = case.Omega**2
+    for j in range(ch.n):
+        J[9 + 3 * j, 9 + 3 * j] -= ch.mu[j] * W2
+        J[10 + 3 * j, 10 + 3 * j] -= ch.mu[j] * W2
+    return J
+
+
+def heavy_start(case, ch, e):
+    """z0: the massless equilibrium e with each cable's nodes evenly on its chord; the bodies'
+    centres follow from the system's centre at the origin (r1 = -(m2 R + Σ μ x)/(m1 + m2))."""
+    N = case.N
+    c1 = case.a @ e.A
+    chord = e.R + case.b @ e.B - c1
+    frac = np.concatenate([np.arange(1, ch.M[i]) / ch.M[i] for i in range(N)])
+    rel = c1[ch.node_cable] + frac[:, None] * chord[ch.node_cable]      # x_j - r1
+    r1 = -(ch.m2 * e.R + ch.mu @ rel) / (ch.m1 + ch.m2 + ch.mu.sum())
+    return np.concatenate([np.asarray(e.p, float), (r1 + rel).ravel()])
+
+
+def heavy_tolerances(case, ch, z):
+    """Reference size and rounding floor of each row of :func:`heavy_residual` (as
+    :func:`tolerances`): forces and torques present, and eps k L per segment."""
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    A, B = euler123(p[0:3]), euler123(p[6:9])
+    _, P, l, t = _heavy_forces(case, ch, A, B, p[3:6], X)
+    L = np.linalg.norm(l, axis=1)
+    k = case.AE[ch.cable] / (case.l0[ch.cable] / ch.M[ch.cable])
+    rounding = FLOOR_FACTOR * np.finfo(float).eps * k * (L + np.linalg.norm(P[ch.frm], axis=1))
+    N, W2 = case.N, case.Omega**2
+    at = np.abs(t)
+    first = np.flatnonzero(ch.first)
+    last = np.r_[first[1:], ch.S] - 1
+    na, nb = np.linalg.norm(case.a, axis=1), np.linalg.norm(case.b, axis=1)
+    Rn = float(np.linalg.norm(p[3:6]))
+    node_t, node_r = np.zeros(ch.n), np.zeros(ch.n)
+    inner = ch.to >= 2 * N
+    np.add.at(node_t, ch.to[inner] - 2 * N, at[inner])
+    np.add.at(node_r, ch.to[inner] - 2 * N, rounding[inner])
+    outer = ch.frm >= 2 * N
+    np.add.at(node_t, ch.frm[outer] - 2 * N, at[outer])
+    np.add.at(node_r, ch.frm[outer] - 2 * N, rounding[outer])
+    ref = np.r_[np.full(3, W2 * _size(case.body1.inertia) + at[first] @ na),
+                np.full(3, case.m * W2 * Rn + at[first].sum() + at[last].sum()),
+                np.full(3, W2 * _size(case.body2.inertia) + at[last] @ nb),
+                np.repeat(ch.mu * W2 * np.linalg.norm(X, axis=1) + node_t, 3)]
+    floor = np.r_[np.full(3, rounding[first] @ na), np.full(3, rounding[first].sum() + rounding[last].sum()),
+                  np.full(3, rounding[last] @ nb), np.repeat(node_r, 3)]
+    return ref, floor
+
+
+def _heavy_newton(case, ch, z, tol, max_iter, log, label):
+    """Globalised Newton on :func:`heavy_residual` (as :func:`_newton`: rows scaled by the
+    tolerance, columns by |R|, y held at 0, bounded steps, Armijo backtracking); (z, converged)."""
+    z = z.copy()
+    z[Y_INDEX] = 0.0
+    keep = np.r_[FREE, np.arange(9, len(z))]
+    for it in range(max_iter + 1):
+        f = heavy_residual(case, ch, z)
+        ref, floor = heavy_tolerances(case, ch, z)
+        log.add(f"{label} {it}", np.max(np.abs(f) / ref), z[:9])
+        if not np.all(np.isfinite(f)):
+            return z, False
+        if np.all(np.abs(f) <= tol * ref + floor):
+            return z, True
+        if it == max_iter:
+            return z, False
+        Lc = max(float(np.linalg.norm(z[3:6])), 1e-300)
+        row = 1.0 / (tol * ref + floor)
+        col = np.r_[np.ones(3), np.full(3, Lc), np.ones(3), np.full(3 * ch.n, Lc)]
+        Js = (heavy_jacobian(case, ch, z) * row[:, None] * col[None, :])[:, keep]
+        gs = f * row
+        step = np.zeros(len(z))
+        step[keep] = -np.linalg.lstsq(Js, gs, rcond=None)[0] * col[keep]
+        lengths = np.r_[3:6, 9:len(z)]
+        big = max(np.abs(step[ANGLES]).max() / MAX_ANGLE_STEP, np.abs(step[lengths]).max() / (0.25 * Lc), 1.0)
+        step /= big
+        merit, alpha = gs @ gs, 1.0
+        for _ in range(30):
+            zt = z + alpha * step
+            gt = heavy_residual(case, ch, zt) * row
+            if np.isfinite(gt @ gt) and gt @ gt <= (1 - 1e-4 * alpha) * merit:
+                break
+            alpha *= 0.5
+        else:
+            return z, False
+        z = zt
+    return z, False
+
+
+def _solve_heavy(case, e, tol, max_iter):
+    """The heavy-cable equilibrium from the massless one ``e`` of the lumped bodies: Newton on
+    (p, nodes) from the nodes on the chords, with continuation in the nodes' mass (0 -> 1) if
+    Newton alone stalls."""
+    if e.slack:
+        raise NoEquilibriumError(
+            f"{case.name}: cables {[i + 1 for i in e.slack]} are slack at the massless equilibrium; a slack heavy "
+            "cable's hanging shape is not modelled (docs/cables.md)")
+    ch = lumped.chains(case)
+    log = _Log()
+    z0 = heavy_start(case, ch, e)
+    z, ok = _heavy_newton(case, ch, z0, tol, max_iter, log, "nodes newton")
+    steps = 0
+    if not ok:
+        z, lam, step = z0, 0.0, 0.25
+        while lam < 1.0:
+            trial = min(1.0, lam + step)
+            zt, ok = _heavy_newton(case, ch._replace(mu=ch.mu * trial), z, tol, max_iter, log, f"mass x{trial:.3g} newton")
+            if ok:
+                z, lam, steps = zt, trial, steps + 1
+                step = min(2 * step, 0.5)
+            elif step < 1e-3:
+                raise ConvergenceError(f"{case.name}: the heavy cables' equilibrium was not found (continuation in "
+                                       f"the cable mass stopped at {lam:.3g} of it); try more segments or a "
+                                       "looser tol", log.entries, z[:9])
+            else:
+                step /= 4
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    A, B = euler123(p[0:3]), euler123(p[6:9])
+    _, P, l, t = _heavy_forces(case, ch, A, B, p[3:6], X)
+    Ls = np.linalg.norm(l, axis=1)
+    first = np.flatnonzero(ch.first)
+    last = np.r_[first[1:], ch.S] - 1
+    ref, _ = heavy_tolerances(case, ch, z)
+    notes = list(e.notes)
+    if np.any(t < 0):
+        notes.append(f"segments of cables {sorted({int(i) + 1 for i in ch.cable[t < 0]})} are in compression")
+    lengths = np.zeros(case.N)
+    np.add.at(lengths, ch.cable, Ls)
+    arrays = [np.array(v) for v in (p, A, B, t[first], lengths, np.ones(case.N, bool), X, t, t[last])]
+    for arr in arrays:
+        arr.setflags(write=False)
+    p, A, B, t1, lengths, active, X, ts, t2 = arrays
+    return Equilibrium(p=p, A=A, B=B, tensions=t1, lengths=lengths, active=active,
+                       iterations=e.iterations + log.newton, stretch_iterations=e.stretch_iterations,
+                       continuation_steps=e.continuation_steps + steps,
+                       residual_norm=float(np.max(np.abs(heavy_residual(case, ch, z)) / ref)), tol=tol,
+                       history=e.history + tuple(log.entries), notes=tuple(notes), nodes=X, segment_tensions=ts,
+                       tensions_b=t2)

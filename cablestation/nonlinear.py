@@ -16,6 +16,10 @@ name        size   meaning
 
 Quaternions integrate the attitudes without Euler-angle singularities; the RHS divides by
 |q|² so the attitude matrices stay orthogonal whatever the integrator does to |q|.
+
+With heavy cables (docs/cables.md, :mod:`cablestation.chains`) the state goes on with the n
+interior nodes: their positions x (3n, node by node, cable by cable, spin frame about the
+system's centre of mass) then their velocities ẋ (3n): :func:`node_slices`.
 """
 
 from typing import NamedTuple
@@ -23,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import cables
+from . import chains as lumped
 from .core import orbit as gg
 from .rotations import quat_rows, quat_to_A
 
@@ -42,6 +47,11 @@ class StateLayout(NamedTuple):
 SLICES = StateLayout()
 """The state layout by name: ``y[SLICES.R]``, ``Y[:, SLICES.omega1]``."""
 NSTATE = SLICES.size
+
+
+def node_slices(n):
+    """Where n nodes' positions and velocities sit in the state: (slice x, slice ẋ), 3n each."""
+    return slice(NSTATE, NSTATE + 3 * n), slice(NSTATE + 3 * n, NSTATE + 6 * n)
 _ONES3 = np.ones(3)
 SCALAR_MAX_CABLES = 12
 """Up to this many cables the RHS runs cable by cable on floats (see benchmarks/bench_core.py)."""
@@ -118,6 +128,11 @@ class Model:
         self.set_torques(np.zeros(3), np.zeros(3))
         # Few cables: the cable-by-cable float formulation beats numpy's per-call overhead.
         self._scalar = case.N <= SCALAR_MAX_CABLES if scalar is None else scalar
+        self.chains = lumped.chains(case)
+        self.size = NSTATE + (0 if self.chains is None else 6 * self.chains.n)
+        if self.chains is not None:
+            self._scalar = False
+            self.X, self.V = node_slices(self.chains.n)
         self.set_cables(0.0, case.l0, np.zeros(case.N), np.ones(case.N, bool))
 
     def set_torques(self, T1, T2):
@@ -132,6 +147,8 @@ class Model:
         self.l0 = np.array(l0, dtype=float)
         self.l0dot = np.array(l0dot, dtype=float)
         self.alive = np.array(alive, dtype=bool)
+        if self.chains is not None:
+            self._segments = lumped.segment_laws(self.chains, self.AE, self.l0, self.l0dot, self.c, self.alive)
         self._table = (cables.scalar_table(self.a, self.b, self.AE, self.l0, self.l0dot, self.c, self.alive)
                        if self._scalar else None)
 
@@ -163,7 +180,9 @@ class Model:
         return AB, l, L, t, l * (t / L)[:, None]
 
     def rhs(self, t, y):
-        """dy/dt at time t (s) and state y, shape (20,)."""
+        """dy/dt at time t (s) and state y, shape (size,)."""
+        if self.chains is not None:
+            return self._rhs_chains(t, y)
         s = y.tolist()
         Om, m = self.Omega, self.m
         w1, w2 = s[SLICES.omega1], s[SLICES.omega2]
@@ -200,6 +219,61 @@ class Model:
                -F3 / m]
             + _quat_rate(s[SLICES.quat2], w2r)
             + _euler(self._I[1], self._Iinv[1], w2, [T2[0] + Te2[0], T2[1] + Te2[1], T2[2] + Te2[2]]))
+
+    def chain_forces(self, t, y):
+        """Everything about the segments at one state of a heavy-cable model (docs/cables.md):
+        A, B, the points P (2N + n, 3), segment vectors l (S, 3), lengths L (S,), tensions (S,)
+        and the forces on the points f (2N + n, 3)."""
+        ch = self.chains
+        A, B = quat_to_A(y[SLICES.quat1]), quat_to_A(y[SLICES.quat2])
+        X = y[self.X].reshape(ch.n, 3)
+        P = lumped.points(ch, self.a, self.b, A, B, y[SLICES.R], X)
+        l = P[ch.to] - P[ch.frm]
+        L = np.sqrt(np.sum(l * l, axis=1))
+        AE, l0, l0dot, c, alive = self._segments
+        l0 = l0 + l0dot * (t - self.t_ref)
+        Ldot = None
+        if self.damped:
+            Om = self.Omega
+            Vp = lumped.point_velocities(ch, self.a, self.b, A, B, y[SLICES.Rdot], y[self.V].reshape(ch.n, 3),
+                                         y[SLICES.omega1] - Om * A[:, 2], y[SLICES.omega2] - Om * B[:, 2])
+            Ldot = np.sum(l * (Vp[ch.to] - Vp[ch.frm]), axis=1) / L
+        tn = cables.tensions(AE, l0, L, self.tension_only, c, Ldot, l0dot, alive)
+        return A, B, P, l, L, tn, lumped.point_forces(ch, P, l * (tn / L)[:, None])
+
+    def _rhs_chains(self, t, y):
+        """dy/dt with heavy cables: eqs 1, 2 with the end segments' torques, R̈ = Ω-terms +
+        F2/m2 - F1/m1 and ẍ_j = Ω-terms + f_j/μ_j (docs/cables.md)."""
+        ch, N, Om = self.chains, self.case.N, self.Omega
+        A, B, P, _, _, _, f = self.chain_forces(t, y)
+        F1, F2 = f[:N].sum(axis=0), f[N:2 * N].sum(axis=0)
+        T1 = np.cross(self.a, f[:N] @ A.T).sum(axis=0)                 # eq 11: a × A f
+        T2 = np.cross(self.b, f[N:2 * N] @ B.T).sum(axis=0)            # eq 12: b × B f (f on body 2)
+        X = y[self.X].reshape(ch.n, 3)
+        acc_R = F2 / ch.m2 - F1 / ch.m1
+        acc_X = f[2 * N:] / ch.mu[:, None]
+        if self.n != 0.0:                                            # on an orbit (docs/orbit.md)
+            A_, B_ = A.tolist(), B.tolist()
+            gx, gy, gz, G1, G2 = self._gravity_gradient(t, y[SLICES.R].tolist(), A_, B_)
+            acc_R = acc_R + np.array([gx, gy, gz]) / self.m
+            o = gg.vertical_spin(float(t), self.n, self.tilt, self.anomaly, Om)
+            acc_X = acc_X + np.array([gg.relative_force(1.0, self.n, *o, *x) for x in X.tolist()])
+            T1, T2 = T1 + G1, T2 + G2
+        Te1, Te2 = self._T_ext
+        w1, w2 = y[SLICES.omega1].tolist(), y[SLICES.omega2].tolist()
+        w1r = [w1[k] - Om * A[k, 2] for k in range(3)]
+        w2r = [w2[k] - Om * B[k, 2] for k in range(3)]
+        V = y[self.V].reshape(ch.n, 3)
+        out = np.empty(self.size)
+        out[SLICES.quat1] = _quat_rate(y[SLICES.quat1], w1r)
+        out[SLICES.omega1] = _euler(self._I[0], self._Iinv[0], w1, (T1 + Te1).tolist())
+        out[SLICES.R] = y[SLICES.Rdot]
+        out[SLICES.Rdot] = _frame_acceleration(Om, y[SLICES.R], y[SLICES.Rdot]) + acc_R      # eq 8
+        out[SLICES.quat2] = _quat_rate(y[SLICES.quat2], w2r)
+        out[SLICES.omega2] = _euler(self._I[1], self._Iinv[1], w2, (T2 + Te2).tolist())
+        out[self.X] = y[self.V]
+        out[self.V] = (_frame_acceleration(Om, X.T, V.T).T + acc_X).ravel()
+        return out
 
     def _vertical(self, t, A, B):
         """ô at time t in the spin frame's axes and in each body's (A, B: nested 3x3 lists)."""
@@ -243,7 +317,11 @@ class Model:
 
     def _cable_quantities(self, Y, cab):
         """L, dL/dt (None without damping), the tensions t and the elastic tensions
-        t_e = AE (L - l0) / l0 of states Y (n, 20) with cable inputs ``cab`` (n, N)."""
+        t_e = AE (L - l0) / l0 of states Y (n, size) with cable inputs ``cab`` (n, N), for each
+        segment (n, S) (each cable is one segment without heavy cables); and ``cab`` per
+        segment (:func:`cablestation.chains.segment_laws`)."""
+        if self.chains is not None:
+            return self._segment_quantities(Y, cab)
         A, B = quat_to_A(Y[:, SLICES.quat1]), quat_to_A(Y[:, SLICES.quat2])
         l = Y[:, None, SLICES.R] + self.b @ B - self.a @ A             # eq 15, (n, N, 3)
         L = np.sqrt(np.sum(l * l, axis=2))
@@ -255,7 +333,28 @@ class Model:
                     - np.cross(w1[:, None, :], self.a[None]) @ A)
             Ldot = np.sum(l * ldot, axis=2) / L
         t = cables.tensions(self.AE, cab.l0, L, self.tension_only, self.c, Ldot, cab.l0dot, cab.alive)
-        return L, Ldot, t, self.AE / cab.l0 * (L - cab.l0)
+        return L, Ldot, t, self.AE / cab.l0 * (L - cab.l0), cab
+
+    def _segment_quantities(self, Y, cab):
+        ch = self.chains
+        AE, _, _, c, _ = self._segments
+        seg = Cables(cab.l0[:, ch.cable] / ch.M[ch.cable], cab.l0dot[:, ch.cable] / ch.M[ch.cable],
+                     cab.alive[:, ch.cable] | ~ch.first)
+        n = len(Y)
+        L, Ldot, t = np.empty((n, ch.S)), np.empty((n, ch.S)) if self.damped else None, np.empty((n, ch.S))
+        Om = self.Omega
+        for j, y in enumerate(Y):
+            A, B = quat_to_A(y[SLICES.quat1]), quat_to_A(y[SLICES.quat2])
+            P = lumped.points(ch, self.a, self.b, A, B, y[SLICES.R], y[self.X].reshape(ch.n, 3))
+            l = P[ch.to] - P[ch.frm]
+            L[j] = np.sqrt(np.sum(l * l, axis=1))
+            if self.damped:
+                Vp = lumped.point_velocities(ch, self.a, self.b, A, B, y[SLICES.Rdot], y[self.V].reshape(ch.n, 3),
+                                             y[SLICES.omega1] - Om * A[:, 2], y[SLICES.omega2] - Om * B[:, 2])
+                Ldot[j] = np.sum(l * (Vp[ch.to] - Vp[ch.frm]), axis=1) / L[j]
+            t[j] = cables.tensions(AE, seg.l0[j], L[j], self.tension_only, c, None if Ldot is None else Ldot[j],
+                                   seg.l0dot[j], seg.alive[j])
+        return L, Ldot, t, AE / seg.l0 * (L - seg.l0), seg
 
     def _cab(self, n, cab):
         """The cable inputs for n states: ``cab`` as given, else the model's at t_ref."""
@@ -264,36 +363,61 @@ class Model:
         return Cables(*(np.broadcast_to(x, (n, len(self.AE))) for x in cab))
 
     def cable_tensions(self, Y, cab=None):
-        """Cable lengths L [m] and tensions t [N], each (n, N), of many states Y (n, 20) (eqs 13-15),
-        with the cable inputs ``cab`` (:class:`Cables`, (N,) or (n, N); default the model's at t_ref)."""
-        L, _, t, _ = self._cable_quantities(Y, self._cab(len(Y), cab))
-        return L, t
+        """Cable lengths L [m] and tensions t [N], each (n, N), of many states Y (n, size) (eqs 13-15),
+        with the cable inputs ``cab`` (:class:`Cables`, (N,) or (n, N); default the model's at t_ref).
+        With heavy cables L is the length along the chain and t the tension at body 1's end
+        (:meth:`segment_tensions` has every segment's)."""
+        L, _, t, _, _ = self._cable_quantities(Y, self._cab(len(Y), cab))
+        if self.chains is None:
+            return L, t
+        ch = self.chains
+        total = np.zeros((len(Y), ch.N))
+        np.add.at(total.T, ch.cable, L.T)
+        return total, t[:, ch.first]
+
+    def segment_tensions(self, Y, cab=None):
+        """Every segment's tension (n, S) [N] (each cable is one segment without heavy cables)."""
+        return self._cable_quantities(Y, self._cab(len(Y), cab))[2]
+
+    def end_tensions(self, Y, cab=None):
+        """The tensions at body 2's end of each cable (n, N) [N] (at body 1's: :meth:`cable_tensions`)."""
+        t = self.segment_tensions(Y, cab)
+        return t if self.chains is None else t[:, np.r_[np.flatnonzero(self.chains.first)[1:], self.chains.S] - 1]
+
+    def deflections(self, Y):
+        """Each cable's largest distance of a node from its chord (n, N) [m] (docs/cables.md)."""
+        out = np.zeros((len(Y), self.case.N))
+        if self.chains is not None:
+            for j, y in enumerate(Y):
+                A, B = quat_to_A(y[SLICES.quat1]), quat_to_A(y[SLICES.quat2])
+                P = lumped.points(self.chains, self.a, self.b, A, B, y[SLICES.R], y[self.X].reshape(self.chains.n, 3))
+                out[j] = lumped.deflection(self.chains, P)
+        return out
 
     def strain_energy(self, Y, cab=None):
-        """Strain energy of the cables, U = Σ AE (L - l0)² / (2 l0) over the cables that are
-        stretched (all of them if not tension-only) and not cut [J], shape (n,) (docs/winches.md)."""
-        cab = self._cab(len(Y), cab)
-        L, _, _, _ = self._cable_quantities(Y, cab)
+        """Strain energy of the cables, U = Σ AE (L - l0)² / (2 l0) over the cables (segments)
+        that are stretched (all of them if not tension-only) and not cut [J], shape (n,)
+        (docs/winches.md)."""
+        L, _, _, _, cab = self._cable_quantities(Y, self._cab(len(Y), cab))
+        AE = self.AE if self.chains is None else self._segments[0]
         stretch = L - cab.l0
         if self.tension_only:
             stretch = np.maximum(stretch, 0.0)
-        return 0.5 * np.sum(np.where(cab.alive, self.AE / cab.l0 * stretch**2, 0.0), axis=1)
+        return 0.5 * np.sum(np.where(cab.alive, AE / cab.l0 * stretch**2, 0.0), axis=1)
 
     def winch_power(self, Y, cab=None):
         """The power the winches put into the system [W], shape (n,): Σ -(t + t_e ε / 2) l0dot
-        over the cables, ε = L / l0 - 1 (docs/winches.md); t_e ε / 2 counts only where the
-        cable holds strain energy."""
-        cab = self._cab(len(Y), cab)
-        L, _, t, te = self._cable_quantities(Y, cab)
+        over the cables (segments), ε = L / l0 - 1 (docs/winches.md); t_e ε / 2 counts only
+        where the cable holds strain energy."""
+        L, _, t, te, cab = self._cable_quantities(Y, self._cab(len(Y), cab))
         stored = cab.alive & ((L > cab.l0) | (not self.tension_only))
         eps = L / cab.l0 - 1.0
         return -np.sum((t + np.where(stored, 0.5 * te * eps, 0.0)) * cab.l0dot, axis=1)
 
     def dissipation(self, Y, cab=None):
         """The power the cables' damping dissipates [W], shape (n,): Σ (t - t_e)(dL/dt - l0dot)
-        over the stretched cables (docs/winches.md); zeros without damping."""
-        cab = self._cab(len(Y), cab)
-        L, Ldot, t, te = self._cable_quantities(Y, cab)
+        over the stretched cables (segments) (docs/winches.md); zeros without damping."""
+        L, Ldot, t, te, cab = self._cable_quantities(Y, self._cab(len(Y), cab))
         if Ldot is None:
             return np.zeros(len(Y))
         stored = cab.alive & ((L > cab.l0) | (not self.tension_only))
@@ -310,7 +434,21 @@ class Model:
         v = Y2[:, SLICES.Rdot] + self.Omega * np.column_stack([-R[:, 1], R[:, 0], np.zeros(len(Y2))])  # Ṙ + Ω ẑ × R
         E = (0.5 * (np.sum((w1 @ self.I1) * w1, axis=1) + np.sum((w2 @ self.I2) * w2, axis=1)
                     + self.m * np.sum(v * v, axis=1)) + self.strain_energy(Y2, cab))
+        if self.chains is not None:       # ½ Σ μ_j |v_j|² + ½ |Σ μ_j v_j|² / (m1 + m2) (docs/cables.md)
+            X, Vn = self._node_inertial(Y2)
+            S = np.einsum("j,njk->nk", self.chains.mu, Vn)
+            E = E + 0.5 * (np.einsum("j,njk,njk->n", self.chains.mu, Vn, Vn)
+                           + np.sum(S * S, axis=1) / (self.chains.m1 + self.chains.m2))
         return E if np.ndim(Y) == 2 else float(E[0])
+
+    def _node_inertial(self, Y2):
+        """The nodes' positions and inertial velocities ẋ + Ω ẑ × x, each (n, nodes, 3)."""
+        n = self.chains.n
+        X = Y2[:, self.X].reshape(len(Y2), n, 3)
+        V = Y2[:, self.V].reshape(len(Y2), n, 3).copy()
+        V[:, :, 0] -= self.Omega * X[:, :, 1]
+        V[:, :, 1] += self.Omega * X[:, :, 0]
+        return X, V
 
     def angular_momentum(self, t, Y):
         """Angular momentum about the system centre of mass, inertial frame [kg m²/s], of states
@@ -327,6 +465,11 @@ class Model:
                                R[:, 0] * v[:, 1] - R[:, 1] * v[:, 0]])
         H = ((Y2[:, None, SLICES.omega1] @ self.I1.T @ A)[:, 0] + (Y2[:, None, SLICES.omega2] @ self.I2.T @ B)[:, 0]
              + self.m * Rxv)
+        if self.chains is not None:       # Σ μ_j x_j × v_j + S × Ṡ / (m1 + m2) (docs/cables.md)
+            mu = self.chains.mu
+            X, Vn = self._node_inertial(Y2)
+            S, Sd = np.einsum("j,njk->nk", mu, X), np.einsum("j,njk->nk", mu, Vn)
+            H = H + np.einsum("j,njk->nk", mu, np.cross(X, Vn)) + np.cross(S, Sd) / (self.chains.m1 + self.chains.m2)
         c, s = np.cos(self.Omega * np.asarray(t, float)), np.sin(self.Omega * np.asarray(t, float))
         out = np.column_stack([c * H[:, 0] - s * H[:, 1], s * H[:, 0] + c * H[:, 1], H[:, 2]])
         return out if np.ndim(Y) == 2 else out[0]
@@ -336,6 +479,11 @@ class Model:
         at times t, shape (3,) or (n, 3) (pass H = :meth:`angular_momentum` if you have it)."""
         H = self.angular_momentum(t, Y) if H is None else np.asarray(H)
         return H / np.linalg.norm(H, axis=-1, keepdims=True)
+
+
+def _frame_acceleration(Om, x, v):
+    """The spin frame's Coriolis and centrifugal terms of eq 8, (2Ω v_y + Ω² x, -2Ω v_x + Ω² y, 0)."""
+    return np.array([2.0 * Om * v[1] + Om * Om * x[0], -2.0 * Om * v[0] + Om * Om * x[1], 0.0 * x[2]])
 
 
 def skew_T(w):

@@ -281,7 +281,7 @@ def rounding_floors(model, y, cab):
     rounded differently here and in the library (each by up to ~eps (|R| + |a_i| + |b_i|)), and the strain
     L_i - l0_i, taken between nearly equal numbers, carries that rounding into U (dU/dL = t_e)
     and the power (d/dL of (t + t_e ε / 2) l0dot ~ (AE / l0) (1 + ε) l0dot)."""
-    L, _, _, te = model._cable_quantities(y[None], Cables(*(np.asarray(x)[None] for x in cab)))
+    L, _, _, te, _ = model._cable_quantities(y[None], Cables(*(np.asarray(x)[None] for x in cab)))
     dL = 2 * EPS * (np.linalg.norm(y[7:10]) + np.linalg.norm(model.a, axis=1) + np.linalg.norm(model.b, axis=1))
     k = model.AE / cab.l0
     return float(np.sum(np.abs(te[0]) * dL)), float(np.sum(k * (1 + L[0] / cab.l0) * np.abs(cab.l0dot) * dL))

@@ -138,7 +138,7 @@ def gl_work(st, scenario, t_end, rtol, dt=0.1, nodes=8, fine=0.01):
     def kinks_on(times):
         r = st.simulate(scenario, t=times, rtol=rtol)
         cab = Cables(r.l0, rates_at(st, scenario, times), ~r.cut)
-        L, Ldot, _, _ = rate_model._cable_quantities(r.states, cab)
+        L, Ldot, _, _, _ = rate_model._cable_quantities(r.states, cab)
         g, gd = L - r.l0, Ldot - cab.l0dot
         side = np.where(g >= 0.0, 1, -1)                     # a sample exactly at l0 counts as taut
         k, i = np.nonzero(side[1:] != side[:-1])
