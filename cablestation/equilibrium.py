@@ -840,7 +840,8 @@ def _solve_heavy(case, e, tol, max_iter):
         z, lam, step = z0, 0.0, 0.25
         while lam < 1.0:
             trial = min(1.0, lam + step)
-            zt, ok = _heavy_newton(case, ch._replace(mu=ch.mu * trial), z, tol, max_iter, log, f"mass x{trial:.3g} newton")
+            zt, ok = _heavy_newton(case, ch._replace(mu=ch.mu * trial), z, tol, max_iter, log,
+                                   f"mass x{trial:.3g} newton")
             if ok:
                 z, lam, steps = zt, trial, steps + 1
                 step = min(2 * step, 0.5)

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import cables
+from . import cables, chains
 from . import equilibrium as eqm
 from .case import Q_NAMES, Case
 from .equilibrium import Equilibrium
@@ -78,18 +78,34 @@ class LinearModel:
     unit: np.ndarray
     q_names: tuple = Q_NAMES
 
+    @property
+    def dim(self):
+        """The number of coordinates: 9, or 9 + 3n with n heavy-cable nodes (docs/cables.md)."""
+        return len(self.M)
+
     def state_space(self) -> StateSpace:
         """The first-order form x' = F x + G_u u of eq 87 with x = (q, q'); see :class:`StateSpace`."""
-        Minv = np.linalg.inv(self.M)
-        F = np.block([[np.zeros((9, 9)), np.eye(9)], [-Minv @ self.K, -Minv @ self.C]])
-        G_u = np.vstack([np.zeros((9, 6)), Minv @ self.B_u])
+        d = self.dim
+        Minv = np.diag(1.0 / np.diag(self.M)) if self.is_heavy else np.linalg.inv(self.M)
+        F = np.block([[np.zeros((d, d)), np.eye(d)], [-Minv @ self.K, -Minv @ self.C]])
+        G_u = np.vstack([np.zeros((d, 6)), Minv @ self.B_u])
         return StateSpace(F, G_u)
 
+    @property
+    def is_heavy(self):
+        return self.dim > 9
+
     def tensions(self, q, qdot):
-        """Cable tensions to first order in q, q' [N]; q, qdot shape (..., 9) -> (..., N)."""
+        """Cable tensions to first order in q, q' [N]; q, qdot shape (..., dim) -> (..., N);
+        with heavy cables those at body 1's ends (``G``, ``unit`` are then per segment)."""
         case, active = self.case, self.equilibrium.active
         dL = np.einsum("ni,nij,...j->...n", self.unit, self.G, q)
         dLdot = np.einsum("ni,nij,...j->...n", self.unit, self.G, qdot)
+        if self.is_heavy:
+            ch = chains.chains(case)
+            M = ch.M[ch.cable]
+            t = self.equilibrium.segment_tensions + (case.k * M)[ch.cable] * dL + (case.damping * M)[ch.cable] * dLdot
+            return t[..., ch.first]
         t = self.equilibrium.tensions + case.k * dL + case.damping * dLdot
         return np.where(active, t, 0.0)
 
@@ -111,7 +127,7 @@ class LinearModel:
         real = ~rigid & (np.abs(lam.imag) <= 1e-10 * np.abs(lam))
         keep = (lam.imag > 0) & ~rigid & ~real
         order = np.argsort(lam.imag[keep])
-        lam_k, vec_k = lam[keep][order], vec[:9, keep][:, order]
+        lam_k, vec_k = lam[keep][order], vec[:self.dim, keep][:, order]
         weight = np.abs(vec_k) ** 2 * np.diag(self.M)[:, None]
         dominant = tuple(self.q_names[j] for j in np.argmax(weight, axis=0))
         order_r = np.argsort(np.abs(lam[real]))
@@ -119,13 +135,14 @@ class LinearModel:
         return Modes(eigenvalues=lam, frequencies=lam_k.imag, damping_rates=-lam_k.real,
                      shapes=vec_k, dominant=dominant, unstable=unstable, rigid_count=int(rigid.sum()),
                      growth=float(lam.real[~rigid].max()) if (~rigid).any() else 0.0, null_vectors=null,
-                     real_eigenvalues=lam_r, real_shapes=np.real(vec[:9, real][:, order_r]),
+                     real_eigenvalues=lam_r, real_shapes=np.real(vec[:self.dim, real][:, order_r]),
                      rigid_eigenvalues=lam[rigid])
 
     def null_vectors(self, rtol=1e-9):
-        """Orthonormal basis of K's null space (static rigid motions), shape (9, n0), lengths in
+        """Orthonormal basis of K's null space (static rigid motions), shape (dim, n0), lengths in
         units of |R_e| so that angles and lengths weigh alike."""
-        col = np.r_[np.ones(3), np.full(3, self.equilibrium.separation), np.ones(3)]
+        L = self.equilibrium.separation
+        col = np.r_[np.ones(3), np.full(3, L), np.ones(3), np.full(self.dim - 9, L)]
         _, s, Vt = np.linalg.svd(self.K * col[None, :])
         v = Vt[s <= rtol * s[0]].T
         return v
@@ -194,6 +211,8 @@ def linearize(case, equilibrium=None):
     δl̇0 enters likewise through -c_i G_iᵀ u_i (docs/winches.md).
     """
     e = eqm.solve(case) if equilibrium is None else equilibrium
+    if case.heavy:
+        return _linearize_heavy(case, e)
     Om, m = case.Omega, case.m
     I1, I2 = case.body1.inertia, case.body2.inertia
     C1, Kd1 = _rotational_blocks(I1, Om * e.A[:, 2])     # Ω_1e = A_e (0, 0, Ω), eq 73
@@ -218,3 +237,95 @@ def linearize(case, equilibrium=None):
     B_l = np.einsum("n,nki,nk->in", np.where(active, case.AE * L / case.l0**2, 0.0), G, unit)
     return LinearModel(case=case, equilibrium=e, M=M, C=C, K=K_d + K_c, K_d=K_d, K_c=K_c,
                        B_u=B_u, B_l=B_l, G=G, unit=unit)
+
+
+def node_names(case):
+    """Names of the nodes' coordinates in q: "cable2.node3.x" (cable and node from 1)."""
+    counts = chains.node_counts(case.cable_mass, case.segments)
+    return tuple(f"cable{i + 1}.node{j + 1}.{c}" for i in range(case.N) for j in range(counts[i]) for c in "xyz")
+
+
+def _linearize_heavy(case, e):
+    """M, C, K, B_u, B_l with heavy cables (docs/cables.md), q = (φ', r, θ', x'), dim 9 + 3n:
+    M = diag(I1, m E, I2, μ_j E); C and K_d the bodies' blocks of eqs 77, 82-83 and eq 8's
+    Coriolis and centrifugal terms for each node (μ_j in place of m); K_c and the segments'
+    damping from chains.stiffness_partials at the equilibrium; B_l[:, i] the generalised force
+    of a change of cable i's l0 (each of its segments' l0 by δl0_i / M_i)."""
+    ch = chains.chains(case)
+    Om, m = case.Omega, case.m
+    I1, I2 = case.body1.inertia, case.body2.inertia
+    C1, Kd1 = _rotational_blocks(I1, Om * e.A[:, 2])
+    C2, Kd2 = _rotational_blocks(I2, Om * e.B[:, 2])
+
+    def translation(mass):                  # eq 8's Coriolis and centrifugal blocks
+        return (np.array([[0.0, -2 * mass * Om, 0.0], [2 * mass * Om, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+                np.diag([-mass * Om**2, -mass * Om**2, 0.0]))
+
+    Ct, Kt = translation(m)
+    nodes = [translation(mu) for mu in ch.mu]
+    M = block_diag(I1, m * np.eye(3), I2, *[mu * np.eye(3) for mu in ch.mu])
+    C = block_diag(C1, Ct, C2, *[c for c, _ in nodes])
+    K_d = block_diag(Kd1, Kt, Kd2, *[k for _, k in nodes])
+    P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
+    l = P[ch.to] - P[ch.frm]
+    L = np.linalg.norm(l, axis=1)
+    unit = l / L[:, None]
+    Ms = ch.M[ch.cable]
+    AE, l0, c = case.AE[ch.cable], case.l0[ch.cable] / Ms, case.damping[ch.cable] * Ms
+    Kseg = chains.axial_stiffness(AE, l0, l, L, np.ones(ch.S, bool))
+    K_c, C_c = chains.stiffness_partials(ch, case.a, case.b, e.A, e.B, P, unit * e.segment_tensions[:, None], Kseg,
+                                         c[:, None, None] * unit[:, :, None] * unit[:, None, :])
+    G, W = chains.point_maps(ch, case.a, case.b, e.A, e.B)
+    Gs = G[ch.to] - G[ch.frm]
+    Es = W[ch.frm] - W[ch.to]
+    B_u = np.zeros((len(M), 6))
+    B_u[0:3, 0:3] = np.eye(3)
+    B_u[6:9, 3:6] = np.eye(3)
+    B_l = np.zeros((len(M), case.N))
+    np.add.at(B_l.T, ch.cable, (np.einsum("sia,sa->si", Es, unit) * (-AE * L / (l0**2 * Ms))[:, None]))
+    return LinearModel(case=case, equilibrium=e, M=M, C=C + C_c, K=K_d + K_c, K_d=K_d, K_c=K_c, B_u=B_u, B_l=B_l,
+                       G=Gs, unit=unit, q_names=Q_NAMES + node_names(case))
+
+
+class StringMode(NamedTuple):
+    """What a mode of a heavy-cable model is on the cables (:func:`string_mode`): the cable
+    (from 1) whose nodes carry the most kinetic energy, its share of the mode's kinetic energy,
+    the direction its nodes move in (``"in plane"``: lateral in the spin plane, ``"out of plane"``:
+    lateral along the spin axis's part normal to the chord, ``"axial"``: along the chord) and
+    the harmonic j (loops along the cable: sign changes of the lateral displacement + 1)."""
+
+    cable: int
+    share: float
+    direction: str
+    j: int
+
+
+def string_mode(lm, shape):
+    """:class:`StringMode` of a mode shape (dim,), or None if the nodes carry under half of its
+    kinetic energy (or the model has no nodes)."""
+    if not lm.is_heavy:
+        return None
+    case, e = lm.case, lm.equilibrium
+    ch = chains.chains(case)
+    energy = np.abs(shape) ** 2 * np.diag(lm.M)
+    total = energy.sum()
+    per_node = energy[9:].reshape(ch.n, 3).sum(axis=1)
+    per_cable = np.bincount(ch.node_cable, per_node, minlength=case.N)
+    if per_cable.sum() < 0.5 * total:
+        return None
+    i = int(np.argmax(per_cable))
+    start = ch.node_slices()
+    d = shape[9:].reshape(ch.n, 3)[start[i]:start[i + 1]]
+    d = np.real(d * np.exp(-1j * np.angle(d.ravel()[np.argmax(np.abs(d.ravel()))])))
+    P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
+    u = P[case.N + i] - P[i]
+    u /= np.linalg.norm(u)
+    z = np.array([0.0, 0.0, 1.0]) - u[2] * u
+    z = z / np.linalg.norm(z) if np.linalg.norm(z) > 1e-9 else np.cross(u, [1.0, 0.0, 0.0])
+    p = np.cross(z, u)
+    parts = {"axial": d @ u, "in plane": d @ p, "out of plane": d @ z}
+    direction = max(parts, key=lambda k: np.sum(parts[k] ** 2))
+    s = parts[direction]
+    s = s[np.abs(s) > 1e-6 * np.abs(s).max()]
+    return StringMode(cable=i + 1, share=float(per_cable[i] / total), direction=direction,
+                      j=int(np.sum(np.diff(np.sign(s)) != 0)) + 1)

@@ -16,14 +16,23 @@ MOTION = {"phi1": "station roll", "phi2": "station pitch", "phi3": "station yaw"
           "theta1": "counterweight roll", "theta2": "counterweight pitch", "theta3": "counterweight yaw"}
 
 
-def describe_mode(shape, M):
+def describe_mode(shape, M, lm=None):
     """Short text naming the coordinates that carry most of a mode's kinetic energy.
 
     ``shape`` (9,) complex q-part of the eigenvector; each coordinate's share is
     M_ii |v_i|² / Σ M_jj |v_j|² (the modal kinetic energy for this mass-diagonal M). Two
-    coordinates with comparable shares are reported with their relative phase.
+    coordinates with comparable shares are reported with their relative phase. With heavy
+    cables (``shape`` (9 + 3n,), ``lm`` the linear model) a mode whose energy is mostly in the
+    nodes is named as a string mode (:func:`cablestation.linear.string_mode`), e.g.
+    "string mode 1 out of plane (cable 2, 25%)"; the others by the bodies' coordinates.
     """
     share = np.abs(shape) ** 2 * np.diag(M)
+    if len(shape) > 9:
+        sm = linear.string_mode(lm, shape)
+        if sm is not None:
+            name = "axial wave" if sm.direction == "axial" else f"string mode {sm.j} {sm.direction}"
+            return f"{name} (cable {sm.cable}, {sm.share:.0%})"
+        share = share[:9]
     share = share / share.sum()
     order = np.argsort(share)[::-1]
     first = order[0]
@@ -36,10 +45,10 @@ def describe_mode(shape, M):
     return text
 
 
-def mode_name(shape, M):
+def mode_name(shape, M, lm=None):
     """:func:`describe_mode` without the energy shares: a legend label such as
     "station yaw + counterweight yaw, anti-phase"."""
-    parts = describe_mode(shape, M).split(" + ")
+    parts = describe_mode(shape, M, lm).split(" + ")
     name = parts[0].split(" (")[0]
     if len(parts) > 1:
         name += " + " + parts[1].split(" (")[0] + ", " + parts[1].rsplit(", ", 1)[1].rstrip(")")
@@ -49,7 +58,7 @@ def mode_name(shape, M):
 def mode_table(lm):
     """Rows (frequency [rad/s], period [s], description) of the oscillatory modes, ascending."""
     modes = lm.modes()
-    return modes, [(w, 2 * np.pi / w, describe_mode(modes.shapes[:, k], lm.M))
+    return modes, [(w, 2 * np.pi / w, describe_mode(modes.shapes[:, k], lm.M, lm))
                    for k, w in enumerate(modes.frequencies)]
 
 
@@ -70,14 +79,14 @@ def eigenvalue_lines(lm, modes=None):
         if abs(zeta) < ROUNDING:        # an undamped model's modes: rounding of the eigensolver
             zeta = rate = 0.0
         out.append(f"  {i:4d}  {w:17.6g}  {2 * np.pi / w:10.4g}  {zeta:13.3g}  {rate:16.3g}  "
-                   f"{describe_mode(modes.shapes[:, i - 1], lm.M)}")
+                   f"{describe_mode(modes.shapes[:, i - 1], lm.M, lm)}")
     n = len(modes.frequencies)
     if len(modes.real_eigenvalues):
         out.append(f"  + {len(modes.real_eigenvalues)} real eigenvalues (overdamped motions: no oscillation)")
         out.append("  mode  eigenvalue [1/s]  time constant [s]  dominant motion (share of modal kinetic energy)")
         for i, (lam, tau) in enumerate(zip(modes.real_eigenvalues, modes.time_constants, strict=True), n + 1):
             kind = "" if lam < 0 else "  DIVERGES"
-            out.append(f"  {i:4d}  {lam:16.6g}  {tau:17.6g}  {describe_mode(modes.real_shapes[:, i - n - 1], lm.M)}"
+            out.append(f"  {i:4d}  {lam:16.6g}  {tau:17.6g}  {describe_mode(modes.real_shapes[:, i - n - 1], lm.M, lm)}"
                        + kind)
     out.append(f"  + {modes.rigid_count} zero eigenvalues, two for each rigid motion: "
                + ("; ".join(describe_null_vectors(lm, modes)) or "none"))
@@ -104,11 +113,14 @@ def describe_null_vectors(lm, modes=None):
     e = lm.equilibrium
     modes = lm.modes() if modes is None else modes
     N = modes.null_vectors
-    col = np.r_[np.ones(3), np.full(3, 1 / e.separation), np.ones(3)]
+    nodes = np.zeros((0, 3)) if e.nodes is None else np.asarray(e.nodes)   # heavy cables: the nodes turn too
+    col = np.r_[np.ones(3), np.full(3, 1 / e.separation), np.ones(3), np.full(nodes.size, 1 / e.separation)]
     Rh = np.asarray(e.R) / e.separation
-    known = {"the rigid turn of the whole system about z": np.r_[e.A[:, 2], np.cross([0, 0, 1.0], e.R), e.B[:, 2]],
-             "the common roll of both bodies about the tether line": np.r_[e.A @ Rh, np.zeros(3), e.B @ Rh]}
-    out, basis = [], np.zeros((9, 0))
+    known = {"the rigid turn of the whole system about z": np.r_[e.A[:, 2], np.cross([0, 0, 1.0], e.R), e.B[:, 2],
+                                                                 np.cross([0, 0, 1.0], nodes).ravel()],
+             "the common roll of both bodies about the tether line": np.r_[e.A @ Rh, np.zeros(3), e.B @ Rh,
+                                                                           np.zeros(nodes.size)]}
+    out, basis = [], np.zeros((len(col), 0))
     for text, v in known.items():
         v = v * col / np.linalg.norm(v * col)
         if N.shape[1] and np.linalg.norm(v - N @ (N.T @ v)) < 1e-6:
@@ -119,7 +131,7 @@ def describe_null_vectors(lm, modes=None):
     for j in np.flatnonzero(sv > 1e-6):
         w = u[:, j]
         big = np.argsort(np.abs(w))[::-1][:3]
-        out.append("a rigid motion " + " ".join(f"{w[i]:+.2f} {Q_NAMES[i]}" for i in big))
+        out.append("a rigid motion " + " ".join(f"{w[i]:+.2f} {lm.q_names[i]}" for i in big))
     return out
 
 
@@ -221,7 +233,7 @@ def _solve_point(case, Om, p0, tol, max_iter):
     V = modes.shapes
     V = V / np.sqrt(np.einsum("ij,ik,kj->j", V.conj(), lm.M, V).real)
     lam = -modes.damping_rates + 1j * modes.frequencies
-    return _Point(float(Om), np.array(e.p), lam, V, [mode_name(V[:, k], lm.M) for k in range(V.shape[1])],
+    return _Point(float(Om), np.array(e.p), lam, V, [mode_name(V[:, k], lm.M, lm) for k in range(V.shape[1])],
                   modes.growth, modes.unstable, float(e.separation))
 
 
