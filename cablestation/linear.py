@@ -86,7 +86,8 @@ class LinearModel:
     def state_space(self) -> StateSpace:
         """The first-order form x' = F x + G_u u of eq 87 with x = (q, q'); see :class:`StateSpace`."""
         d = self.dim
-        Minv = np.diag(1.0 / np.diag(self.M)) if self.is_heavy else np.linalg.inv(self.M)
+        Minv = np.linalg.inv(self.M) if not self.is_heavy else block_diag(   # the nodes' block is diagonal
+            np.linalg.inv(self.M[:9, :9]), np.diag(1.0 / np.diag(self.M)[9:]))
         F = np.block([[np.zeros((d, d)), np.eye(d)], [-Minv @ self.K, -Minv @ self.C]])
         G_u = np.vstack([np.zeros((d, 6)), Minv @ self.B_u])
         return StateSpace(F, G_u)
