@@ -35,7 +35,7 @@ from . import checks
 from . import compiled as loader  # cheap; it reads the kernel's source while the files are there
 from .core import kernel
 from .errors import InputError, SimulationError
-from .nonlinear import SLICES, Model
+from .nonlinear import SLICES, Model, node_slices
 
 CHUNK_SECONDS = 0.05
 """Wall time of one call of the compiled kernel [s]: a Ctrl-C or a sweep's timeout waits at most
@@ -67,12 +67,12 @@ def tolerance_scale(case, equilibrium, y0):
     ----------
     case : Case
     equilibrium : Equilibrium
-    y0 : ndarray, shape (20,)
-        Initial state (layout of :mod:`cablestation.nonlinear`).
+    y0 : ndarray, shape (20 + 6n,)
+        Initial state (layout of :mod:`cablestation.nonlinear`; n heavy-cable nodes).
 
     Returns
     -------
-    ndarray, shape (20,)
+    ndarray, shape (20 + 6n,)
     """
     from . import cables
     from .coords import state_from_q
@@ -94,11 +94,24 @@ def tolerance_scale(case, equilibrium, y0):
     rot = max(angle(y0[S.quat1], ye[S.quat1]), angle(y0[S.quat2], ye[S.quat2]),
               np.linalg.norm(d[S.omega1]) / Om, np.linalg.norm(d[S.omega2]) / Om, AMPLITUDE_FLOOR)
     trans = max(np.linalg.norm(d[S.R]), np.linalg.norm(d[S.Rdot]) / w_a, AMPLITUDE_FLOOR * L)
-    scale = np.empty(20)
+    scale = np.empty(len(y0))
     scale[S.quat1] = scale[S.quat2] = rot / 2          # a quaternion moves by half the angle
     scale[S.omega1] = scale[S.omega2] = rot * Om
     scale[S.R] = trans
     scale[S.Rdot] = trans * w_a
+    n = (len(y0) - S.size) // 6
+    if n:
+        # A heavy cable's node moves with the cable's ends: R's excursion, and the attachments
+        # swung by the bodies' rotation θ* on their lever arms; and its rate as R's does (the
+        # chain's own axial and string modes are faster, but start small unless kicked, in
+        # which case the node's initial deviation says how large).
+        X, V = node_slices(n)
+        arm = float(np.max(np.linalg.norm(np.vstack([case.a, case.b]), axis=1)))
+        dX, dV = d[X].reshape(n, 3), d[V].reshape(n, 3)
+        node = max(trans, rot * arm, float(np.max(np.linalg.norm(dX, axis=1))),
+                   float(np.max(np.linalg.norm(dV, axis=1))) / w_a)
+        scale[X] = node
+        scale[V] = node * w_a
     return scale
 
 
@@ -133,6 +146,17 @@ def _compiled(model, compiled, what):
         return None
 
 
+def chain_params(model):
+    """kernel.params' ``chain`` of a model: (m1, m2, M, μ), the bodies' masses (with the cables'
+    lumped ends), each cable's segments and node mass (docs/cables.md; M = 1, μ = 0 for a
+    massless cable)."""
+    ch = model.chains
+    if ch is None:
+        N = len(model.l0)
+        return float(model.case.body1.mass), float(model.case.body2.mass), np.ones(N, int), np.zeros(N)
+    return ch.m1, ch.m2, np.asarray(ch.M, int), np.where(ch.M > 1, model.case.cable_mass / ch.M, 0.0)
+
+
 class Propagator:
     """The nonlinear model's state, advanced in time by DOP853 with slack-kink restarts.
 
@@ -142,18 +166,18 @@ class Propagator:
         The right-hand side; its external torques are the propagator's input.
     t0 : float
         Start time [s].
-    y0 : ndarray, shape (20,)
-        Start state (layout of :mod:`cablestation.nonlinear`).
+    y0 : ndarray, shape (20 + 6n,)
+        Start state (layout of :mod:`cablestation.nonlinear`; n heavy-cable nodes).
     rtol : float
         Relative tolerance, in [1e-14, 1e-2].
-    scale : ndarray, shape (20,)
+    scale : ndarray, shape like y0
         atol = rtol * scale (see :func:`tolerance_scale`).
     compiled : bool or None
         The compiled path: None uses it when available (see :func:`compiled_kernel`).
 
     Attributes
     ----------
-    t, y : float, ndarray (20,)
+    t, y : float, ndarray (20 + 6n,)
         The current point: the last time asked for (or set) and the state there.
     nfev : int
         Evaluations of the right-hand side so far, including those of dropped solvers.
@@ -166,15 +190,16 @@ class Propagator:
     def __init__(self, model, t0, y0, rtol, scale, compiled=None):
         self.model = model
         self.rtol = checks.rtol(rtol)
-        # DOP853's error norm is the RMS over the 20 components: a step passes while one
-        # component's error is up to sqrt(20) times its share. Dividing both tolerances by
-        # sqrt(20) makes rtol what it reads: each component's local error is at most
+        size = getattr(model, "size", 20)             # 20 + 6 n with n heavy-cable nodes
+        # DOP853's error norm is the RMS over the state's components: a step passes while one
+        # component's error is up to sqrt(size) times its share. Dividing both tolerances by
+        # sqrt(size) makes rtol what it reads: each component's local error is at most
         # rtol (|y_i| + scale_i).
-        self._rtol = max(self.rtol / np.sqrt(20), 100 * np.finfo(float).eps)
+        self._rtol = max(self.rtol / np.sqrt(size), 100 * np.finfo(float).eps)
         self.atol = self._rtol * np.asarray(scale, float)
         y0 = np.array(y0, dtype=float)
-        if y0.shape != (20,) or self.atol.shape != (20,):
-            raise InputError(f"y0, scale: expected shape (20,), got {y0.shape} and {self.atol.shape}")
+        if y0.shape != (size,) or self.atol.shape != (size,):
+            raise InputError(f"y0, scale: expected shape ({size},), got {y0.shape} and {self.atol.shape}")
         if not np.all(np.isfinite(y0)):
             raise SimulationError(f"state at t = {t0:.6g} s: all components must be finite, got {y0.tolist()}")
         # the integrator's state (layout in cablestation.kernel); st[ST_T] is the current time
@@ -185,20 +210,22 @@ class Propagator:
         self.compiled = sample is not None
         self._run = sample if sample is not None else kernel.sample
         m = model
+        chain = chain_params(m)
         self._P = kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0,
-                                m.c, m.l0dot, m.alive, m.t_ref, (m.n, m.tilt, m.anomaly))
+                                m.c, m.l0dot, m.alive, m.t_ref, (m.n, m.tilt, m.anomaly), chain)
+        self._M = chain[2]                # segments per cable: one gap l - l0 (and kink) per segment
         # what the kernel's primitives get: the flat parameters (compiled), or the model's RHS
         # with them (numpy path)
         self._args = self._P if self.compiled else SimpleNamespace(rhs=model.rhs, flat=self._P)
-        n_cables = len(m.l0)
+        n_segments = int(self._M.sum())
         self._sol, self._sub = np.zeros(kernel.SOL_SIZE), np.zeros(kernel.SOL_SIZE)
-        self._sv, self._subv = np.zeros((3, 20)), np.zeros((3, 20))
-        self._K, self._K2 = np.zeros((kernel.N_STAGES_EXTENDED, 20)), np.zeros((kernel.N_STAGES_EXTENDED, 20))
-        self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, 20))     # the last step's interpolant
-        self._G = np.zeros((2, n_cables))                           # gaps l - l0 now and a step ago
-        self._work = np.zeros((2, 20))
+        self._sv, self._subv = np.zeros((3, size)), np.zeros((3, size))
+        self._K, self._K2 = np.zeros((kernel.N_STAGES_EXTENDED, size)), np.zeros((kernel.N_STAGES_EXTENDED, size))
+        self._D = np.zeros((kernel.INTERPOLATOR_POWER + 1, size))   # the last step's interpolant
+        self._G = np.zeros((2, n_segments))                         # gaps l - l0 now and a step ago
+        self._work = np.zeros((2, size))
         self._work_AB = np.zeros((2, 3, 3))                          # room for state_outputs' A and B
-        self._kink_tol = np.zeros(n_cables)
+        self._kink_tol = np.zeros(n_segments)
         self._set_kink_tol()
 
     # ------------------------------------------------------------------ state and inputs
@@ -242,9 +269,10 @@ class Propagator:
         self._set_kink_tol()
 
     def _set_kink_tol(self):
-        # |l - l0| [m] within which a cable counts as at its kink: the position accuracy asked
-        # for. In place: native_advance's C function holds the array's address.
-        self._kink_tol[:] = max(self.rtol, 1e-13) * np.abs(self.model.cables_at(self.t).l0)
+        # |l - l0| [m] within which a cable (segment) counts as at its kink: the position
+        # accuracy asked for. In place: native_advance's C function holds the array's address.
+        self._kink_tol[:] = max(self.rtol, 1e-13) * np.repeat(np.abs(self.model.cables_at(self.t).l0) / self._M,
+                                                               self._M)
 
     @cached_property
     def _k(self):
@@ -314,8 +342,8 @@ class Propagator:
             self.t = float(t)
         if y is not None:
             y = np.array(y, dtype=float)
-            if y.shape != (20,) or not np.all(np.isfinite(y)):
-                raise SimulationError(f"state: expected 20 finite numbers, got {y.tolist()}")
+            if y.shape != self._y.shape or not np.all(np.isfinite(y)):
+                raise SimulationError(f"state: expected {self._y.size} finite numbers, got {y.tolist()}")
             self.y = y
         st = self._st
         st[kernel.ST_ALIVE] = st[kernel.ST_SPAN] = st[kernel.ST_GVALID] = 0.0
@@ -376,7 +404,7 @@ class Propagator:
     def _sample(self, t_eval):
         """States at the increasing times t_eval >= t, stepping as far as needed."""
         t_eval = np.ascontiguousarray(t_eval, dtype=float)
-        out = np.empty((len(t_eval), 20))
+        out = np.empty((len(t_eval), self._y.size))
         i = 0
         while i < len(t_eval) and t_eval[i] == self.t:
             out[i] = self.y
@@ -406,7 +434,7 @@ class Propagator:
         to bound the work (the steps do not depend on the times asked for, so the results
         are the same to the bit). Returns the kernel's status.
         """
-        stop, scratch = np.zeros(1), np.zeros((1, 20))
+        stop, scratch = np.zeros(1), np.zeros((1, self._y.size))
         h = self.h
         span = (t_eval[-1] - self.t) / 1000 if h is None else 20 * h
         n, reached = len(t_eval), self.t

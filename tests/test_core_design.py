@@ -233,7 +233,7 @@ def test_more_problems_than_rows_are_counted_and_the_first_kept(core, fig3):
 def _library_params(case):
     m = Model(case)
     return kernel.params(m.Omega, m.m, m.tension_only, m.damped, m.I1, m.I2, m.T_ext, m.a, m.b, m.AE, m.l0, m.c,
-                         m.l0dot, m.alive, m.t_ref)
+                         m.l0dot, m.alive, m.t_ref, chain=propagator.chain_params(m))
 
 
 def test_to_params_equals_kernel_params(core, fig3):
@@ -257,7 +257,7 @@ def test_initial_state_and_tolerance_scale_equal_the_librarys(core, fig3):
     rng = np.random.default_rng(4)
     for c in [fig3, general_case(True), *designs(10)]:
         e = eqm.solve(c)
-        P = np.zeros(kernel.P_CAB + kernel.CAB * c.N)
+        P = np.zeros(kernel.params_size(c.N))
         core.to_params(D.design_from_case(c), c.N, P)
         for scale_dq in (0.0, 1e-3, 0.3):
             dq, dqdot = rng.normal(size=9) * scale_dq, rng.normal(size=9) * scale_dq * abs(c.Omega)
@@ -285,7 +285,7 @@ NOTE_FLAGS = (("may not be the design branch", D.EQ_FLAG_NOT_DESIGN),
 
 
 def params_of(case):
-    P = np.zeros(kernel.P_CAB + kernel.CAB * case.N)
+    P = np.zeros(kernel.params_size(case.N))
     assert D.to_params(D.design_from_case(case), case.N, P) == 0
     return P
 

@@ -31,6 +31,11 @@ from .kernel import (
     C_C,
     C_L0,
     CAB,
+    CH_CAB,
+    CH_M1,
+    CH_M2,
+    CH_SEG,
+    CHC,
     P_CAB,
     P_DAMPED,
     P_I1,
@@ -364,7 +369,7 @@ def lstsq(M, g, rows, cols, x):
 
 # ---------------------------------------------------------------- the kernel's parameters
 def to_params(d, n, P):
-    """Fill the kernel's flat parameters P (size kernel.P_CAB + kernel.CAB n) from design d, as
+    """Fill the kernel's flat parameters P (size kernel.params_size(n)) from design d, as
     :func:`cablestation.core.kernel.params` fills them for the case with no external torques,
     winches at rest from t_ref = 0 and every cable alive: reduced mass m = m1 m2 / (m1 + m2)
     (eq 8), I and I⁻¹ of each body. Fields not named here are 0. Returns 0, or 1 if an inertia
@@ -384,6 +389,10 @@ def to_params(d, n, P):
         if d[od + DC_C] > 0:
             damped = 1.0
     P[P_DAMPED] = damped
+    oc = P_CAB + CAB * n                    # the chain block: massless cables, one segment each
+    P[oc + CH_M1], P[oc + CH_M2] = m1, m2
+    for i in range(n):
+        P[oc + CH_CAB + CHC * i + CH_SEG] = 1.0
     return inv3(P, P_I1, P_I1INV) + inv3(P, P_I2, P_I2INV)
 
 

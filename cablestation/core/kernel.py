@@ -103,7 +103,7 @@ EXTRAPOLATION_SAMPLES = 4        # ... checked for a sign change at 4 points
 SHORT = 0.05                     # a bounded step under SHORT x the step size is a short_step ...
 SHORT_ERROR = 0.1                # ... kept if its error norm is under 0.1 (with 1, generated ring
                                  # designs lost 3-10x accuracy at rtol 1e-10; with 0.1 none seen)
-N = 20                           # state size (layout of cablestation.nonlinear)
+N = NSTATE = 20                  # state size without nodes (layout of cablestation.nonlinear)
 
 # solver scalars `sol`: time, |h| proposed, bound, last h, last step's start, finished
 S_T, S_HABS, S_TBOUND, S_HPREV, S_TOLD, S_DONE = range(6)
@@ -195,20 +195,37 @@ def dense_fill_loop(out, i, j, t_eval, t_old, h, D):
 # P layout: Omega, m, tension_only, damped, n_cables, I1, I1^-1, I2, I2^-1 (row-major), T1, T2,
 # t_ref, the orbit (rate n, tilt β, anomaly u0; n = 0: no orbit, see orbit.py), then for each
 # cable a_i (3), b_i (3), AE_i, l0_i at t_ref, its payout rate l0dot_i, c_i and alive_i (1, or 0
-# once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches).
+# once cut): l0_i(t) = l0_i + l0dot_i (t - t_ref) (the winches). Then the chain block (heavy
+# cables, docs/cables.md, cablestation/chains.py) at chain_offset(P): the bodies' masses m1, m2
+# (with their lumped cable ends), the interior node count n and for each cable its segment
+# count M_i (1: massless), node mass μ_i and the index of its first node (its nodes are
+# first_i .. first_i + M_i - 2, in the state's order). With n = 0 the RHS is the paper's.
 (P_OM, P_M, P_TO, P_DAMPED, P_NC, P_I1, P_I1INV, P_I2, P_I2INV, P_T1, P_T2, P_TREF, P_ORBIT_RATE, P_ORBIT_TILT,
  P_ORBIT_ANOMALY, P_CAB) = (0, 1, 2, 3, 4, 5, 14, 23, 32, 41, 44, 47, 48, 49, 50, 51)
 CAB = 11                          # numbers per cable
 C_AE, C_L0, C_L0DOT, C_C, C_ALIVE = 6, 7, 8, 9, 10
+CH_M1, CH_M2, CH_NODES, CH_CAB = 0, 1, 2, 3          # the chain block
+CHC = 3                           # numbers per cable in the chain block
+CH_SEG, CH_MU, CH_FIRST = 0, 1, 2
 
 
 def params_size(n):
-    """The size of the flat parameter array P for n cables."""
-    return P_CAB + CAB * n
+    """The size of the flat parameter array P for n cables (the chain block included: its
+    size does not depend on the node count, which the state carries)."""
+    return P_CAB + CAB * n + CH_CAB + CHC * n
 
 
-def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref, orbit=(0.0, 0.0, 0.0)):
-    """The flat parameter array of :func:`rhs_numba`; ``orbit`` = (n [rad/s], β [rad], u0 [rad])."""
+def chain_offset(P):
+    """Where the chain block starts in P."""
+    return P_CAB + CAB * int(P[P_NC])
+
+
+def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot, alive, t_ref, orbit=(0.0, 0.0, 0.0),
+           chain=None):
+    """The flat parameter array of :func:`rhs_numba`; ``orbit`` = (n [rad/s], β [rad], u0 [rad]);
+    ``chain`` = (m1, m2, M, μ): the bodies' masses, M (N,) the segments and μ (N,) the node mass
+    of each cable (docs/cables.md; None: every cable one segment, no nodes, m1 = m2 = 0, which
+    only the heavy-cable RHS reads)."""
     n = len(AE)
     P = np.zeros(params_size(n))
     P[P_OM], P[P_M], P[P_TO], P[P_DAMPED], P[P_NC] = Omega, m, float(tension_only), float(damped), n
@@ -218,15 +235,33 @@ def params(Omega, m, tension_only, damped, I1, I2, T_ext, a, b, AE, l0, c, l0dot
     P[P_I2INV:P_I2INV + 9] = np.linalg.inv(I2).ravel()
     P[P_T1:P_T1 + 6] = np.asarray(T_ext, float).ravel()
     P[P_ORBIT_RATE], P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY] = orbit
-    cab = P[P_CAB:].reshape(n, CAB)
+    cab = P[P_CAB:P_CAB + CAB * n].reshape(n, CAB)
     cab[:, 0:3], cab[:, 3:6], cab[:, C_AE], cab[:, C_C] = a, b, AE, c
+    oc = P_CAB + CAB * n
+    ch = P[oc + CH_CAB:].reshape(n, CHC)
+    ch[:, CH_SEG] = 1.0
+    if chain is not None:
+        m1, m2, M, mu = chain
+        M = np.asarray(M, int)
+        P[oc + CH_M1], P[oc + CH_M2], P[oc + CH_NODES] = m1, m2, int(np.sum(M - 1))
+        ch[:, CH_SEG], ch[:, CH_MU], ch[:, CH_FIRST] = M, np.where(M > 1, mu, 0.0), np.r_[0, np.cumsum(M - 1)[:-1]]
     set_cables(P, t_ref, l0, l0dot, alive)
     return P
 
 
+def segments_count(P):
+    """Σ M_i: the number of segments (of gaps l - l0), N without heavy cables."""
+    oc = chain_offset(P)
+    total = 0
+    for i in range(int(P[P_NC])):
+        total += int(P[oc + CH_CAB + CHC * i + CH_SEG])
+    return total
+
+
 def set_cables(P, t_ref, l0, l0dot, alive):
     """Set the winch inputs in P: l0 (N,) at t_ref, payout rates l0dot (N,), alive (N,) flags."""
-    cab = P[P_CAB:].reshape(int(P[P_NC]), CAB)
+    n = int(P[P_NC])
+    cab = P[P_CAB:P_CAB + CAB * n].reshape(n, CAB)
     P[P_TREF] = t_ref
     cab[:, C_L0], cab[:, C_L0DOT], cab[:, C_ALIVE] = l0, l0dot, np.asarray(alive, float)
 
@@ -360,7 +395,10 @@ def gravity_gradient(t, y, P, A, B):
 def rhs_numba(t, y, P):
     """dy/dt (eqs 1, 2, 8, 11-15 and the quaternion kinematics, with the gravity gradient of
     :func:`gravity_gradient` on an orbit) on the flat parameters P: the compiled path's
-    statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`."""
+    statement of the physics of :meth:`cablestation.nonlinear.Model.rhs`; with heavy cables
+    :func:`rhs_chains`."""
+    if P[chain_offset(P) + CH_NODES] != 0.0:
+        return rhs_chains(t, y, P)
     Om, m = P[P_OM], P[P_M]
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
@@ -386,20 +424,235 @@ def rhs_numba(t, y, P):
 
 
 def gaps_numba(t, y, P):
-    """l_i - l0_i(t) of every cable at time t, shape (n_cables,), on the flat parameters P; a
-    cut cable has no kink and its gap is held at 1 m."""
+    """l_s - l0_s(t) of every segment at time t, shape (Σ M_i,) (one per cable without heavy
+    cables), on the flat parameters P; a cut segment has no kink and its gap is held at 1 m."""
     A = quat_A(y[0], y[1], y[2], y[3])
     B = quat_A(y[13], y[14], y[15], y[16])
     n = int(P[P_NC])
-    g = np.empty(n)
+    oc = chain_offset(P)
     tau = t - P[P_TREF]
+    if P[oc + CH_NODES] == 0.0:
+        g = np.empty(n)
+        for i in range(n):
+            o = P_CAB + CAB * i
+            if P[o + C_ALIVE] == 0.0:
+                g[i] = 1.0
+            else:
+                g[i] = cable_vector(P, i, A, B, y)[3] - (P[o + C_L0] + P[o + C_L0DOT] * tau)
+        return g
+    g = np.empty(segments_count(P))
+    nn = int(P[oc + CH_NODES])
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    r1x, r1y, r1z = body_centre(y, P, oc, nn, m1, m2)
+    k = 0
     for i in range(n):
-        o = P_CAB + CAB * i
-        if P[o + C_ALIVE] == 0.0:
-            g[i] = 1.0
-        else:
-            g[i] = cable_vector(P, i, A, B, y)[3] - (P[o + C_L0] + P[o + C_L0DOT] * tau)
+        o, oi = P_CAB + CAB * i, oc + CH_CAB + CHC * i
+        M = int(P[oi + CH_SEG])
+        first = int(P[oi + CH_FIRST])
+        l0 = (P[o + C_L0] + P[o + C_L0DOT] * tau) / M
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        px = r1x + A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az
+        py = r1y + A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az
+        pz = r1z + A[0, 2] * ax + A[1, 2] * ay + A[2, 2] * az
+        for s in range(M):
+            if s == M - 1:
+                qx = r1x + y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz
+                qy = r1y + y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz
+                qz = r1z + y[9] + B[0, 2] * bx + B[1, 2] * by + B[2, 2] * bz
+            else:
+                j = NSTATE + 3 * (first + s)
+                qx, qy, qz = y[j], y[j + 1], y[j + 2]
+            if s == 0 and P[o + C_ALIVE] == 0.0:
+                g[k] = 1.0
+            else:
+                lx, ly, lz = qx - px, qy - py, qz - pz
+                g[k] = math.sqrt(lx * lx + ly * ly + lz * lz) - l0
+            px, py, pz = qx, qy, qz
+            k += 1
     return g
+
+
+def body_centre(y, P, oc, nn, m1, m2):
+    """r1 = -(m2 R + Σ μ_j x_j) / (m1 + m2): body 1's centre with the system's at the origin
+    (chains.body_centre)."""
+    Sx = Sy = Sz = 0.0
+    for i in range(int(P[P_NC])):
+        oi = oc + CH_CAB + CHC * i
+        mu = P[oi + CH_MU]
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            j = NSTATE + 3 * (first + k)
+            Sx += mu * y[j]
+            Sy += mu * y[j + 1]
+            Sz += mu * y[j + 2]
+    Mb = m1 + m2
+    return -(m2 * y[7] + Sx) / Mb, -(m2 * y[8] + Sy) / Mb, -(m2 * y[9] + Sz) / Mb
+
+
+def chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, nodes, acc, tensions, k0):
+    """The heavy cables' sums at (t, y) (docs/cables.md, cablestation/chains.py): each segment
+    a cable of eq 13 with l0_s(t) = (l0_i + l0dot_i τ) / M_i, damping c_i M_i on its strain rate
+    dL_s/dt - l0dot_i / M_i, tension-only if the case is; a cut cable's first segment carries
+    nothing. Segment s of cable i runs from body 1's attachment through its nodes to body 2's;
+    its force F_s = t_s l_s / L_s pulls its start by +F_s and its end by -F_s. Returns the
+    forces on body 1 and body 2 (spin axes) and their torques (body axes, eqs 11-12): (F1x,
+    F1y, F1z, F2x, F2y, F2z, T1x, T1y, T1z, T2x, T2y, T2z); with ``nodes`` the forces
+    on the nodes are added to acc[3j:3j + 3] (node j); if k0 >= 0, each cable's tension at body
+    1's end is written to tensions[k0 + i] (0 for a slack or cut end segment).
+    (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ."""
+    tension_only, damped = P[P_TO] != 0.0, P[P_DAMPED] != 0.0
+    oc = chain_offset(P)
+    nn = int(P[oc + CH_NODES])
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    Mb = m1 + m2
+    c1x, c1y, c1z = body_centre(y, P, oc, nn, m1, m2)
+    v1x = v1y = v1z = 0.0
+    if damped:
+        Sx = Sy = Sz = 0.0
+        for i in range(int(P[P_NC])):
+            oi = oc + CH_CAB + CHC * i
+            mu = P[oi + CH_MU]
+            first = int(P[oi + CH_FIRST])
+            for k in range(int(P[oi + CH_SEG]) - 1):
+                j = NSTATE + 3 * (nn + first + k)
+                Sx += mu * y[j]
+                Sy += mu * y[j + 1]
+                Sz += mu * y[j + 2]
+        v1x, v1y, v1z = -(m2 * y[10] + Sx) / Mb, -(m2 * y[11] + Sy) / Mb, -(m2 * y[12] + Sz) / Mb
+    F1x = F1y = F1z = F2x = F2y = F2z = T1x = T1y = T1z = T2x = T2y = T2z = 0.0
+    tau = t - P[P_TREF]
+    for i in range(int(P[P_NC])):
+        o, oi = P_CAB + CAB * i, oc + CH_CAB + CHC * i
+        M = int(P[oi + CH_SEG])
+        first = int(P[oi + CH_FIRST])
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        AE, l0dot, c = P[o + C_AE], P[o + C_L0DOT] / M, P[o + C_C] * M
+        l0 = (P[o + C_L0] + P[o + C_L0DOT] * tau) / M
+        k_seg = AE / l0
+        px = c1x + A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az        # body 1's attachment
+        py = c1y + A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az
+        pz = c1z + A[0, 2] * ax + A[1, 2] * ay + A[2, 2] * az
+        ux = uy = uz = 0.0
+        if damped:
+            sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
+            ux = v1x + A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz
+            uy = v1y + A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz
+            uz = v1z + A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz
+        if k0 >= 0:
+            tensions[k0 + i] = 0.0
+        for s in range(M):
+            wx = wy = wz = 0.0
+            if s == M - 1:                                            # body 2's attachment
+                qx = c1x + y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz
+                qy = c1y + y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz
+                qz = c1z + y[9] + B[0, 2] * bx + B[1, 2] * by + B[2, 2] * bz
+                if damped:
+                    sx, sy, sz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
+                    wx = v1x + y[10] + B[0, 0] * sx + B[1, 0] * sy + B[2, 0] * sz
+                    wy = v1y + y[11] + B[0, 1] * sx + B[1, 1] * sy + B[2, 1] * sz
+                    wz = v1z + y[12] + B[0, 2] * sx + B[1, 2] * sy + B[2, 2] * sz
+            else:
+                j = NSTATE + 3 * (first + s)
+                qx, qy, qz = y[j], y[j + 1], y[j + 2]
+                if damped:
+                    jv = j + 3 * nn
+                    wx, wy, wz = y[jv], y[jv + 1], y[jv + 2]
+            lx, ly, lz = qx - px, qy - py, qz - pz
+            L = math.sqrt(lx * lx + ly * ly + lz * lz)
+            tn = k_seg * (L - l0)                                     # eq 13, per segment
+            if damped and c != 0.0:
+                tn += c * ((lx * (wx - ux) + ly * (wy - uy) + lz * (wz - uz)) / L - l0dot)
+            carries = not (s == 0 and P[o + C_ALIVE] == 0.0) and not (tension_only and (tn <= 0.0 or L <= l0))
+            if carries:
+                f = tn / L
+                fx, fy, fz = f * lx, f * ly, f * lz
+                if s == 0:
+                    if k0 >= 0:
+                        tensions[k0 + i] = tn
+                    F1x += fx
+                    F1y += fy
+                    F1z += fz
+                    gx, gy, gz = body_axes(A, fx, fy, fz)
+                    T1x += ay * gz - az * gy                          # eq 11: a × A F
+                    T1y += az * gx - ax * gz
+                    T1z += ax * gy - ay * gx
+                elif nodes:
+                    j = 3 * (first + s - 1)
+                    acc[j] += fx
+                    acc[j + 1] += fy
+                    acc[j + 2] += fz
+                if s == M - 1:
+                    F2x -= fx
+                    F2y -= fy
+                    F2z -= fz
+                    hx, hy, hz = body_axes(B, fx, fy, fz)
+                    T2x -= by * hz - bz * hy                          # eq 12: b × B (-F)
+                    T2y -= bz * hx - bx * hz
+                    T2z -= bx * hy - by * hx
+                elif nodes:
+                    j = 3 * (first + s)
+                    acc[j] -= fx
+                    acc[j + 1] -= fy
+                    acc[j + 2] -= fz
+            px, py, pz, ux, uy, uz = qx, qy, qz, wx, wy, wz
+    return F1x, F1y, F1z, F2x, F2y, F2z, T1x, T1y, T1z, T2x, T2y, T2z
+
+
+def rhs_chains(t, y, P):
+    """dy/dt with heavy cables (docs/cables.md): eqs 1, 2 with the end segments' torques,
+    R̈ = Ω-terms + F2/m2 - F1/m1 (eq 8 extended) and ẍ_j = Ω-terms + f_j/μ_j, the gravity gradient
+    on R, on each node (per unit mass) and on the bodies on an orbit: the statement of
+    :meth:`cablestation.nonlinear.Model._rhs_chains` on the flat parameters P."""
+    Om = P[P_OM]
+    oc = chain_offset(P)
+    nn = int(P[oc + CH_NODES])
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    A = quat_A(y[0], y[1], y[2], y[3])
+    B = quat_A(y[13], y[14], y[15], y[16])
+    p1, p2, p3 = y[4] - Om * A[0, 2], y[5] - Om * A[1, 2], y[6] - Om * A[2, 2]         # ω1 - AΩẑ
+    r1, r2, r3 = y[17] - Om * B[0, 2], y[18] - Om * B[1, 2], y[19] - Om * B[2, 2]      # ω2 - BΩẑ
+    out = np.empty(len(y))
+    acc = out[NSTATE + 3 * nn:]
+    for j in range(3 * nn):
+        acc[j] = 0.0
+    F1x, F1y, F1z, F2x, F2y, F2z, T1x, T1y, T1z, T2x, T2y, T2z = chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3,
+                                                                             True, acc, y, -1)
+    ax_, ay_, az_ = F2x / m2 - F1x / m1, F2y / m2 - F1y / m1, F2z / m2 - F1z / m1
+    n = P[P_ORBIT_RATE]
+    ox = oy = oz = 0.0
+    if n != 0.0:                           # on an orbit: the gravity gradient (orbit.py)
+        gx, gy, gz, g1x, g1y, g1z, g2x, g2y, g2z = gravity_gradient(t, y, P, A, B)
+        m = P[P_M]
+        ax_, ay_, az_ = ax_ + gx / m, ay_ + gy / m, az_ + gz / m
+        T1x, T1y, T1z, T2x, T2y, T2z = T1x + g1x, T1y + g1y, T1z + g1z, T2x + g2x, T2y + g2y, T2z + g2z
+        ox, oy, oz = vertical_spin(t, n, P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY], Om)
+    quat_rate(y, 0, p1, p2, p3, out)
+    euler_rate(P, P_I1, P_I1INV, y[4], y[5], y[6], T1x + P[P_T1], T1y + P[P_T1 + 1], T1z + P[P_T1 + 2], out, 4)
+    vx, vy, vz = y[10], y[11], y[12]
+    out[7], out[8], out[9] = vx, vy, vz
+    out[10] = 2.0 * Om * vy + Om * Om * y[7] + ax_                                     # eq 8
+    out[11] = -2.0 * Om * vx + Om * Om * y[8] + ay_
+    out[12] = az_
+    quat_rate(y, 13, r1, r2, r3, out)
+    euler_rate(P, P_I2, P_I2INV, y[17], y[18], y[19], T2x + P[P_T2], T2y + P[P_T2 + 1], T2z + P[P_T2 + 2],
+               out, 17)
+    for i in range(int(P[P_NC])):
+        oi = oc + CH_CAB + CHC * i
+        mu = P[oi + CH_MU]
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            j = 3 * (first + k)
+            x, v = NSTATE + j, NSTATE + 3 * nn + j
+            out[x], out[x + 1], out[x + 2] = y[v], y[v + 1], y[v + 2]
+            acc[j] = 2.0 * Om * y[v + 1] + Om * Om * y[x] + acc[j] / mu
+            acc[j + 1] = -2.0 * Om * y[v] + Om * Om * y[x + 1] + acc[j + 1] / mu
+            acc[j + 2] = acc[j + 2] / mu
+            if n != 0.0:                                 # the gravity gradient per unit mass
+                hx, hy, hz = relative_force(1.0, n, ox, oy, oz, y[x], y[x + 1], y[x + 2])
+                acc[j] += hx
+                acc[j + 1] += hy
+                acc[j + 2] += hz
+    return out
 
 
 # Response quantities of one state (state_outputs): q = (φ', r, θ') (9), q' (9), |R|, ω1 (3), ω2 (3),
@@ -435,8 +688,9 @@ def relative_rotation(M, E, o, out, k):
 def state_outputs(t, y, P, E, out, AB):
     """out = the response quantities of state y at time t (layout OUT_*), as
     :func:`cablestation.responses.nonlinear_outputs` gives them for one state (which the tests
-    hold equal): the FMU's outputs, one state at a time, on both paths. AB, shape (2, 3, 3), is
-    room for A and B (no allocation per call)."""
+    hold equal): the FMU's outputs, one state at a time, on both paths; with heavy cables the
+    tension OUT_TENSION + i is cable i's at body 1's end. AB, shape (2, 3, 3), is room for A
+    and B (no allocation per call)."""
     Om = P[P_OM]
     A, B = AB[0], AB[1]
     quat_fill(y[0], y[1], y[2], y[3], A)
@@ -451,6 +705,10 @@ def state_outputs(t, y, P, E, out, AB):
         out[OUT_OMEGA1 + r] = y[4 + r]
         out[OUT_OMEGA2 + r] = y[17 + r]
     out[OUT_SEP] = math.sqrt(y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
+    if P[chain_offset(P) + CH_NODES] != 0.0:          # heavy cables: the tension at body 1's end
+        chain_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
+                   out[OUT_QDOT + 7], out[OUT_QDOT + 8], False, out, out, OUT_TENSION)
+        return
     for i in range(int(P[P_NC])):
         out[OUT_TENSION + i] = 0.0
     cable_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
