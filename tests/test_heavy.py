@@ -303,3 +303,32 @@ def test_energy_and_angular_momentum_are_conserved_without_damping(case):
     assert np.abs(H - H[0]).max() <= 1e-10 * np.linalg.norm(H[0])
     U = model.strain_energy(Y)
     assert np.ptp(U) > 1e4 * 1e-10 * abs(E[0])
+
+
+# ---------------------------------------------------------------- conditioning (issue 21)
+def test_a_taut_kick_is_well_conditioned_and_a_cut_is_checked_by_its_invariants():
+    """fig3 with 200 kg cables of 10 segments, at rtol 1e-9 and 1e-11. A rate kick from the
+    equilibrium keeps every segment taut: the two runs agree to 1e-12 of |R_e| (measured 8e-13 m
+    over 30 s; the issue's independent model: 1e-13 m). After cable 1 is cut (scenario cut1),
+    its chain hangs loose from body 2 and its slack segments make the motion chaotic (issue 21:
+    an independent lumped-mass model found 0.04 m between such runs within 50 s; here 8 mm),
+    so the runs are compared by what is conserved: the inertial angular momentum across the
+    cut (the cut is internal), and the energy after it (the cut segment's strain energy leaves
+    at the cut)."""
+    from cablestation.api import Station
+
+    st = Station(heavy(FIG3, 200.0, 10))
+    e = st.equilibrium
+    t = np.arange(0.0, 30.0, 0.1)
+    kick = [st.simulate(t=t, q0=np.zeros(9), qdot0=np.r_[0.0, 0.002, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.001],
+                        rtol=rtol) for rtol in (1e-9, 1e-11)]
+    taut = kick[0].tensions.min()
+    assert taut > 0 and np.all(st.simulate(t=t, q0=np.zeros(9), qdot0=np.zeros(9)).tensions > 0)
+    gap = np.abs(kick[0].states[:, 7:10] - kick[1].states[:, 7:10]).max()
+    assert gap <= 1e-12 * e.separation
+    cut = [st.simulate("cut1", t=t, rtol=rtol) for rtol in (1e-9, 1e-11)]
+    after = t > 10.0
+    for r in cut:
+        assert np.abs(r.H - r.H[0]).max() <= 1e-9 * np.linalg.norm(r.H[0])
+        E = r.energy[after]
+        assert np.abs(E - E[0]).max() <= 1e-8 * abs(E[0])
