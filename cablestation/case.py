@@ -344,7 +344,7 @@ def validate(case):
     if segments is not None:
         for i in np.flatnonzero(~((segments >= 1) & (segments == np.round(segments)) & (segments <= MAX_SEGMENTS))):
             problems.append(f"cable[{i + 1}].segments: must be a whole number from 1 to {MAX_SEGMENTS}, "
-                            f"got {segments[i]}")
+                            f"got {segments[i]:g}")
     orbit = getattr(case, "orbit", None)
     if orbit is not None and not isinstance(orbit, Orbit):
         problems.append(f"orbit: expected an Orbit or None, got {orbit!r}")

@@ -215,9 +215,12 @@ def case_from_dict(data: dict, source: str = "case") -> Case:
         _unknown(problems, where, table, CABLE_KEYS, typos)
         for key, shape in (("a", (3,)), ("b", (3,)), ("AE", ()), ("l0", ())):
             cab[key].append(required(table, key, where, shape))
-        cab["damping"].append(number(where + "damping", table.get("damping", 0.0)))
-        cab["cable_mass"].append(number(where + "mass", table.get("mass", 0.0)))
-        cab["segments"].append(number(where + "segments", table.get("segments", 1)))
+        for key, field, default in (("damping", "damping", 0.0), ("mass", "cable_mass", 0.0),
+                                    ("segments", "segments", 1)):
+            value = number(where + key, table.get(key, default))
+            if not np.isfinite(value) and where + key not in " ".join(problems):
+                problems.append(f"{where}{key}: must be finite, got {value}")
+            cab[field].append(value)
     Omega = required(data, "spin_rate", "")
     tension_only = data.get("tension_only", True)
     if not isinstance(tension_only, bool):

@@ -72,11 +72,16 @@ def _plot_path(path):
     return plots.check_path(_output_path(path, "--plot"))
 
 
-def _equilibrium_dict(e):
-    return {"phi": e.phi.tolist(), "R": e.R.tolist(), "theta": e.theta.tolist(), "separation": e.separation,
-            "tensions": e.tensions.tolist(), "slack": list(e.slack), "iterations": e.iterations,
-            "stretch_iterations": e.stretch_iterations, "continuation_steps": e.continuation_steps,
-            "residual_norm": e.residual_norm, "notes": list(e.notes)}
+def _equilibrium_dict(e, case):
+    out = {"phi": e.phi.tolist(), "R": e.R.tolist(), "theta": e.theta.tolist(), "separation": e.separation,
+           "tensions": e.tensions.tolist(), "slack": list(e.slack), "iterations": e.iterations,
+           "stretch_iterations": e.stretch_iterations, "continuation_steps": e.continuation_steps,
+           "residual_norm": e.residual_norm, "notes": list(e.notes)}
+    if e.nodes is not None:
+        from . import equilibrium as eqm
+        out.update(tensions_b=e.tensions_b.tolist(), deflections=eqm.deflections(case, e).tolist(),
+                   nodes=e.nodes.tolist())
+    return out
 
 
 def _solve(case, args):
@@ -127,7 +132,7 @@ def cmd_equilibrium(args):
     case = _load(args)
     e = _solve(case, args)
     if args.json:
-        print(json.dumps(_equilibrium_dict(e), indent=2))
+        print(json.dumps(_equilibrium_dict(e, case), indent=2))
         return
     print(f"Equilibrium of {case.name}: {_count(e.iterations, 'Newton iteration')}, "
           f"{_count(e.continuation_steps, 'continuation step')}, "
@@ -137,7 +142,15 @@ def cmd_equilibrium(args):
     print(f"  R      {report.values(e.R, 'length', case)}")
     print(f"  theta  {report.values(e.theta, 'angle', case)}")
     print(f"  |R|    {report.quantity(e.separation, 'length', case)}")
+    if e.nodes is not None:
+        from . import equilibrium as eqm
+        deflection = eqm.deflections(case, e)
     for i, t in enumerate(e.tensions, 1):
+        if e.nodes is not None:
+            print(f"  cable {i} tension {report.quantity(t, 'force', case)} at body 1, "
+                  f"{report.quantity(e.tensions_b[i - 1], 'force', case)} at body 2; largest distance of a node "
+                  f"from the chord {report.quantity(deflection[i - 1], 'length', case)}")
+            continue
         print(f"  cable {i} tension {report.quantity(t, 'force', case)}" + ("  SLACK" if i - 1 in e.slack else ""))
     if e.slack:
         _say(f"warning: cables {[i + 1 for i in e.slack]} are slack at equilibrium")
@@ -176,49 +189,9 @@ def cmd_scenarios(args):
               + (f"; {sc.description}" if sc.description else ""))
 
 
-def case_lines(case):
-    """Every field of a case, in SI and, in brackets, in the units its file declares."""
-    import numpy as np
-
-    from . import report
-
-    def q_parts(v, angle, length):
-        return (f"phi' {report.values(v[0:3], angle, case)}, r {report.values(v[3:6], length, case)}, "
-                f"theta' {report.values(v[6:9], angle, case)}")
-
-    units = ", ".join(f"{k} = {n}" for k, (n, _) in case.units.items()) or "SI (none declared)"
-    out = [f"Case {case.name}" + (f": {case.description}" if case.description else ""),
-           f"  units declared: {units}",
-           f"  tension_only  {str(case.tension_only).lower()}",
-           f"  spin_rate     {report.quantity(case.Omega, 'rate', case)}"]
-    for key in ("body1", "body2"):
-        body = getattr(case, key)
-        out.append(f"  {key}.mass    {report.quantity(body.mass, 'mass', case)}")
-        out += [f"  {key}.inertia row {i + 1}  {report.values(row, 'inertia', case)}"
-                for i, row in enumerate(body.inertia)]
-    for i in range(case.N):
-        out.append(f"  cable[{i + 1}]  a {report.values(case.a[i], 'length', case)}; "
-                   f"b {report.values(case.b[i], 'length', case)}")
-        out.append(f"            AE {report.quantity(case.AE[i], 'force', case)}; "
-                   f"l0 {report.quantity(case.l0[i], 'length', case)}; "
-                   f"damping {report.quantity(case.damping[i], 'damping', case)}")
-    for name, sc in case.scenarios.items():
-        where = f"  scenario.{name}"
-        out.append(f"{where}.t_end  {report.quantity(sc.t_end, 'time', case)}")
-        if sc.separation is not None:
-            out.append(f"{where}.separation  {report.quantity(sc.separation, 'length', case)}")
-        out.append(f"{where}.dq     {q_parts(np.asarray(sc.dq), 'angle', 'length')}")
-        out.append(f"{where}.rates  {q_parts(np.asarray(sc.rates), 'rate', 'velocity')}")
-        for w in sc.winch:
-            out.append(f"{where}.winch cable {w.cable}: t {report.values(w.t, 'time', case)}, "
-                       f"l0 {report.values(w.l0, 'length', case)}")
-        for c in sc.cut:
-            out.append(f"{where}.cut cable {c.cable} at {report.quantity(c.t, 'time', case)}")
-    return out
-
-
 def cmd_case(args):
-    print("\n".join(case_lines(_load(args))))
+    from . import report
+    print("\n".join(report.case_lines(_load(args))))
 
 
 def cmd_simulate(args):

@@ -873,3 +873,12 @@ def _solve_heavy(case, e, tol, max_iter):
                        residual_norm=float(np.max(np.abs(heavy_residual(case, ch, z)) / ref)), tol=tol,
                        history=e.history + tuple(log.entries), notes=tuple(notes), nodes=X, segment_tensions=ts,
                        tensions_b=t2)
+
+
+def deflections(case, e):
+    """Each cable's largest distance of a node from its chord at the equilibrium e [m], (N,)
+    (chains.deflection; zeros without heavy cables): how far the centrifugal load bows the chain."""
+    ch = lumped.chains(case)
+    if ch is None or e.nodes is None:
+        return np.zeros(case.N)
+    return lumped.deflection(ch, lumped.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes)))
