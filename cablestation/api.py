@@ -119,15 +119,22 @@ class TimeResponse(responses.Response, Tabular):
         ``"nonlinear"`` or ``"linear"``.
     t : ndarray, shape (n,)
         Times [s].
-    q, qdot : ndarray, shape (n, 9)
+    q, qdot : ndarray, shape (n, 9), or (n, 9 + 3 n_nodes) with heavy cables
         q = (φ', r, θ') [rad, m] (rotation vectors of each body from its equilibrium attitude,
-        body axes; r = R − R_e) and its rates [rad/s, m/s]; columns named by ``Q_NAMES``.
+        body axes; r = R − R_e) and its rates [rad/s, m/s]; columns named by ``Q_NAMES``; with
+        heavy cables then each node's displacement from equilibrium (spin frame) [m] and rate
+        [m/s] (``LinearModel.q_names``; not in the CSV).
     separation : ndarray, shape (n,)
         Distance between the centres |R| [m].
     omega1, omega2 : ndarray, shape (n, 3)
         Absolute angular velocities of the station and the counterweight, body axes [rad/s].
     tensions : ndarray, shape (n, N)
-        Cable tensions [N] (0 while a tension-only cable is slack).
+        Cable tensions [N] (0 while a tension-only cable is slack); with heavy cables at body
+        1's end of each cable.
+    tensions_b, deflection : ndarray, shape (n, N), or None
+        Heavy cables only (docs/cables.md): the tension at body 2's end [N] and the largest
+        distance of a node from the cable's chord [m] (the linear model's to first order); in
+        the CSV as ``tension_b_k`` and ``deflection_k``.
     states, energy, H : ndarray or None
         Nonlinear responses only: the states (n, 20), the total energy [J] and the inertial
         angular momentum (n, 3) [kg m²/s].
@@ -147,15 +154,24 @@ class TimeResponse(responses.Response, Tabular):
 
     def _table(self):
         """time, separation, phi1 .. theta3, omega1_1 .. omega2_3, tension_1 .. tension_N (the CLI's CSV),
-        then l0_1 .. l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted, then jacobi and
-        spin_axis_1 .. spin_axis_3 on an orbit."""
+        with heavy cables tension_b_1 .. tension_b_N and deflection_1 .. deflection_N, then l0_1 ..
+        l0_N, cut_1 .. cut_N and winch_power if a winch or a cut acted, then jacobi and spin_axis_1 ..
+        spin_axis_3 on an orbit."""
         q_units = ["rad"] * 3 + ["m"] * 3 + ["rad"] * 3
         return ([("time", "s", self.t), ("separation", "m", self.separation)]
                 + [(name, q_units[j], self.q[:, j]) for j, name in enumerate(Q_NAMES)]
                 + [(f"omega{b}_{i + 1}", "rad/s", w[:, i]) for b, w in ((1, self.omega1), (2, self.omega2))
                    for i in range(3)]
                 + [(f"tension_{k + 1}", "N", self.tensions[:, k]) for k in range(self.tensions.shape[1])]
-                + self._winch_table() + self._orbit_table())
+                + self._cable_table() + self._winch_table() + self._orbit_table())
+
+    def _cable_table(self):
+        """tension_b_k [N] (at body 2's end) and deflection_k [m], for a case with heavy cables."""
+        if self.tensions_b is None:
+            return []
+        n = self.tensions_b.shape[1]
+        return ([(f"tension_b_{k + 1}", "N", self.tensions_b[:, k]) for k in range(n)]
+                + [(f"deflection_{k + 1}", "m", self.deflection[:, k]) for k in range(n)])
 
     def _orbit_table(self):
         """jacobi [J] and spin_axis_1 .. spin_axis_3 (inertial axes), for a run on an orbit."""
@@ -255,6 +271,12 @@ class Station:
     def _modes(self) -> lin.Modes:
         return self.linear.modes()
 
+    @property
+    def _dim(self):
+        """The linear model's number of coordinates, 9 + 3 per heavy-cable node, without solving anything."""
+        from .chains import node_counts
+        return 9 + 3 * int(node_counts(self.case.cable_mass, self.case.segments).sum())
+
     def scenario(self, scenario: "str | Scenario") -> Scenario:
         """The scenario of that name in the case, or ``scenario`` itself if it is a Scenario.
 
@@ -302,8 +324,9 @@ class Station:
 
         Returns
         -------
-        q0, qdot0 : ndarray, shape (9,)
-            q = (φ', r, θ') [rad, m] and dq/dt [rad/s, m/s] at t = 0.
+        q0, qdot0 : ndarray, shape (9,), or (9 + 3n,) with n heavy-cable nodes
+            q = (φ', r, θ') [rad, m] and dq/dt [rad/s, m/s] at t = 0; the nodes' parts 0 (at
+            their equilibrium, at rest).
         """
         return responses.initial_q(self.equilibrium, self.scenario(scenario))
 
@@ -319,8 +342,9 @@ class Station:
             if q0 is None and qdot0 is None:
                 raise InputError("scenario: give a scenario (one of: "
                                  f"{', '.join(self.case.scenarios) or 'none in this case'}) or q0, qdot0")
-            q0 = np.zeros(9) if q0 is None else checks.vector(q0, "q0", 9)
-            qdot0 = np.zeros(9) if qdot0 is None else checks.vector(qdot0, "qdot0", 9)
+            d = self._dim
+            q0 = np.zeros(d) if q0 is None else checks.coordinates(q0, "q0", d)
+            qdot0 = np.zeros(d) if qdot0 is None else checks.coordinates(qdot0, "qdot0", d)
             default_end = DEFAULT_T_END
         if t is not None:
             if t_end is not None or dt is not None:
@@ -353,7 +377,9 @@ class Station:
         rtol : float
             Relative tolerance of the nonlinear integration, in [1e-14, 1e-2].
         q0, qdot0 : array_like, shape (9,), optional
-            Initial deviation from equilibrium q = (φ', r, θ') [rad, m] and its rates [rad/s, m/s].
+            Initial deviation from equilibrium q = (φ', r, θ') [rad, m] and its rates [rad/s, m/s];
+            with heavy cables (9 + 3n,) with the nodes' displacements and rates, or (9,) with the
+            nodes at their equilibrium, at rest.
         torques : array_like, optional
             External torques on the bodies, each in its own axes [N m]: constant, shape (2, 3);
             or (nonlinear model only) a history of shape (len(t), 6), held over each interval.
@@ -385,6 +411,8 @@ class Station:
                                  "(the linear model's B_l maps small changes of l0: see linearize)")
             r = responses.simulate_linear(self.linear, q0, qdot0, times, torques=u)
         else:
+            if len(q0) > 9 and not (q0[9:].any() or qdot0[9:].any()):
+                q0, qdot0 = q0[:9], qdot0[:9]     # nodes at equilibrium, at rest: coords.state_from_q's default
             r = responses.simulate_nonlinear(self.case, self.equilibrium, q0, qdot0, times, rtol=rtol, torques=u,
                                              schedule=schedule, orbit=orbit)
         return TimeResponse(**{f.name: getattr(r, f.name) for f in fields(r)})

@@ -135,3 +135,16 @@ def torques(value, n_times: int, name: str = "torques") -> np.ndarray:
     if not np.all(np.isfinite(u)):
         raise InputError(f"{name}: all entries must be finite")
     return u
+
+
+def coordinates(value, name: str, dim: int) -> np.ndarray:
+    """q0 or qdot0 of a linear model with ``dim`` coordinates: ``dim`` finite numbers, or (with
+    heavy cables, dim = 9 + 3n) the 9 body coordinates alone, the nodes' 3n then 0 (at their
+    equilibrium, at rest). Returns shape (dim,)."""
+    v = _floats(name, value)
+    if v.shape not in ((9,), (dim,)):
+        nodes = f" or ({dim},) (the 9 body coordinates, then 3 per cable node)" if dim > 9 else ""
+        raise InputError(f"{name}: wrong shape; expected (9,){nodes} instead of {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise InputError(f"{name}: all entries must be finite, got {v.tolist()}")
+    return np.r_[v, np.zeros(dim - len(v))]

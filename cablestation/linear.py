@@ -7,6 +7,7 @@ q = (φ'1, φ'2, φ'3, r_x, r_y, r_z, θ'1, θ'2, θ'3): small rotations about e
 """
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -95,19 +96,90 @@ class LinearModel:
     def is_heavy(self):
         return self.dim > 9
 
+    @cached_property
+    def chord_frames(self):
+        """(chains, [(u, p, z) per cable]): the heavy cables' chains and each chord's frame at
+        equilibrium, u along the chord (body 1 to body 2), z the spin axis's part normal to it
+        (or a normal to u if the chord is along the axis), p = z × u in the spin plane
+        (:func:`string_mode`); computed once per model."""
+        case, e = self.case, self.equilibrium
+        ch = chains.chains(case)
+        P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
+        frames = []
+        for i in range(case.N):
+            u = P[case.N + i] - P[i]
+            u = u / np.linalg.norm(u)
+            z = np.array([0.0, 0.0, 1.0]) - u[2] * u
+            z = z / np.linalg.norm(z) if np.linalg.norm(z) > 1e-9 else np.cross(u, [1.0, 0.0, 0.0])
+            frames.append((u, np.cross(z, u), z))
+        return ch, frames
+
     def tensions(self, q, qdot):
         """Cable tensions to first order in q, q' [N]; q, qdot shape (..., dim) -> (..., N);
         with heavy cables those at body 1's ends (``G``, ``unit`` are then per segment)."""
+        if self.is_heavy:
+            return self.segment_tensions(q, qdot)[..., chains.chains(self.case).first]
         case, active = self.case, self.equilibrium.active
         dL = np.einsum("ni,nij,...j->...n", self.unit, self.G, q)
         dLdot = np.einsum("ni,nij,...j->...n", self.unit, self.G, qdot)
-        if self.is_heavy:
-            ch = chains.chains(case)
-            M = ch.M[ch.cable]
-            t = self.equilibrium.segment_tensions + (case.k * M)[ch.cable] * dL + (case.damping * M)[ch.cable] * dLdot
-            return t[..., ch.first]
         t = self.equilibrium.tensions + case.k * dL + case.damping * dLdot
         return np.where(active, t, 0.0)
+
+    def segment_tensions(self, q, qdot):
+        """Every segment's tension to first order [N], (..., S) (heavy cables; docs/cables.md):
+        t_s = t_s,e + k_i M_i u_sᵀ G_s q + c_i M_i u_sᵀ G_s q' (eq 13 per segment: stiffness
+        AE_i / (l0_i / M_i), damping M_i c_i; G_s = ∂l_s/∂q)."""
+        ch = chains.chains(self.case)
+        M = ch.M[ch.cable]
+        dL = np.einsum("ni,nij,...j->...n", self.unit, self.G, q)
+        dLdot = np.einsum("ni,nij,...j->...n", self.unit, self.G, qdot)
+        return (self.equilibrium.segment_tensions + self.case.k[ch.cable] * M * dL
+                + self.case.damping[ch.cable] * M * dLdot)
+
+    def end_tensions(self, q, qdot):
+        """The tensions at body 2's end of each cable to first order [N], (..., N) (at body 1's:
+        :meth:`tensions`); without heavy cables the same as :meth:`tensions`."""
+        if not self.is_heavy:
+            return self.tensions(q, qdot)
+        ch = chains.chains(self.case)
+        return self.segment_tensions(q, qdot)[..., np.r_[np.flatnonzero(ch.first)[1:], ch.S] - 1]
+
+    def deflections(self, q):
+        """Each cable's largest distance of a node from its chord, to first order in q [m], (..., N)
+        (zeros without heavy cables; docs/cables.md).
+
+        Node j of cable i at d_j = P_j - p0 from body 1's attachment p0, the chord c = p1 - p0,
+        u = c / |c|: its distance is |w_j|, w_j = d_j - (d_j·u) u. The points move by
+        δP = (∂P/∂q) q (chains.point_maps), so δu = (E - u uᵀ)(δp1 - δp0) / |c| and
+        δw_j = δd_j - (δd_j·u) u - (d_j·δu) u - (d_j·u) δu, and the distance is |w_j + δw_j|: first
+        order in the displacements (|w_j| + ŵ_j·δw_j + O(δw²)), never negative, and right where the
+        chord is straight at equilibrium (w_j = 0), the lateral string motions. A rigid turn ω of
+        the whole system gives δw_j = ω × w_j, a change of second order only (|w_j| |ω⊥|² / 2)."""
+        q = np.asarray(q, float)
+        out = np.zeros(q.shape[:-1] + (self.case.N,))
+        if not self.is_heavy:
+            return out
+        case, e = self.case, self.equilibrium
+        ch = chains.chains(case)
+        P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
+        Gp, _ = chains.point_maps(ch, case.a, case.b, e.A, e.B)
+        dP = np.einsum("pij,...j->...pi", Gp, q)
+        N, start = case.N, ch.node_slices()
+        for i in range(N):
+            if ch.M[i] < 2:
+                continue
+            nodes = slice(2 * N + start[i], 2 * N + start[i + 1])
+            c = P[N + i] - P[i]
+            u = c / np.linalg.norm(c)
+            d = P[nodes] - P[i]
+            w = d - np.outer(d @ u, u)
+            dd = dP[..., nodes, :] - dP[..., None, i, :]
+            dc = dP[..., N + i, :] - dP[..., i, :]
+            du = (dc - (dc @ u)[..., None] * u) / np.linalg.norm(c)
+            dw = (dd - (dd @ u)[..., None] * u - (np.einsum("ki,...i->...k", d, du))[..., None] * u
+                  - (d @ u)[:, None] * du[..., None, :])
+            out[..., i] = np.linalg.norm(w + dw, axis=-1).max(axis=-1)
+        return out
 
     def modes(self):
         """Modal analysis of every eigenvalue of the first-order form; see :class:`Modes`.
@@ -239,6 +311,14 @@ def linearize(case, equilibrium=None):
                        B_u=B_u, B_l=B_l, G=G, unit=unit)
 
 
+def mass_matrix(case):
+    """M of the linear model (eq 81): diag(I1, m E, I2), with heavy cables (docs/cables.md) then
+    μ_j E for each node; the same at every spin rate."""
+    ch = chains.chains(case) if case.heavy else None
+    nodes = [] if ch is None else [mu * np.eye(3) for mu in ch.mu]
+    return block_diag(case.body1.inertia, case.m * np.eye(3), case.body2.inertia, *nodes)
+
+
 def node_names(case):
     """Names of the nodes' coordinates in q: "cable2.node3.x" (cable and node from 1)."""
     counts = chains.node_counts(case.cable_mass, case.segments)
@@ -305,8 +385,8 @@ def string_mode(lm, shape):
     kinetic energy (or the model has no nodes)."""
     if not lm.is_heavy:
         return None
-    case, e = lm.case, lm.equilibrium
-    ch = chains.chains(case)
+    case = lm.case
+    ch, frames = lm.chord_frames
     energy = np.abs(shape) ** 2 * np.diag(lm.M)
     total = energy.sum()
     per_node = energy[9:].reshape(ch.n, 3).sum(axis=1)
@@ -317,12 +397,7 @@ def string_mode(lm, shape):
     start = ch.node_slices()
     d = shape[9:].reshape(ch.n, 3)[start[i]:start[i + 1]]
     d = np.real(d * np.exp(-1j * np.angle(d.ravel()[np.argmax(np.abs(d.ravel()))])))
-    P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
-    u = P[case.N + i] - P[i]
-    u /= np.linalg.norm(u)
-    z = np.array([0.0, 0.0, 1.0]) - u[2] * u
-    z = z / np.linalg.norm(z) if np.linalg.norm(z) > 1e-9 else np.cross(u, [1.0, 0.0, 0.0])
-    p = np.cross(z, u)
+    u, p, z = frames[i]
     parts = {"axial": d @ u, "in plane": d @ p, "out of plane": d @ z}
     direction = max(parts, key=lambda k: np.sum(parts[k] ** 2))
     s = parts[direction]

@@ -18,12 +18,18 @@ from .propagator import Propagator, tolerance_scale
 
 
 def initial_q(equilibrium, scenario):
-    """(q0, qdot0) of a scenario: dq, with R moved to ``separation`` along R_e if given."""
-    q0 = np.array(scenario.dq, dtype=float)
+    """(q0, qdot0) of a scenario: dq, with R moved to ``separation`` along R_e if given.
+
+    With heavy cables (``equilibrium.nodes``, n of them) q0 and qdot0 have 9 + 3n numbers: the
+    scenario acts on the 9 body coordinates, and the nodes start where the equilibrium has them,
+    at rest in the spin frame (their 3n coordinates 0)."""
+    nodes = getattr(equilibrium, "nodes", None)
+    extra = 0 if nodes is None else 3 * len(nodes)
+    q0 = np.r_[np.array(scenario.dq, dtype=float), np.zeros(extra)]
     if scenario.separation is not None:
         Re = np.asarray(equilibrium.R)
         q0[Q_R] += (scenario.separation - equilibrium.separation) * Re / np.linalg.norm(Re)
-    return q0, np.array(scenario.rates, dtype=float)
+    return q0, np.r_[np.array(scenario.rates, dtype=float), np.zeros(extra)]
 
 
 @dataclass(frozen=True)
@@ -33,7 +39,9 @@ class Response:
     ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
     axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` the distance between the centres
     (nonlinear: |R|; linear: to first order, :func:`first_order_separation`); ``omega1``, ``omega2``
-    absolute angular velocities in body axes; ``tensions`` (n, N). Nonlinear responses also
+    absolute angular velocities in body axes; ``tensions`` (n, N) (with heavy cables at body
+    1's ends, ``tensions_b`` (n, N) at body 2's and ``deflection`` (n, N) each cable's largest
+    distance of a node from its chord [m]; None without heavy cables). Nonlinear responses also
     carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
     cables' unstretched lengths ``l0`` (n, N), ``cut`` (n, N) and the winches' power
     ``winch_power`` (n,) [W] (docs/winches.md), the Jacobi integral ``jacobi`` (n,) [J] (the
@@ -66,6 +74,8 @@ class Response:
     jacobi: np.ndarray | None = None
     spin_axis: np.ndarray | None = None
     orbit: "Orbit | None" = None
+    tensions_b: np.ndarray | None = None
+    deflection: np.ndarray | None = None
 
 
 def time_grid(t_end, dt):
@@ -90,12 +100,14 @@ def nonlinear_outputs(model, equilibrium, t, Y, invariants=True, cab=None):
     if invariants:
         E, H = model.energy(Y, cab), model.angular_momentum(t, Y)
         J, axis = model.jacobi(t, Y, cab, E=E, H=H), model.spin_axis(t, Y, H=H)
+    heavy = model.chains is not None
     return Response(model="nonlinear", t=t, q=q, qdot=qdot, separation=np.linalg.norm(Y[:, S.R], axis=1),
                     omega1=Y[:, S.omega1].copy(), omega2=Y[:, S.omega2].copy(),
                     tensions=model.cable_tensions(Y, cab)[1], states=Y, energy=E, H=H,
                     l0=np.array(cab.l0), cut=~np.asarray(cab.alive),
                     winch_power=model.winch_power(Y, cab) if invariants else None, jacobi=J, spin_axis=axis,
-                    orbit=model.orbit)
+                    orbit=model.orbit, tensions_b=model.end_tensions(Y, cab) if heavy else None,
+                    deflection=model.deflections(Y) if heavy else None)
 
 
 def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=RTOL, torques=None, schedule=None, orbit=None):
@@ -172,14 +184,16 @@ def simulate_linear(lm, q0, qdot0, t, torques=None):
     """Exact response of M q'' + C q' + K q = B_u u at times t (constant u = torques (2, 3)).
 
     x = (q, q') follows x(t + h) = Φ(h) x(t) + Γ(h) u (:func:`linear_propagator`), one map per
-    step size h (t's steps rounded to 1e-12 s).
+    step size h (t's steps rounded to 1e-12 s). With heavy cables q0, qdot0 have lm.dim = 9 + 3n
+    numbers, or 9 (the nodes then start at equilibrium, at rest).
     """
     t = checks.times(t)
-    q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
+    q0, qdot0 = checks.coordinates(q0, "q0", lm.dim), checks.coordinates(qdot0, "qdot0", lm.dim)
     if torques is not None and checks.torques(torques, len(t)).shape != (2, 3):
         raise InputError("torques: the linear response takes constant torques, shape (2, 3)")
     u = np.zeros(6) if torques is None else np.asarray(torques, float).ravel()
-    X = np.empty((len(t), 18))
+    d = lm.dim
+    X = np.empty((len(t), 2 * d))
     X[0] = np.r_[q0, qdot0]
     h = np.round(np.diff(t), 12)
     ends = np.r_[np.flatnonzero(h[1:] != h[:-1]) + 1, len(h)]       # runs of equal steps: h[i:j]
@@ -191,7 +205,7 @@ def simulate_linear(lm, q0, qdot0, t, torques=None):
         Phi, Gam = maps[h[i]]
         X[i + 1:j + 1] = _uniform_run(Phi, Gam @ u, X[i], j - i)
         i = j
-    return linear_outputs(lm, t, X[:, :9], X[:, 9:])
+    return linear_outputs(lm, t, X[:, :d], X[:, d:])
 
 
 def _uniform_run(Phi, g, x0, n):
@@ -218,13 +232,17 @@ def _uniform_run(Phi, g, x0, n):
 
 
 def linear_outputs(lm, t, q, qdot):
-    """Response quantities of the linear model (eqs 72-74 for ω, first-order tensions)."""
+    """Response quantities of the linear model (eqs 72-74 for ω, first-order tensions); with heavy
+    cables also the first-order tensions at body 2's ends and deflections (LinearModel.end_tensions,
+    LinearModel.deflections)."""
     e, Om = lm.equilibrium, lm.case.Omega
     W1, W2 = Om * e.A[:, 2], Om * e.B[:, 2]
     omega1 = W1 + qdot[:, Q_PHI] + np.cross(W1, q[:, Q_PHI])       # eq 74
     omega2 = W2 + qdot[:, Q_THETA] + np.cross(W2, q[:, Q_THETA])
     return Response(model="linear", t=t, q=q, qdot=qdot, separation=first_order_separation(e, q[:, Q_R]),
-                    omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot))
+                    omega1=omega1, omega2=omega2, tensions=lm.tensions(q, qdot),
+                    tensions_b=lm.end_tensions(q, qdot) if lm.is_heavy else None,
+                    deflection=lm.deflections(q) if lm.is_heavy else None)
 
 
 def first_order_separation(equilibrium, r):

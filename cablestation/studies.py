@@ -181,7 +181,7 @@ class SpinSweep:
 
 
 def mac(U, V, M):
-    """Modal assurance criterion |u_iᴴ M v_j|² / (u_iᴴ M u_i v_jᴴ M v_j), shape (nu, nv); M (9, 9)."""
+    """Modal assurance criterion |u_iᴴ M v_j|² / (u_iᴴ M u_i v_jᴴ M v_j), shape (nu, nv); M (dim, dim)."""
     G = U.conj().T @ M @ V
     nu = np.einsum("ij,ik,kj->j", U.conj(), M, U).real
     nv = np.einsum("ij,ik,kj->j", V.conj(), M, V).real
@@ -207,7 +207,7 @@ class _Point:
     Omega: float
     p: np.ndarray
     lam: np.ndarray           # (n,) oscillatory eigenvalues, Im > 0, ascending
-    shapes: np.ndarray        # (9, n) mass-normalised: vᴴ M v = 1
+    shapes: np.ndarray        # (dim, n) mass-normalised: vᴴ M v = 1
     names: list
     growth: float
     unstable: bool
@@ -337,7 +337,7 @@ def spin_sweep(case, spin_rates, tol=eqm.DEFAULT_TOL, max_iter=eqm.DEFAULT_MAX_I
         else:
             points[i] = got
             p = got.p
-    M = linear.block_diag(case.body1.inertia, case.m * np.eye(3), case.body2.inertia)   # eq 81, the same at every Ω
+    M = linear.mass_matrix(case)                # eq 81 (with the nodes' masses), the same at every Ω
     width = [0]
 
     def new_column():
@@ -544,6 +544,8 @@ def relative_errors(nonlinear, linear_response, equilibrium):
 def _validity_run(job):
     """One run of the validity map: both models from one initial condition, and their errors."""
     case, e, lm, t, rtol, q0, qdot0, full = job
+    if len(q0) > 9 and not (np.any(q0[9:]) or np.any(qdot0[9:])):
+        q0, qdot0 = q0[:9], qdot0[:9]     # heavy cables' nodes at equilibrium, at rest: coords.state_from_q's default
     nl = responses.simulate_nonlinear(case, e, q0, qdot0, t, rtol=rtol)
     li = responses.simulate_linear(lm, q0, qdot0, t)
     return errors(nl, li, e) if full else relative_errors(nl, li, e)
@@ -626,6 +628,11 @@ def after_cut(case, cut, H, rtol=1e-13, max_iter=30):
     system's moment of inertia about z changes while H does not): it is found by the secant
     method on H_z(Ω) = H, each H_z(Ω) that of the equilibrium solved at Ω.
 
+    With heavy cables (docs/cables.md) the bodies of the reduced case are the declared ones
+    with the end halves of the remaining cables lumped in. A cut cable with mass is refused
+    (CaseError): its chain stays on body 2, hanging free from its attachment, and the steady
+    spin of a free chain is not modelled (the nonlinear model runs the cut itself).
+
     Returns
     -------
     AfterCut
@@ -641,9 +648,18 @@ def after_cut(case, cut, H, rtol=1e-13, max_iter=30):
     keep = np.setdiff1d(np.arange(case.N), np.asarray(cut, int) - 1)
     if len(keep) == 0:
         raise CaseError(["cut: no cable is left"], case.name)
+    heavy = [int(c) for c in cut if case.cable_mass[int(c) - 1] > 0]
+    if heavy:
+        raise CaseError([f"cut: cable {c} has mass ({case.cable_mass[c - 1]:.6g} kg); after the cut its chain stays "
+                         "on body 2, hanging free from its attachment, and a free chain's steady spin is not modelled "
+                         "(docs/cables.md): the nonlinear model runs the cut" for c in heavy], case.name)
+    d = case.declared
+    bodies = {} if d is None else {"body1": d.body1, "body2": d.body2}    # lumped again with the cables kept
+    a, b = (case.a, case.b) if d is None else (d.a, d.b)
     reduced = dataclasses.replace(case, name=f"{case.name} without cable {', '.join(str(c) for c in cut)}",
-                                  a=case.a[keep], b=case.b[keep], AE=case.AE[keep], l0=case.l0[keep],
-                                  damping=case.damping[keep], scenarios={})
+                                  a=a[keep], b=b[keep], AE=case.AE[keep], l0=case.l0[keep],
+                                  damping=case.damping[keep], cable_mass=case.cable_mass[keep],
+                                  segments=case.segments[keep], declared=None, scenarios={}, **bodies)
 
     def excess(Omega):
         c = dataclasses.replace(reduced, Omega=float(Omega))

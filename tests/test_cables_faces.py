@@ -2,14 +2,16 @@
 responses, studies and sweep points (docs/cables.md)."""
 
 import copy
+import dataclasses
 import tomllib
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
-from cablestation import CaseError, linear, report
+from cablestation import CaseError, InputError, Station, coords, linear, nonlinear, report, responses, studies
 from cablestation import equilibrium as eqm
 from cablestation.caseio import case_from_dict, load_case
 from cablestation.cli import main
@@ -127,3 +129,178 @@ def test_the_equilibrium_command_gives_both_ends_and_the_deflection(capsys):
             f"{report.quantity(e.tensions_b[0], 'force', case)} at body 2; largest distance of a node from the "
             f"chord {report.quantity(d[0], 'length', case)}")
     assert line in out
+
+
+# ---------------------------------------------------------------- linear responses with nodes
+def small_heavy(damping=0.0, segments=4, mass=20.0):
+    """fig3 with 20 kg cables of 4 segments (3 nodes each, dim 9 + 36 = 45)."""
+    return dataclasses.replace(load_case("fig3"), cable_mass=np.full(4, mass), segments=np.full(4, segments),
+                               damping=np.full(4, damping), declared=None)
+
+
+@pytest.fixture(scope="module")
+def damped():
+    case = small_heavy(damping=300.0)
+    e = eqm.solve(case)
+    return case, e, linear.linearize(case, e)
+
+
+def test_linear_outputs_are_the_exact_ones_to_first_order(damped):
+    """Tensions at both ends and deflections of the linear model against the exact ones of the
+    same displaced state (nonlinear.Model's, at coords.state_from_q): the difference falls as
+    ε² (x100 per decade), so the first-order terms are right, nodes and rates included."""
+    case, e, lm = damped
+    model = nonlinear.Model(case)
+    rng = np.random.default_rng(1)
+    dq = rng.normal(size=lm.dim) * np.r_[np.full(3, 1e-2), np.full(3, 0.3), np.full(3, 1e-2), np.full(36, 0.3)]
+    dv = rng.normal(size=lm.dim) * 0.01
+    errors = []
+    for eps in (1e-2, 1e-3):
+        q, v = eps * dq, eps * dv
+        y = coords.state_from_q(e, case.Omega, q, v)
+        exact = responses.nonlinear_outputs(model, e, np.zeros(1), y[None])
+        first = responses.linear_outputs(lm, np.zeros(1), q[None], v[None])
+        assert np.abs(exact.tensions - e.tensions).max() > 10.0 * eps     # the state does move them
+        errors.append([np.abs(exact.tensions - first.tensions).max(),
+                       np.abs(exact.tensions_b - first.tensions_b).max(),
+                       np.abs(exact.deflection - first.deflection).max()])
+    ratio = np.array(errors[0]) / np.array(errors[1])
+    assert np.all((ratio > 70) & (ratio < 140)), ratio       # a first-order error would give 10
+
+
+def test_a_heavy_linear_run_from_a_scenario(damped):
+    case, e, lm = damped
+    st = Station(case)
+    q0, qdot0 = st.initial_conditions("case1")
+    assert q0.shape == qdot0.shape == (lm.dim,) == (45,)
+    assert not q0[9:].any() and not qdot0[9:].any()            # nodes at equilibrium, at rest
+    sc = case.scenario("case1")
+    assert np.array_equal(qdot0[:9], sc.rates)
+    assert np.linalg.norm(e.R + q0[3:6]) == pytest.approx(sc.separation, rel=1e-14)
+    r = st.simulate("case1", model="linear", t_end=20.0, dt=0.5)
+    assert r.q.shape == (41, 45) and r.tensions.shape == r.tensions_b.shape == r.deflection.shape == (41, 4)
+    # at t = 0: the first-order outputs of q0, qdot0
+    assert np.array_equal(r.tensions[0], lm.tensions(q0, qdot0))
+    assert np.array_equal(r.tensions_b[0], lm.end_tensions(q0, qdot0))
+    assert np.array_equal(r.deflection[0], lm.deflections(q0))
+    # the 9 body coordinates alone are the same initial condition
+    r9 = st.simulate(model="linear", t=r.t, q0=q0[:9], qdot0=qdot0[:9])
+    assert np.array_equal(r9.q, r.q)
+    cols = r.columns()
+    assert np.array_equal(cols["tension_b_3"], r.tensions_b[:, 2]) and np.array_equal(cols["deflection_4"],
+                                                                                       r.deflection[:, 3])
+    assert r.units()["deflection_1"] == "m" and r.units()["tension_b_1"] == "N"
+    with pytest.raises(InputError, match=r"q0: wrong shape; expected \(9,\) or \(45,\) \(the 9 body coordinates, "
+                                         r"then 3 per cable node\) instead of \(12,\)"):
+        st.simulate(model="linear", t_end=1.0, q0=np.zeros(12))
+
+
+def test_at_rest_at_equilibrium_a_heavy_linear_run_stays_there(damped):
+    case, e, lm = damped
+    r = responses.simulate_linear(lm, np.zeros(9), np.zeros(9), np.linspace(0, 10, 5))
+    assert np.array_equal(r.tensions, np.tile(e.tensions, (5, 1)))
+    assert np.array_equal(r.tensions_b, np.tile(e.tensions_b, (5, 1)))
+    assert_allclose(r.deflection, np.tile(eqm.deflections(case, e), (5, 1)), rtol=1e-12)
+
+
+def test_massless_outputs_have_no_heavy_columns(fig3):
+    r = Station(fig3).simulate("case1", model="linear", t_end=1.0, dt=0.5)
+    assert r.tensions_b is None and r.deflection is None
+    assert list(r.columns())[-4:] == ["tension_1", "tension_2", "tension_3", "tension_4"]
+
+
+def test_a_heavy_nonlinear_run_gives_both_ends_and_the_deflection(damped):
+    """Needs the nonlinear time integration with nodes (the propagator's work on heavy cables);
+    skipped, saying so, where the propagator does not take them yet."""
+    case, e, _ = damped
+    st = Station(case)
+    try:
+        r = st.simulate("case1", t_end=2.0, dt=1.0)
+    except InputError as exc:
+        pytest.skip(f"the nonlinear run with nodes is not on this branch: {exc}")
+    model = nonlinear.Model(case)
+    assert_allclose(r.tensions_b, model.end_tensions(r.states), rtol=1e-12)
+    assert_allclose(r.deflection, model.deflections(r.states), rtol=1e-12)
+    assert "tension_b_1" in r.columns() and "deflection_1" in r.columns()
+
+
+# ---------------------------------------------------------------- studies
+def beaded_string(T, mu, h, M, j):
+    """ω_j = 2 √(T / (μ h)) sin(jπ / (2M)) of a string of M - 1 equal beads μ spaced h with fixed
+    ends under tension T (Rayleigh, The Theory of Sound, vol. 1, §120)."""
+    return 2 * np.sqrt(T / (mu * h)) * np.sin(j * np.pi / (2 * M))
+
+
+def test_the_mode_table_names_string_modes_at_the_beaded_strings_frequencies():
+    """fig3's cables run along body x at z = ±10 ft: a lateral motion along the spin axis (out of
+    plane) feels neither Coriolis nor centrifugal terms, and the 63 t bodies barely move, so
+    those modes are the beaded string's with the equilibrium tension (its spread along a cable
+    is 1e-4 of it): exactly so for the combinations of the four cables that put no net force or
+    torque on the bodies, within 1e-3 for those that do. The axial waves likewise, with T/h
+    replaced by the segment stiffness AE / (l0 / M)."""
+    case = small_heavy()                 # 20 kg, 4 segments: beads of 5 kg
+    e = eqm.solve(case)
+    lm = linear.linearize(case, e)
+    _, rows = studies.mode_table(lm)
+    T, h = e.segment_tensions[:4].mean(), e.lengths[0] / 4
+    k = case.AE[0] / (case.l0[0] / 4)
+    for j in (1, 2, 3):
+        out = [w for w, _, name in rows if name.startswith(f"string mode {j} out of plane")]
+        assert len(out) == 4, [r[2] for r in rows]
+        assert_allclose(out[:2], beaded_string(T, 5.0, h, 4, j), rtol=5e-5)
+        assert_allclose(out, beaded_string(T, 5.0, h, 4, j), rtol=1e-3)
+        wave = beaded_string(k * h, 5.0, h, 4, j)
+        axial = [w for w, _, name in rows if name.startswith("axial wave") and abs(w / wave - 1) < 0.1]
+        assert len(axial) == 4
+        assert_allclose(axial, wave, rtol=1e-3)
+
+
+def test_a_campbell_sweep_of_a_heavy_case_follows_the_string_lines():
+    case = small_heavy(segments=2)       # one 10 kg node per cable: dim 21
+    rates = np.array([0.06, 0.1, 0.16])
+    sweep = studies.spin_sweep(case, rates)
+    assert not sweep.no_equilibrium and not sweep.solver_failed
+    for i, Om in enumerate(rates):
+        c = dataclasses.replace(case, Omega=float(Om))
+        e = eqm.solve(c)
+        expected = np.sort(linear.linearize(c, e).modes().frequencies)
+        assert_allclose(np.sort(sweep.frequencies[i][~np.isnan(sweep.frequencies[i])]), expected, rtol=1e-9)
+        lines = [j for j, name in enumerate(sweep.names) if name.startswith("string mode 1 out of plane")]
+        assert len(lines) == 4
+        string = beaded_string(e.segment_tensions.mean(), 10.0, e.lengths[0] / 2, 2, 1)
+        line = np.sort(sweep.frequencies[i, lines])             # as in the mode table's test
+        assert_allclose(line[:2], string, rtol=5e-5)
+        assert_allclose(line, string, rtol=1e-3)
+    assert any(name.startswith("axial wave") for name in sweep.names)
+
+
+def test_after_cut_relumps_the_declared_bodies_and_refuses_a_heavy_cut():
+    case = dataclasses.replace(load_case("fig3"), cable_mass=np.array([0.0, 20.0, 20.0, 20.0]),
+                               segments=np.full(4, 2), declared=None)
+    with pytest.raises(CaseError) as info:
+        studies.after_cut(case, [2], H=1.0)
+    assert info.value.problems == ["cut: cable 2 has mass (20 kg); after the cut its chain stays on body 2, hanging "
+                                   "free from its attachment, and a free chain's steady spin is not modelled "
+                                   "(docs/cables.md): the nonlinear model runs the cut"]
+    e = eqm.solve(case)
+    H = nonlinear.Model(case).angular_momentum(0.0, coords.state_from_q(e, case.Omega, np.zeros(9), np.zeros(9)))[2]
+    after = studies.after_cut(case, [1], H)
+    c = after.case
+    assert c.N == 3 and c.heavy and after.equilibrium.nodes.shape == (3, 3)
+    # the declared bodies with the three heavy cables' end halves (20 kg / (2 x 2) each): lumped once
+    assert c.declared.body1 == case.declared.body1
+    assert c.body1.mass == pytest.approx(case.declared.body1.mass + 3 * 5.0, rel=1e-15)
+    assert np.array_equal(c.declared.a, case.declared.a[1:])
+    # the massless cable 1 carried no mass: the spin rate is the one with the same H
+    assert after.Omega == pytest.approx(case.Omega, rel=0.05) and after.Omega != case.Omega
+
+
+def test_a_heavy_validity_map(damped):
+    """Needs the nonlinear time integration with nodes; skipped, saying so, where it is missing."""
+    case, e, lm = damped
+    try:
+        responses.simulate_nonlinear(case, e, np.zeros(9), np.zeros(9), np.array([0.0, 1.0]))
+    except InputError as exc:
+        pytest.skip(f"the nonlinear run with nodes is not on this branch: {exc}")
+    vm = studies.validity_map(case, "case1", t_end=20.0, dt=1.0, scales=(0.1, 1.0), fractions=(0.3,))
+    assert np.all(vm.angular_error < 1.0) and "case1" in vm.marked
