@@ -304,3 +304,74 @@ def test_a_heavy_validity_map(damped):
         pytest.skip(f"the nonlinear run with nodes is not on this branch: {exc}")
     vm = studies.validity_map(case, "case1", t_end=20.0, dt=1.0, scales=(0.1, 1.0), fractions=(0.3,))
     assert np.all(vm.angular_error < 1.0) and "case1" in vm.marked
+
+
+# ---------------------------------------------------------------- sweeps
+def heavy_sweep(tmp_path, grid):
+    from cablestation import sweep
+    path = tmp_path / "heavy_sweep.toml"
+    path.write_text(f'case = "{EXAMPLE}"\n[units]\nmass = "lb"\n[grid]\n{grid}\n')
+    return sweep.load_sweep(path)
+
+
+def test_a_sweep_point_of_a_heavy_case_is_lumped_once(tmp_path):
+    s = heavy_sweep(tmp_path, '"cable[*].mass" = { values = [0.0, 100.0, 200.0] }\n'
+                              '"body1.mass" = { values = [140000.0, 150000.0] }')
+    base = load_case(EXAMPLE)
+    ids, values = s.points()
+    assert s.names == ("cable[*].mass", "body1.mass")
+    assert_allclose(values[:, 0], np.repeat([0.0, 100.0, 200.0], 2) * LB, rtol=1e-15)
+    for v in values:
+        case, _ = s.design(v)
+        m, M1 = v
+        assert np.array_equal(case.cable_mass, np.full(4, m)) and np.array_equal(case.segments, base.segments)
+        # the swept body mass is the declared one; the cables' end halves m / (2 x 10) go in once
+        lumped = M1 + 4 * m / 20
+        if m == 0:
+            assert case.declared is None and case.body1.mass == M1
+        else:
+            assert case.declared.body1.mass == M1
+            assert case.body1.mass == pytest.approx(lumped, rel=1e-15)
+        assert case.body2.mass == pytest.approx(base.declared.body2.mass + 4 * m / 20, rel=1e-15)
+    # the base values (200 lb, 140000 lb: point 4) give back the base case, bit for bit
+    case, _ = s.design(values[4])
+    assert case.cable_mass[0] == base.cable_mass[0] and case.body1.mass == base.body1.mass
+    for name in ("a", "b", "AE", "l0"):
+        assert np.array_equal(getattr(case, name), getattr(base, name)), name
+    assert np.array_equal(case.body1.inertia, base.body1.inertia)
+
+
+def test_segments_are_not_swept_and_the_fmu_refuses_cable_mass(tmp_path):
+    with pytest.raises(CaseError, match=r'grid\."cable\[2\]\.segments": a cable\'s segments set the model\'s size'):
+        heavy_sweep(tmp_path, '"cable[2].segments" = { values = [4.0] }')
+    from cablestation import fmu
+    with pytest.raises(InputError, match="its cables have mass .* the FMU carries the massless model only"):
+        fmu.build(load_case(EXAMPLE), tmp_path / "x.fmu")
+
+
+def test_a_heavy_sweep_on_a_local_cluster_gives_each_points_equilibrium_and_modes(tmp_path):
+    """The library engine on a real dask LocalCluster, no scenario (the points' nonlinear runs
+    need the time integration with nodes): each row equals the equilibrium and modes of the case
+    file with that cable mass, solved here."""
+    pytest.importorskip("dask.distributed")
+    pq = pytest.importorskip("pyarrow.parquet")
+    from dask.distributed import LocalCluster
+
+    from cablestation import sweep
+    s = heavy_sweep(tmp_path, '"cable[*].mass" = { values = [0.0, 400.0] }')
+    out = tmp_path / "heavy.parquet"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        sweep.run(s, out, scheduler=c.scheduler_address, quiet=True)
+    rows = pq.read_table(out).to_pylist()
+    assert [r["point"] for r in rows] == [0, 1] and all(r["error"] is None for r in rows)
+    for row, mass in zip(rows, ("0.0", "400.0"), strict=True):
+        path = tmp_path / f"m{mass}.toml"
+        path.write_text(EXAMPLE.read_text().replace("mass = 200.0", f"mass = {mass}"))
+        case = load_case(path)
+        assert case.heavy == (mass != "0.0")
+        e = eqm.solve(case)
+        w = linear.linearize(case, e).modes().frequencies
+        assert row["separation"] == e.separation
+        assert row["tension_min"] == e.tensions.min() and row["tension_max"] == e.tensions.max()
+        assert row["freq_min"] == w.min() and row["freq_max"] == w.max()
+    assert rows[1]["freq_max"] > 10 * rows[0]["freq_max"]      # the axial waves of the nodes

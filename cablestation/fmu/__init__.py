@@ -55,6 +55,9 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     from . import native, python_slave
 
     case = load_case(case) if isinstance(case, (str, Path)) else case
+    if any(float(m) > 0 for m in case.cable_mass):
+        raise InputError(f"case {case.name}: its cables have mass (docs/cables.md), and the FMU carries the massless "
+                         "model only (eqs 1-15); use the library (for a sweep: --engine library)")
     if scenario == "default":
         scenario = next(iter(case.scenarios), None)
     if engine not in (None, *ENGINES):

@@ -44,11 +44,13 @@ class Parameter:
 
 _NAME = re.compile(r"""^(?:(?P<spin>spin_rate)
     | (?P<body>body[12])\.(?:(?P<mass>mass)|inertia\[(?P<i>\d+),(?P<j>\d+)\])
-    | cable\[(?P<k>\d+|\*)\]\.(?:(?P<scalar>AE|l0|damping)|(?P<vec>[ab])\[(?P<c>\d+)\])
+    | cable\[(?P<k>\d+|\*)\]\.(?:(?P<scalar>AE|l0|damping|mass)|(?P<vec>[ab])\[(?P<c>\d+)\])
     | orbit\.(?P<orbit>rate|tilt|anomaly)
     | scenario\.(?P<sfield>rates|dq)\[(?P<s>\d+)\])$""", re.X)
 _ORBIT = ("rate", "tilt", "anomaly")
-_CABLE_UNITS = {"AE": "force", "l0": "length", "damping": "damping", "a": "length", "b": "length"}
+_CABLE_UNITS = {"AE": "force", "l0": "length", "damping": "damping", "mass": "mass", "a": "length", "b": "length"}
+_CABLE_FIELDS = {"AE": "AE", "l0": "l0", "damping": "damping", "mass": "cable_mass"}
+_STRUCTURAL = re.compile(r"^cable\[(\d+|\*)\]\.segments$")
 
 
 def parse_parameter(name, case, has_scenario=True):
@@ -56,14 +58,20 @@ def parse_parameter(name, case, has_scenario=True):
 
     Names are the FMU's (``spin_rate``, ``body1.mass``, ``body2.inertia[1,1]``, ``cable[k].AE``,
     ``cable[k].l0``, ``cable[k].a[i]``, ``cable[k].b[i]``, ``cable[k].damping``; indices from
-    1) plus ``cable[*]`` for every cable and ``scenario.rates[i]``, ``scenario.dq[i]``
-    (i = 1..9, in the order of q). ``bodyN.inertia[i,j]`` with i != j sets the product of
-    inertia in both places, as the tensor is symmetric.
+    1) plus ``cable[*]`` for every cable, ``cable[k].mass`` (a cable's mass, docs/cables.md; its
+    ``segments`` are the model's size, not a parameter) and ``scenario.rates[i]``,
+    ``scenario.dq[i]`` (i = 1..9, in the order of q). ``bodyN.inertia[i,j]`` with i != j sets
+    the product of inertia in both places, as the tensor is symmetric. With cables that have
+    mass, the bodies' and attachments' parameters are those declared, before the cables' end
+    halves are lumped in (:meth:`Sweep.design` lumps each point's once).
     """
+    if _STRUCTURAL.match(name):
+        raise ValueError("a cable's segments set the model's size (its nodes and coordinates), so they are not "
+                         "swept; set them in the case file (docs/cables.md)")
     m = _NAME.match(name)
     if not m:
         raise ValueError("unknown parameter (expected spin_rate, body1.mass, body2.inertia[i,j], cable[k].AE, "
-                         "cable[k].l0, cable[k].damping, cable[k].a[i], cable[k].b[i], cable[*]..., "
+                         "cable[k].l0, cable[k].damping, cable[k].mass, cable[k].a[i], cable[k].b[i], cable[*]..., "
                          "orbit.rate, orbit.tilt, orbit.anomaly, scenario.rates[i] or scenario.dq[i])")
 
     def index(text, n, what):
@@ -84,7 +92,7 @@ def parse_parameter(name, case, has_scenario=True):
     if m["k"]:
         cables = range(case.N) if m["k"] == "*" else [index(m["k"], case.N, f"cable (the case has {case.N} cables)")]
         if m["scalar"]:
-            return Parameter(name, m["scalar"], tuple((k,) for k in cables), _CABLE_UNITS[m["scalar"]])
+            return Parameter(name, _CABLE_FIELDS[m["scalar"]], tuple((k,) for k in cables), _CABLE_UNITS[m["scalar"]])
         c = index(m["c"], 3, "component")
         return Parameter(name, m["vec"], tuple((k, c) for k in cables), "length")
     if not has_scenario:
@@ -168,13 +176,18 @@ class Sweep:
 
     def design(self, values):
         """The case (and scenario, or None) of one point: the base case with ``values`` (SI, in
-        the order of ``names``) set. Raises CaseError, as a case file would, if it is invalid."""
+        the order of ``names``) set. Raises CaseError, as a case file would, if it is invalid.
+
+        With cables that have mass the point is built from the declared bodies and attachments
+        (``Case.declared``), and its Case lumps the point's cable masses into them once."""
         c = self.case
+        d = c.declared if c.declared is not None else c       # the bodies and attachments as declared
         sc = c.scenarios[self.scenario] if self.scenario else None
-        f = {"Omega": np.array(c.Omega, float), "body1.mass": np.array(c.body1.mass, float),
-             "body2.mass": np.array(c.body2.mass, float), "body1.inertia": np.array(c.body1.inertia, float),
-             "body2.inertia": np.array(c.body2.inertia, float), "a": np.array(c.a), "b": np.array(c.b),
-             "AE": np.array(c.AE), "l0": np.array(c.l0), "damping": np.array(c.damping)}
+        f = {"Omega": np.array(c.Omega, float), "body1.mass": np.array(d.body1.mass, float),
+             "body2.mass": np.array(d.body2.mass, float), "body1.inertia": np.array(d.body1.inertia, float),
+             "body2.inertia": np.array(d.body2.inertia, float), "a": np.array(d.a), "b": np.array(d.b),
+             "AE": np.array(c.AE), "l0": np.array(c.l0), "damping": np.array(c.damping),
+             "cable_mass": np.array(c.cable_mass)}
         if sc is not None:
             f["rates"], f["dq"] = np.array(sc.rates, float), np.array(sc.dq, float)
         orbit = c.orbit_for(sc)
@@ -190,7 +203,8 @@ class Sweep:
                                                            orbit=orbit if sc.orbit is not None else None)
         case = Case(name=c.name, body1=Body(float(f["body1.mass"]), f["body1.inertia"]),
                     body2=Body(float(f["body2.mass"]), f["body2.inertia"]), a=f["a"], b=f["b"], AE=f["AE"],
-                    l0=f["l0"], damping=f["damping"], Omega=float(f["Omega"]), tension_only=c.tension_only,
+                    l0=f["l0"], damping=f["damping"], cable_mass=f["cable_mass"], segments=c.segments,
+                    Omega=float(f["Omega"]), tension_only=c.tension_only,
                     scenarios=scenarios, description=c.description,
                     orbit=orbit if (sc is None or sc.orbit is None) else c.orbit)
         return case, scenarios.get(self.scenario)
