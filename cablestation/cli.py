@@ -159,15 +159,15 @@ def cmd_equilibrium(args):
 def cmd_linearize(args):
     import numpy as np
 
-    from .case import Q_NAMES
     st = _station(args)
     lm, modes = st.linear, st.modes()
     if args.json:
-        print(json.dumps({"q": list(Q_NAMES), "M": lm.M.tolist(), "C": lm.C.tolist(), "K": lm.K.tolist(),
+        print(json.dumps({"q": list(lm.q_names), "M": lm.M.tolist(), "C": lm.C.tolist(), "K": lm.K.tolist(),
                           "frequencies": modes.distinct_frequencies().tolist(), "unstable": modes.unstable},
                          indent=2))
         return
-    print(f"Linear model of {st.case.name}: M q'' + C q' + K q = 0, q = ({', '.join(Q_NAMES)})")
+    names = lm.q_names if lm.dim == 9 else (*lm.q_names[:9], f"the {(lm.dim - 9) // 3} cable nodes' x, y, z")
+    print(f"Linear model of {st.case.name}: M q'' + C q' + K q = 0, q = ({', '.join(names)})")
     print("  mode  frequency [rad/s]  period [s]  dominant")
     for i, (w, dom) in enumerate(zip(modes.frequencies, modes.dominant, strict=False), 1):
         print(f"  {i:4d}  {w:17.6f}  {2 * np.pi / w:10.3f}  {dom}")
@@ -239,7 +239,7 @@ def cmd_modes(args):
     plot = _plot_path(args.plot)
     st = _station(args)
     modes, rows = studies.mode_table(st.linear)
-    print(f"Modes of {st.case.name} (linear model, eq 87): all 18 eigenvalues")
+    print(f"Modes of {st.case.name} (linear model, eq 87): all {2 * st.linear.dim} eigenvalues")
     print("\n".join(studies.eigenvalue_lines(st.linear, modes)))
     print("  stability: " + ("UNSTABLE" if modes.unstable else "no eigenvalue with positive real part"))
     if plot:

@@ -375,3 +375,11 @@ def test_a_heavy_sweep_on_a_local_cluster_gives_each_points_equilibrium_and_mode
         assert row["tension_min"] == e.tensions.min() and row["tension_max"] == e.tensions.max()
         assert row["freq_min"] == w.min() and row["freq_max"] == w.max()
     assert rows[1]["freq_max"] > 10 * rows[0]["freq_max"]      # the axial waves of the nodes
+
+
+def test_the_modes_command_counts_the_nodes_eigenvalues(capsys):
+    code, out, _ = run_cli(capsys, "modes", EXAMPLE)
+    assert code == 0
+    # 9 body coordinates + 4 cables x 9 nodes x 3 = 117 coordinates, 234 eigenvalues
+    assert "Modes of fig3_heavy (linear model, eq 87): all 234 eigenvalues" in out
+    assert "string mode 1 out of plane" in out and "axial wave" in out
