@@ -219,9 +219,7 @@ class Case:
             self._lump()
 
     def _lump(self):
-        """Put the cables' end halves into the bodies (chains.lump) and keep what was declared."""
-        from .chains import lump
-
+        """Put the cables' end halves into the bodies (lump) and keep what was declared."""
         m1, I1, c1, m2, I2, c2 = lump(self.body1.mass, self.body1.inertia, self.body2.mass, self.body2.inertia,
                                       self.a, self.b, self.cable_mass, self.segments)
         object.__setattr__(self, "declared", Declared(self.body1, self.body2, self.a, self.b, c1, c2))
@@ -266,6 +264,29 @@ class Case:
         except KeyError:
             known = ", ".join(sorted(self.scenarios)) or "none"
             raise CaseError([f"scenario: unknown scenario {name!r} (known: {known})"], self.name) from None
+
+
+def lump(mass1, I1, mass2, I2, a, b, cable_mass, segments):
+    """The bodies with the cables' end halves (mass μ_i / 2 = m_i / (2 M_i) at each attachment)
+    added as point masses: (m1, I1, c1, m2, I2, c2), with c the new centre of mass in the body's
+    axes relative to the old one and I about the new centre (parallel-axis theorem). The
+    attachments about the new centres are a - c1, b - c2. A massless cable adds nothing."""
+    end = np.where(np.asarray(cable_mass) > 0, np.asarray(cable_mass) / (2.0 * np.asarray(segments)), 0.0)
+
+    def one(mass, I, pts):
+        total = mass + end.sum()
+        c = (end @ pts) / total
+        d = pts - c
+
+        def point(m, r):               # inertia of point masses m at r about the origin
+            return np.einsum("n,nij->ij", m, np.einsum("ni,ni->n", r, r)[:, None, None] * np.eye(3)
+                             - r[:, :, None] * r[:, None, :])
+
+        return total, np.asarray(I, float) + point(np.array([mass]), -c[None]) + point(end, d), c
+
+    m1, J1, c1 = one(mass1, I1, np.asarray(a, float))
+    m2, J2, c2 = one(mass2, I2, np.asarray(b, float))
+    return m1, J1, c1, m2, J2, c2
 
 
 def _all_equal(value, default):

@@ -5,8 +5,8 @@ Cable i of mass m_i in M_i segments (``Case.cable_mass``, ``Case.segments``):
 
 - M_i - 1 interior nodes, each of mass μ_i = m_i / M_i;
 - the two end halves, μ_i / 2 each, are point masses of the bodies at the attachments
-  (:func:`lump`: the bodies' masses, centres and inertias are recomputed, the attachments
-  re-expressed about the new centres);
+  (:func:`cablestation.case.lump`, at load time: the bodies' masses, centres and inertias are
+  recomputed, the attachments re-expressed about the new centres);
 - M_i segments, each a cable of eq 13 with unstretched length l0_i / M_i (its stiffness
   AE_i / (l0_i / M_i)), damping M_i c_i (the series of M_i of them stretched uniformly has the
   cable's c_i), payout rate l0dot_i / M_i (a winch changes every segment's l0 alike); a cut
@@ -100,29 +100,6 @@ def chains(case):
     return Chains(M=M, n=n, mu=mu, node_cable=np.repeat(np.arange(N), counts), cable=np.array(cable),
                   first=np.array(first), frm=np.array(frm), to=np.array(to), m1=float(case.body1.mass),
                   m2=float(case.body2.mass))
-
-
-def lump(mass1, I1, mass2, I2, a, b, cable_mass, segments):
-    """The bodies with the cables' end halves (mass μ_i / 2 = m_i / (2 M_i) at each attachment)
-    added as point masses: (m1, I1, c1, m2, I2, c2), with c the new centre of mass in the body's
-    axes relative to the old one and I about the new centre (parallel-axis theorem). The
-    attachments about the new centres are a - c1, b - c2. A massless cable adds nothing."""
-    end = np.where(np.asarray(cable_mass) > 0, np.asarray(cable_mass) / (2.0 * np.asarray(segments)), 0.0)
-
-    def one(mass, I, pts):
-        total = mass + end.sum()
-        c = (end @ pts) / total
-        d = pts - c
-
-        def point(m, r):               # inertia of point masses m at r about the origin
-            return np.einsum("n,nij->ij", m, np.einsum("ni,ni->n", r, r)[:, None, None] * np.eye(3)
-                             - r[:, :, None] * r[:, None, :])
-
-        return total, np.asarray(I, float) + point(np.array([mass]), -c[None]) + point(end, d), c
-
-    m1, J1, c1 = one(mass1, I1, np.asarray(a, float))
-    m2, J2, c2 = one(mass2, I2, np.asarray(b, float))
-    return m1, J1, c1, m2, J2, c2
 
 
 def body_centre(ch, R, X):

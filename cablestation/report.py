@@ -77,7 +77,7 @@ def case_lines(case):
     each cable's mass and segments, then the lumped bodies the models use: each cable's two end
     halves m_i / (2 M_i) added at its attachments, the new centres of mass c (body axes, from
     the declared centre), the inertias about them and the attachments re-expressed about them
-    (a - c1, b - c2), as :func:`cablestation.chains.lump` computes them.
+    (a - c1, b - c2), as :func:`cablestation.case.lump` computes them.
     """
     import numpy as np
 

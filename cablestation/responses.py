@@ -126,7 +126,9 @@ def simulate_nonlinear(case, equilibrium, q0, qdot0, t, rtol=RTOL, torques=None,
     perturbs.
     """
     t = checks.times(t)
-    q0, qdot0 = checks.vector(q0, "q0", 9), checks.vector(qdot0, "qdot0", 9)
+    nodes = getattr(equilibrium, "nodes", None)
+    dim = 9 + (0 if nodes is None else 3 * len(nodes))
+    q0, qdot0 = checks.coordinates(q0, "q0", dim), checks.coordinates(qdot0, "qdot0", dim)
     if orbit is not None and not isinstance(orbit, Orbit):
         raise InputError(f"orbit: expected a cablestation.case.Orbit or None, got {orbit!r}")
     model = Model(case, orbit=orbit)

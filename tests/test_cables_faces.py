@@ -210,15 +210,13 @@ def test_massless_outputs_have_no_heavy_columns(fig3):
 
 
 def test_a_heavy_nonlinear_run_gives_both_ends_and_the_deflection(damped):
-    """Needs the nonlinear time integration with nodes (the propagator's work on heavy cables);
-    skipped, saying so, where the propagator does not take them yet."""
+    """The response's end tensions and deflections are the model's of its states, and the
+    deflection is the equilibrium bow plus the motion's (positive, under a metre here)."""
     case, e, _ = damped
     st = Station(case)
-    try:
-        r = st.simulate("case1", t_end=2.0, dt=1.0)
-    except InputError as exc:
-        pytest.skip(f"the nonlinear run with nodes is not on this branch: {exc}")
+    r = st.simulate("case1", t_end=2.0, dt=1.0)
     model = nonlinear.Model(case)
+    assert np.all(r.deflection > 0) and r.deflection.max() < 1.0
     assert_allclose(r.tensions_b, model.end_tensions(r.states), rtol=1e-12)
     assert_allclose(r.deflection, model.deflections(r.states), rtol=1e-12)
     assert "tension_b_1" in r.columns() and "deflection_1" in r.columns()
@@ -296,14 +294,13 @@ def test_after_cut_relumps_the_declared_bodies_and_refuses_a_heavy_cut():
 
 
 def test_a_heavy_validity_map(damped):
-    """Needs the nonlinear time integration with nodes; skipped, saying so, where it is missing."""
+    """The validity map of a heavy case (nodes in both models): the linear model's angle error
+    is small at a tenth of Case I's rates (measured 9.9e-4) and grows in proportion to the
+    amplitude, as a first-order model's must (measured 10.1 times for 10 times the rates)."""
     case, e, lm = damped
-    try:
-        responses.simulate_nonlinear(case, e, np.zeros(9), np.zeros(9), np.array([0.0, 1.0]))
-    except InputError as exc:
-        pytest.skip(f"the nonlinear run with nodes is not on this branch: {exc}")
     vm = studies.validity_map(case, "case1", t_end=20.0, dt=1.0, scales=(0.1, 1.0), fractions=(0.3,))
-    assert np.all(vm.angular_error < 1.0) and "case1" in vm.marked
+    assert vm.angular_error[0] < 2e-3 and 7.0 < vm.angular_error[1] / vm.angular_error[0] < 13.0
+    assert set(vm.marks) == {"case1", "case2"}
 
 
 # ---------------------------------------------------------------- sweeps

@@ -103,7 +103,8 @@ def test_a_typo_gives_one_message_per_key():
         cable["lo"] = cable.pop("l0")
     with pytest.raises(CaseError) as info:
         case_from_dict(data, "typo.toml")
-    assert info.value.problems == [f"cable[{i}].lo: unknown key (did you mean 'l0'? allowed: AE, a, b, damping, l0, mass, segments)"
+    allowed = "AE, a, b, damping, l0, mass, segments"
+    assert info.value.problems == [f"cable[{i}].lo: unknown key (did you mean 'l0'? allowed: {allowed})"
                                    for i in (1, 2, 3)]
 
 

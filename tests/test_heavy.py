@@ -55,7 +55,7 @@ def z_of(e):
 def test_lumping_keeps_the_total_mass_the_centre_and_the_inertia_about_it():
     """The end halves added as point masses: the lumped body's mass, first and second moments
     about the declared centre equal the declared body plus the point masses (computed here
-    directly, not by chains.lump)."""
+    directly, not by case.lump)."""
     case = heavy(FIG3, np.array([10.0, 20.0, 30.0, 40.0]), np.array([2, 4, 5, 8]))
     d = case.declared
     end = case.cable_mass / (2 * case.segments)

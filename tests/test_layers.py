@@ -14,7 +14,7 @@ ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
 
 LAYERS = {           # lowest first; a module by its path below cablestation/ (a package stands for its modules)
     "ground": ["rotations", "case", "caseio", "cases", "checks", "defaults", "errors"],
-    "physics": ["cables"],
+    "physics": ["cables", "chains"],
     "kernel": ["core", "compiled"],
     "models": ["nonlinear", "equilibrium", "linear", "propagator", "coords"],
     "responses": ["responses"],
