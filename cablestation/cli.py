@@ -450,12 +450,12 @@ def cmd_demo(args):
     st = Station(load_case("fig3"))
     case = st.case
     print(f"cablestation demo: {case.description}; figures go to {out.resolve()}/", flush=True)
-    print("[1/8] building the FMU ...", flush=True)
+    print("[1/9] building the FMU ...", flush=True)
     if notice := fmu.cold_build_notice():
         print(f"      {notice}", file=sys.stderr, flush=True)
     fmu_path = fmu.build(case, out / "CableStation.fmu")
     print(f"      wrote {fmu_path} ({fmu.describe(fmu_path)})", flush=True)
-    print("[2/8] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
+    print("[2/9] equilibrium (eq 26, Newton-Raphson with the analytic Jacobian)")
     e = st.equilibrium
     print(f"      R_e = {report.quantity(e.separation, 'length', case)} (paper: 190.68 ft); "
           f"largest angle {np.abs(np.r_[e.phi, e.theta]).max():.1e} rad; {_count(e.iterations, 'Newton iteration')} "
@@ -463,12 +463,12 @@ def cmd_demo(args):
     print(f"      tensions: {report.values(e.tensions, 'force', case)}")
     lm = st.linear
     modes, rows = studies.mode_table(lm)
-    print("[3/8] modes of the linear model (eq 87): all 18 eigenvalues")
+    print("[3/9] modes of the linear model (eq 87): all 18 eigenvalues")
     for line in studies.eigenvalue_lines(lm, modes):
         print("    " + line)
     print("      " + ("UNSTABLE" if modes.unstable else "stable: no eigenvalue with positive real part"), flush=True)
     plots.mode_shapes(out / "modes.png", lm, rows, title="fig3: mode shapes")
-    print("[4/8] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
+    print("[4/9] Cases I and II, 300 s: the FMU (nonlinear, through fmpy) against the linear model", flush=True)
     outputs = ([f"q[{i}]" for i in range(1, 10)] + [f"qdot[{i}]" for i in range(1, 10)] + ["separation"]
                + [f"omega1[{i}]" for i in (1, 2, 3)] + [f"omega2[{i}]" for i in (1, 2, 3)]
                + [f"tension[{k}]" for k in range(1, case.N + 1)])
@@ -496,14 +496,14 @@ def cmd_demo(args):
         for line in _comparison_lines(diff, case):
             print("  " + line, flush=True)
         plots.time_responses(out / f"{name}.png", nl, li, e, f"fig3 {label}: linear against nonlinear (FMU)", case=case)
-    print("[5/8] validity map: the linear model's error as the initial perturbation grows", flush=True)
+    print("[5/9] validity map: the linear model's error as the initial perturbation grows", flush=True)
     _say("      sweeping pairs of 300 s runs (nonlinear and linear) ...")
     with _heartbeat():
         vm = studies.validity_map(case, "case1")
     for line in _validity_lines(vm, case):
         print(line)
     plots.validity(out / "validity.png", vm, title="fig3: where the linear model holds", case=case)
-    print("[6/8] Campbell diagram: modal frequencies against spin rate", flush=True)
+    print("[6/9] Campbell diagram: modal frequencies against spin rate", flush=True)
     cb = studies.spin_sweep(case, np.linspace(0.01, 0.9, 60))
     ranges = _runs(cb.spin_rates, cb.unstable)
     print("      unstable spin-rate ranges: " + (", ".join(f"{a:.4g}..{b:.4g} rad/s" for a, b in ranges) or "none")
@@ -512,7 +512,9 @@ def cmd_demo(args):
           + (f"; solver failed at {len(cb.solver_failed)} rates" if cb.solver_failed else ""))
     plots.campbell(out / "campbell.png", cb, nominal=case.Omega, title="fig3: Campbell diagram")
     _demo_winches(st, out, plots, report, studies)
-    figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png", "deploy.png", "cut.png")
+    _demo_heavy(case, out, plots, report)
+    figures = ("case1.png", "case2.png", "modes.png", "validity.png", "campbell.png", "deploy.png", "cut.png",
+               "heavy_cut.png")
     print(f"figures: {', '.join(str(out / f) for f in figures)}")
     print(f"done in {time.perf_counter() - start:.1f} s")
 
@@ -526,7 +528,7 @@ def _demo_winches(st, out, plots, report, studies):
     w = sc.winch[0]
     payout = (f"paying out all cables from {report.quantity(w.l0[0], 'length', case, 4)} to "
               f"{report.quantity(w.l0[-1], 'length', case, 4)} in {report.quantity(w.t[-1] - w.t[0], 'time', case, 4)}")
-    print(f"[7/8] deployment: {payout} (scenario deploy)", flush=True)
+    print(f"[7/9] deployment: {payout} (scenario deploy)", flush=True)
     r = st.simulate("deploy", dt=0.5)
     work = float(np.sum(0.5 * (r.winch_power[1:] + r.winch_power[:-1]) * np.diff(r.t)))
     drift = np.degrees(np.unwrap(np.arctan2(r.states[:, 8], r.states[:, 7])))[-1]
@@ -539,7 +541,7 @@ def _demo_winches(st, out, plots, report, studies):
     print(f"      R has turned {drift:.0f} deg in the spin frame: paying out slows the spin, H is kept (to "
           f"{np.abs(r.H - r.H[0]).max() / np.linalg.norm(r.H[0]):.1e} relative)")
     plots.deployment(out / "deploy.png", r, e, f"fig3 deploy: {payout}", case=case)
-    print("[8/8] a cable breaks: cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
+    print("[8/9] a cable breaks: cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
     sc = case.scenario("cut1")
     r = st.simulate("cut1", dt=0.1)
     cut = sc.cut[0]
@@ -561,6 +563,50 @@ def _demo_winches(st, out, plots, report, studies):
           f"(was {report.quantity(case.Omega, 'rate', case)})")
     plots.cut(out / "cut.png", r, e, case.Omega, after, cut.t, cut.cable, "fig3 cut1: cable 1 breaks 10 s into Case I",
               case=case)
+
+
+def _demo_heavy(case, out, plots, report):
+    """Step 9 of the demo: the cut of scenario cut1 with cables of 200 kg in 10 segments each
+    (docs/cables.md)."""
+    import dataclasses
+
+    import numpy as np
+
+    from . import linear
+    from .api import Station
+
+    mass, segments = 200.0, 10
+    heavy = dataclasses.replace(case, name=f"{case.name} with heavy cables", cable_mass=np.full(case.N, mass),
+                                segments=np.full(case.N, segments), declared=None)
+    st = Station(heavy)
+    e = st.equilibrium
+    print(f"[9/9] heavy cables: each cable {report.quantity(mass, 'mass', case)} in {segments} segments; "
+          "cable 1 cut 10 s into Case I (scenario cut1)", flush=True)
+    force = [report.quantity(v, "force", case) for v in (e.tensions[0], e.tensions_b[0],
+                                                          e.segment_tensions[segments // 2])]
+    print(f"      equilibrium: R_e = {report.quantity(e.separation, 'length', case)}; cable 1's tension {force[0]} at "
+          f"body 1, {force[1]} at body 2, {force[2]} mid-cable")
+    lm = st.linear
+    modes = lm.modes()
+    strings = [w for k, w in enumerate(modes.frequencies) if linear.string_mode(lm, modes.shapes[:, k])]
+    print(f"      {len(modes.frequencies)} oscillatory modes: the bodies' and, from "
+          f"{report.quantity(min(strings), 'rate', case, 4)}, {len(strings)} string and axial modes of the cables",
+          flush=True)
+    sc = heavy.scenario("cut1")
+    t_end = 60.0
+    r = st.simulate("cut1", t=np.arange(0.0, t_end + 0.05, 0.1))
+    cut = sc.cut[0]
+    rest = [k for k in range(heavy.N) if k != cut.cable - 1]
+    before, after = r.t <= cut.t, r.t > cut.t
+    d = [report.quantity(v, "length", case, 4) for v in (r.deflection[before][:, rest].max(),
+                                                          r.deflection[after][:, rest].max(),
+                                                          r.deflection[after][:, cut.cable - 1].max())]
+    print(f"      surviving cables' largest deflection: {d[0]} before the cut, {d[1]} in the {t_end - cut.t:g} s "
+          f"after it; the cut cable's chain swings {d[2]} from its chord")
+    print(f"      angular momentum held to {np.abs(r.H - r.H[0]).max() / np.linalg.norm(r.H[0]):.1e}, energy after "
+          f"the cut to {np.ptp(r.energy[after]) / abs(r.energy[after][0]):.1e} (relative)")
+    plots.heavy_cut(out / "heavy_cut.png", r, cut.t, cut.cable,
+                    f"{heavy.name}: cable {cut.cable} breaks {cut.t:g} s into Case I", case=case)
 
 
 def cmd_sweep(args):

@@ -487,3 +487,31 @@ def cut(path, r, equilibrium, Omega, after, t_cut, cable, title="A cable breaks"
     ax.set_title("spin-frame drift: the new steady spin is slower", fontsize=9)
     ax.legend(fontsize=8)
     return _save_time_figure(fig, axes[1], title, path)
+
+
+def heavy_cut(path, r, t_cut, cable, title="A cable breaks: heavy cables", case=None):
+    """A cut run with heavy cables (docs/cables.md): each surviving cable's lateral deflection
+    (the largest distance of a node from its chord, ``r.deflection``) against time, and the
+    tensions at both ends of the surviving cables (``r.tensions``, ``r.tensions_b``)."""
+    plt = _plt()
+    t = r.t
+    lname, lfactor = report.display_unit(case, "length")
+    rest = [k for k in range(r.deflection.shape[1]) if k != cable - 1]
+    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
+    ax = axes[0]
+    for k in rest:
+        ax.plot(t, r.deflection[:, k] / lfactor, lw=0.8, color=f"C{k}", label=f"cable {k + 1}")
+    ax.axvline(t_cut, color="k", lw=0.6, ls=":")
+    ax.set_ylabel(f"lateral deflection [{lname}]")
+    ax.set_title(f"the surviving cables' largest distance of a node from the chord; cable {cable} cut at "
+                 f"{t_cut:g} s (dotted)", fontsize=9)
+    ax.legend(fontsize=8, ncol=len(rest))
+    ax = axes[1]
+    for k in rest:
+        ax.plot(t, r.tensions[:, k] / 1e3, lw=0.8, color=f"C{k}", label=f"cable {k + 1} at body 1")
+        ax.plot(t, r.tensions_b[:, k] / 1e3, lw=0.8, color=f"C{k}", ls="--", label=f"cable {k + 1} at body 2")
+    ax.axvline(t_cut, color="k", lw=0.6, ls=":")
+    ax.set_ylabel("tension [kN]")
+    ax.set_title("the surviving cables' tensions at body 1's end (solid) and body 2's (dashed)", fontsize=9)
+    ax.legend(fontsize=7, ncol=len(rest))
+    return _save_time_figure(fig, [axes[1]], title, path)

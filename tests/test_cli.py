@@ -1,5 +1,6 @@
 """The command line, including the main job (`cablestation demo`)."""
 
+import dataclasses
 import json
 import os
 import re
@@ -200,6 +201,12 @@ def test_demo_reproduces_the_paper(capsys, tmp_path, fig3):
     assert R_cut == pytest.approx(after.equilibrium.separation / FT, rel=5e-6)
     peak = float(re.search(r"peak tension in the remaining cables ([0-9.]+) N", out).group(1))
     assert peak == pytest.approx(r.tensions[r.t > 10.0][:, 1:].max(), rel=5e-6)
+    # the heavy-cable cut (issue 21): its figure, and the printed deflection is the library's
+    assert (out_dir / "heavy_cut.png").stat().st_size > 1000
+    heavy = dataclasses.replace(fig3, cable_mass=np.full(4, 200.0), segments=np.full(4, 10), declared=None)
+    rh = Station(heavy).simulate("cut1", t=np.arange(0.0, 60.05, 0.1))
+    bow = float(re.search(r"surviving cables' largest deflection: ([0-9.]+) m", out).group(1))
+    assert bow == pytest.approx(rh.deflection[rh.t <= 10.0][:, 1:].max(), rel=5e-4)       # 4 digits printed
 
 
 def _typo_case(tmp_path):
