@@ -29,8 +29,8 @@ from xml.etree import ElementTree
 from ..errors import FmuBuildError, FmuBuildWarning
 from .native import fmi_headers
 
-CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "nonlinear", "equilibrium", "linear",
-                "coords", "checks", "compiled", "propagator", "responses")
+CORE_MODULES = ("__init__", "errors", "defaults", "case", "rotations", "cables", "chains", "nonlinear", "equilibrium",
+                "linear", "coords", "checks", "compiled", "propagator", "responses")
 # ... and the whole compiled core (the kernel reads its tableau from beside it)
 CORE_FILES = tuple(f"{m}.py" for m in CORE_MODULES) + tuple(
     f"core/{f.name}" for f in sorted((Path(__file__).resolve().parents[1] / "core").iterdir())
