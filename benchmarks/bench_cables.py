@@ -19,7 +19,9 @@ Prints, for fig3 with 1 kg cables of 20 segments (and the massless fig3 beside i
    run) and with the same kick but the nodes moved and moving with the cable ends
    (:func:`quasi_static_nodes`: the chains' own modes barely excited). Accuracy is the largest
    error of the bodies' states (R, and the rates) and of the nodes' positions against the
-   compiled DOP853 at rtol 1e-13, relative to each group's largest excursion.
+   compiled DOP853 at rtol 1e-11, relative to each group's largest excursion. And fig3 with
+   damped heavy cables (c_i = 50 N s/m: c_i M_i = 1000 N s/m per segment on 0.05 kg nodes),
+   where the fast modes are truly stiff (they decay at ~1e4-1e5 /s).
 """
 
 import argparse
@@ -53,8 +55,10 @@ def tether(segments=20):
     AE = 200e9 * A
     mass = 7850.0 * A * 1000.0
     body = Body(1e4, np.diag([2e4, 3e4, 3.5e4]))
-    kick = Scenario(dq=np.r_[0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
-                    rates=np.r_[1e-3, 1e-3, 1e-3, 0.0, 0.0, 0.0, -1e-3, -1e-3, -1e-3], t_end=300.0)
+    # 2 cm more separation (the tether is stretched by 1 m, a segment of 50 m by 5 cm: a kick
+    # that leaves every segment taut) and 1e-4 rad/s of each body's rates
+    kick = Scenario(dq=np.r_[0.0, 0.0, 0.0, 0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    rates=np.r_[1e-4, 1e-4, 1e-4, 0.0, 0.0, 0.0, -1e-4, -1e-4, -1e-4], t_end=300.0)
     return Case(name="tether", body1=body, body2=body, a=np.array([[2.0, 0.0, 0.0]]), b=np.array([[-2.0, 0.0, 0.0]]),
                 AE=np.array([AE]), l0=np.array([1000.0]), Omega=0.028, tension_only=True,
                 cable_mass=np.array([mass]), segments=np.array([segments]), scenarios={"kick": kick})
@@ -172,6 +176,11 @@ def implicit(method, case, y0, scale, t, rtol, S):
     return sol.y.T if sol.success else None, wall, calls[0], sol
 
 
+REF_RTOL = 1e-11
+"""The reference runs' rtol (1e-13 is below what DOP853's error estimate resolves at 476 states:
+rtol / sqrt(476) is held at 100 eps, and the steps shrink to the rounding's noise)."""
+
+
 def stiff_comparison(label, case, scenario, span, rtol, spans_implicit):
     e = eqm.solve(case)
     model = Model(case)
@@ -186,8 +195,8 @@ def stiff_comparison(label, case, scenario, span, rtol, spans_implicit):
                            ("kicked, nodes quasi-static", quasi_static_nodes(model, e, kicked))):
         scale = propagator.tolerance_scale(case, e, y0)
         t = np.linspace(0.0, span, 41)
-        ref, wr, nr, _ = dop853(case, y0, scale, t, 1e-13)
-        print(f"  start {start_name}: over {span:g} s, rtol {rtol:g} (reference: DOP853 rtol 1e-13, "
+        ref, wr, nr, _ = dop853(case, y0, scale, t, REF_RTOL)
+        print(f"  start {start_name}: over {span:g} s, rtol {rtol:g} (reference: DOP853 rtol {REF_RTOL:g}, "
               f"{nr} evaluations, {wr:.2f} s)")
         Y, w, nf, _ = dop853(case, y0, scale, t, rtol)
         err = errors(Y, ref, n)
@@ -224,7 +233,7 @@ def main():
     Y, w, nf, _ = dop853(case, y0, scale, t, rtol)
     print(f"  compiled path, 0-{T:g} s: {nf} RHS evaluations, {w:.2f} s wall ({w / nf * 1e6:.2f} µs per evaluation "
           "with the loop)")
-    Tn = 0.5 if q else 3.0
+    Tn = 0.5 if q else 1.0
     Yn, wn, nn, _ = dop853(case, y0, scale, t[t <= Tn], rtol, compiled=False)
     print(f"  numpy path, 0-{Tn:g} s only (too slow for {T:g} s; not extrapolated): {nn} RHS evaluations, "
           f"{wn:.2f} s wall ({wn / nn * 1e6:.0f} µs per evaluation with the loop); the compiled path to {Tn:g} s: "
@@ -252,9 +261,12 @@ def main():
           f"{wm * 1e6:.0f} µs")
 
     stiff_comparison("fig3, 1 kg x 20 segments, Case I", case, "case1", 2.0 if q else 10.0, 1e-8,
-                     0.5 if q else 2.0)
+                     0.5)
     stiff_comparison("1 km steel tether, 20 segments", tether(), "kick", 20.0 if q else 100.0, 1e-8,
                      20.0 if q else 100.0)
+    damped = replace(case, damping=np.full(4, 50.0))
+    stiff_comparison("fig3, 1 kg x 20 segments, damped (c_i = 50 N s/m), Case I", damped, "case1",
+                     0.5 if q else 2.0, 1e-8, 0.5 if q else 2.0)
 
 
 if __name__ == "__main__":
