@@ -38,6 +38,8 @@ def heavy_corpus(size, seed):
             continue
         mass = min(case.body1.mass, case.body2.mass) * 10 ** rng.uniform(-5, -1, case.N) / case.N
         mass[rng.uniform(size=case.N) < 0.25] = 0.0
+        if not mass.any():                # every design has a heavy cable
+            mass[0] = min(case.body1.mass, case.body2.mass) * 1e-3 / case.N
         out.append(heavy(case, mass, rng.integers(2, 9, case.N), name=f"{case.name}-heavy"))
         if len(out) == size:
             break
