@@ -368,9 +368,14 @@ def test_a_heavy_sweep_on_a_local_cluster_gives_each_points_equilibrium_and_mode
         assert case.heavy == (mass != "0.0")
         e = eqm.solve(case)
         w = linear.linearize(case, e).modes().frequencies
-        assert row["separation"] == e.separation
-        assert row["tension_min"] == e.tensions.min() and row["tension_max"] == e.tensions.max()
-        assert row["freq_min"] == w.min() and row["freq_max"] == w.max()
+        # to rounding, not bit for bit: the worker's BLAS runs on another thread count than this
+        # process's, and LAPACK's sums (lstsq in Newton, eig) change order with it (CI saw 3.6e-13
+        # relative on the lowest of 234 frequencies)
+        assert row["separation"] == pytest.approx(e.separation, rel=1e-13)
+        assert row["tension_min"] == pytest.approx(e.tensions.min(), rel=1e-12)
+        assert row["tension_max"] == pytest.approx(e.tensions.max(), rel=1e-12)
+        assert abs(row["freq_min"] - w.min()) <= 1e-12 * w.max()
+        assert row["freq_max"] == pytest.approx(w.max(), rel=1e-12)
     assert rows[1]["freq_max"] > 10 * rows[0]["freq_max"]      # the axial waves of the nodes
 
 
