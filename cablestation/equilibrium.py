@@ -690,14 +690,15 @@ def _massless(case):
     return dataclasses.replace(case, cable_mass=np.zeros(case.N))
 
 
-def heavy_residual(case, ch, z):
+def heavy_residual(case, ch, z, t=None):
     """f(z) of the steady spin with heavy cables, z = (p, x_1 .. x_n) (9 + 3n,): eq 26's rows
     for the bodies with the end segments' forces (the R rows μ (F1/m1 - F2/m2) - μ Ω² (x, y, 0),
     which are eq 26's when F2 = -F1), then per node -f_j - μ_j Ω² (x_j, y_j, 0). Two-sided
-    segments; complex-safe (complex-step derivatives)."""
+    segments, or the segment tensions ``t`` (S,) given (the mixed form of :func:`_heavy_newton`);
+    complex-safe (complex-step derivatives)."""
     p, X = z[:9], z[9:].reshape(ch.n, 3)
     A, B = euler123(p[0:3]), euler123(p[6:9])
-    f, _, _, _ = _heavy_forces(case, ch, A, B, p[3:6], X)
+    f, _, _, _ = _heavy_forces(case, ch, A, B, p[3:6], X, t)
     N, W2 = case.N, case.Omega**2
     mu = ch.m1 * ch.m2 / (ch.m1 + ch.m2)
     F1, F2 = f[:N].sum(axis=0), f[N:2 * N].sum(axis=0)
@@ -709,27 +710,40 @@ def heavy_residual(case, ch, z):
         (-f[2 * N:] - W2 * ch.mu[:, None] * X * perp).ravel()])
 
 
-def _heavy_forces(case, ch, A, B, R, X):
-    """Forces on the points, the points, the segment vectors and tensions (two-sided) at a
-    configuration (chains.py)."""
+def heavy_laws(case, ch, z, t):
+    """The segments' laws of the mixed form, L_s(z) - l0_s - t_s / k_s (S,) [m] (eq 13)."""
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    _, _, l, _ = _heavy_forces(case, ch, euler123(p[0:3]), euler123(p[6:9]), p[3:6], X)
+    l0 = case.l0[ch.cable] / ch.M[ch.cable]
+    return np.sqrt(np.sum(l * l, axis=1)) - l0 - t * l0 / case.AE[ch.cable]
+
+
+def _heavy_forces(case, ch, A, B, R, X, t=None):
+    """Forces on the points, the points, the segment vectors and tensions (two-sided, or ``t``
+    given) at a configuration (chains.py)."""
     P = lumped.points(ch, case.a, case.b, A, B, R, X)
     l = P[ch.to] - P[ch.frm]
     L = np.sqrt(np.sum(l * l, axis=1))
-    AE, l0 = case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable]
-    t = AE / l0 * (L - l0)
+    if t is None:
+        AE, l0 = case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable]
+        t = AE / l0 * (L - l0)
     return lumped.point_forces(ch, P, l * (t / L)[:, None]), P, l, t
 
 
-def heavy_jacobian(case, ch, z):
+def heavy_jacobian(case, ch, z, t=None):
     """∂f/∂z of :func:`heavy_residual`, analytic: the segments' part from chains.stiffness_partials
     (in q, its rotation columns turned to Euler angles by S(φ), S(θ), eqs 69, 85-86), the
-    bodies' dynamic part ∇d (eq 32) and the nodes' centrifugal -μ_j Ω² (1, 1, 0)."""
+    bodies' dynamic part ∇d (eq 32) and the nodes' centrifugal -μ_j Ω² (1, 1, 0). With the
+    tensions ``t`` given, at fixed tension (∂F/∂l = t (E - u uᵀ) / L)."""
     p, X = z[:9], z[9:].reshape(ch.n, 3)
     A, B = euler123(p[0:3]), euler123(p[6:9])
-    f, P, l, t = _heavy_forces(case, ch, A, B, p[3:6], X)
+    fixed = t is not None
+    f, P, l, t = _heavy_forces(case, ch, A, B, p[3:6], X, t)
     L = np.linalg.norm(l, axis=1)
-    Kseg = lumped.axial_stiffness(case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable], l, L,
-                                  np.ones(ch.S, bool))
+    u = l / L[:, None]
+    Kseg = ((t / L)[:, None, None] * (np.eye(3) - u[:, :, None] * u[:, None, :]) if fixed
+            else lumped.axial_stiffness(case.AE[ch.cable], case.l0[ch.cable] / ch.M[ch.cable], l, L,
+                                        np.ones(ch.S, bool)))
     J, _ = lumped.stiffness_partials(ch, case.a, case.b, A, B, P, l * (t / L)[:, None], Kseg)
     J[:, 0:3] = J[:, 0:3] @ S_matrix(p[0:3])
     J[:, 6:9] = J[:, 6:9] @ S_matrix(p[6:9])
@@ -739,6 +753,23 @@ def heavy_jacobian(case, ch, z):
         J[9 + 3 * j, 9 + 3 * j] -= ch.mu[j] * W2
         J[10 + 3 * j, 10 + 3 * j] -= ch.mu[j] * W2
     return J
+
+
+def heavy_mixed_jacobian(case, ch, z, t):
+    """∂(f, laws)/∂(z, t) of the mixed form (:func:`heavy_residual` with t, :func:`heavy_laws`),
+    analytic: [[∂f/∂z at fixed t, -(W_frm - W_to) u_s], [u_sᵀ (G_to - G_frm), -l0_s / AE]]
+    (chains.point_maps; rotation columns in Euler angles as in :func:`heavy_jacobian`)."""
+    p, X = z[:9], z[9:].reshape(ch.n, 3)
+    A, B = euler123(p[0:3]), euler123(p[6:9])
+    _, _, l, _ = _heavy_forces(case, ch, A, B, p[3:6], X)
+    u = l / np.linalg.norm(l, axis=1)[:, None]
+    G, W = lumped.point_maps(ch, case.a, case.b, A, B)
+    Jtz = np.einsum("sa,saj->sj", u, G[ch.to] - G[ch.frm])
+    Jtz[:, 0:3] = Jtz[:, 0:3] @ S_matrix(p[0:3])
+    Jtz[:, 6:9] = Jtz[:, 6:9] @ S_matrix(p[6:9])
+    Jzt = -np.einsum("sia,sa->is", W[ch.frm] - W[ch.to], u)
+    return np.block([[heavy_jacobian(case, ch, z, t), Jzt],
+                     [Jtz, np.diag(-case.l0[ch.cable] / ch.M[ch.cable] / case.AE[ch.cable])]])
 
 
 def heavy_start(case, ch, e):
@@ -784,12 +815,22 @@ def heavy_tolerances(case, ch, z):
     return ref, floor
 
 
-def _heavy_newton(case, ch, z, tol, max_iter, log, label):
-    """Globalised Newton on :func:`heavy_residual` (as :func:`_newton`: rows scaled by the
-    tolerance, columns by |R|, y held at 0, bounded steps, Armijo backtracking); (z, converged)."""
+def _heavy_newton(case, ch, z, tol, max_iter, log, label, mixed=True):
+    """Globalised Newton on the heavy steady spin (as :func:`_newton`), in the mixed form: the
+    segment tensions t are unknowns beside z, with the balances :func:`heavy_residual` (z, t)
+    and the segment laws :func:`heavy_laws`. Stiff, barely stretched chains need it: eliminating
+    t leaves a node's axial stiffness k_s beside its lateral t/L, and the Jacobian's condition
+    (1e12 seen) spoils the steps. Rows scaled by the tolerance (the balances by tol ref + floor,
+    the laws by tol L), columns by |R| and the tensions' size; y held at 0; bounded steps;
+    Armijo backtracking. Converged when the eliminated f(z) passes :func:`heavy_tolerances`;
+    returns (z, converged). ``mixed=False``: Newton on f(z) alone (t eliminated), which a
+    compressed two-sided chain needs (its lateral stiffness t/L < 0 leads the mixed form astray)."""
     z = z.copy()
     z[Y_INDEX] = 0.0
-    keep = np.r_[FREE, np.arange(9, len(z))]
+    nz = len(z)
+    t = _heavy_forces(case, ch, euler123(z[0:3]), euler123(z[6:9]), z[3:6], z[9:].reshape(ch.n, 3))[3]
+    S = ch.S if mixed else 0
+    keep = np.r_[FREE, np.arange(9, nz + S)]
     for it in range(max_iter + 1):
         f = heavy_residual(case, ch, z)
         ref, floor = heavy_tolerances(case, ch, z)
@@ -801,26 +842,40 @@ def _heavy_newton(case, ch, z, tol, max_iter, log, label):
         if it == max_iter:
             return z, False
         Lc = max(float(np.linalg.norm(z[3:6])), 1e-300)
-        row = 1.0 / (tol * ref + floor)
-        col = np.r_[np.ones(3), np.full(3, Lc), np.ones(3), np.full(3 * ch.n, Lc)]
-        Js = (heavy_jacobian(case, ch, z) * row[:, None] * col[None, :])[:, keep]
-        gs = f * row
-        step = np.zeros(len(z))
+        _, P, l, _ = _heavy_forces(case, ch, euler123(z[0:3]), euler123(z[6:9]), z[3:6], z[9:].reshape(ch.n, 3))
+        L = np.linalg.norm(l, axis=1)
+        row = np.r_[1.0 / (tol * ref + floor),
+                    1.0 / (tol * L + FLOOR_FACTOR * EPS * (L + np.linalg.norm(P[ch.frm], axis=1)))][:nz + S]
+        col = np.r_[np.ones(3), np.full(3, Lc), np.ones(3), np.full(3 * ch.n, Lc),
+                    np.full(S, max(float(np.abs(t).max()), 1e-300))]
+
+        def scaled(zz, tt, row=row):
+            if not mixed:
+                return heavy_residual(case, ch, zz) * row
+            return np.r_[heavy_residual(case, ch, zz, tt), heavy_laws(case, ch, zz, tt)] * row
+
+        gs = scaled(z, t)
+        J = heavy_mixed_jacobian(case, ch, z, t) if mixed else heavy_jacobian(case, ch, z)
+        Js = (J * row[:, None] * col[None, :])[:, keep]
+        step = np.zeros(nz + S)
         step[keep] = -np.linalg.lstsq(Js, gs, rcond=None)[0] * col[keep]
-        lengths = np.r_[3:6, 9:len(z)]
+        lengths = np.r_[3:6, 9:nz]
         big = max(np.abs(step[ANGLES]).max() / MAX_ANGLE_STEP, np.abs(step[lengths]).max() / (0.25 * Lc), 1.0)
         step /= big
         merit, alpha = gs @ gs, 1.0
         for _ in range(30):
-            zt = z + alpha * step
-            gt = heavy_residual(case, ch, zt) * row
+            zt, tt = z + alpha * step[:nz], (t + alpha * step[nz:]) if mixed else t
+            gt = scaled(zt, tt)
             if np.isfinite(gt @ gt) and gt @ gt <= (1 - 1e-4 * alpha) * merit:
                 break
             alpha *= 0.5
         else:
             return z, False
-        z = zt
+        z, t = zt, tt
     return z, False
+
+
+EPS = np.finfo(float).eps
 
 
 def _solve_heavy(case, e, tol, max_iter):
@@ -834,14 +889,18 @@ def _solve_heavy(case, e, tol, max_iter):
     ch = lumped.chains(case)
     log = _Log()
     z0 = heavy_start(case, ch, e)
-    z, ok = _heavy_newton(case, ch, z0, tol, max_iter, log, "nodes newton")
+    def newton(chains, z, label):          # the mixed form, else the eliminated one (_heavy_newton)
+        zt, ok = _heavy_newton(case, chains, z, tol, max_iter, log, label + " newton")
+        return (zt, ok) if ok else _heavy_newton(case, chains, z, tol, max_iter, log, label + " eliminated newton",
+                                                 mixed=False)
+
+    z, ok = newton(ch, z0, "nodes")
     steps = 0
     if not ok:
         z, lam, step = z0, 0.0, 0.25
         while lam < 1.0:
             trial = min(1.0, lam + step)
-            zt, ok = _heavy_newton(case, ch._replace(mu=ch.mu * trial), z, tol, max_iter, log,
-                                   f"mass x{trial:.3g} newton")
+            zt, ok = newton(ch._replace(mu=ch.mu * trial), z, f"mass x{trial:.3g}")
             if ok:
                 z, lam, steps = zt, trial, steps + 1
                 step = min(2 * step, 0.5)

@@ -123,9 +123,28 @@ def test_the_analytic_jacobian_matches_complex_step(case):
         assert np.abs(J - Jc).max() <= 1e-11 * np.abs(Jc).max()
 
 
-@pytest.mark.parametrize("case", [heavy(FIG3, 1.0, 20), heavy(FIG3, 200.0, 20)] + CORPUS,
-                         ids=lambda c: c.name if c.name != "fig3" else f"fig3-{c.cable_mass[0]:g}kg")
-def test_the_nonlinear_rhs_vanishes_at_the_equilibrium(case):
+def test_the_mixed_forms_jacobian_matches_complex_step():
+    """heavy_mixed_jacobian (the Newton of the mixed form: segment tensions as unknowns) against
+    complex-step derivatives of (heavy_residual(z, t), heavy_laws(z, t)), off the equilibrium,
+    on fig3 and a generated design: to 1e-11 of the largest entry."""
+    rng = np.random.default_rng(5)
+    for case in (heavy(FIG3, 1.0, 5), CORPUS[1]):
+        ch = chains.chains(case)
+        e = eqm.solve(case)
+        z = z_of(e) + 1e-3 * e.separation * rng.standard_normal(len(z_of(e)))
+        t = e.segment_tensions * (1 + 0.01 * rng.standard_normal(ch.S))
+        J = eqm.heavy_mixed_jacobian(case, ch, z, t)
+        w = np.r_[z, t]
+        Jc = np.empty_like(J)
+        for k in range(len(w)):
+            wc = w.astype(complex)
+            wc[k] += 1e-30j
+            zc, tc = wc[:len(z)], wc[len(z):]
+            Jc[:, k] = np.r_[eqm.heavy_residual(case, ch, zc, tc), eqm.heavy_laws(case, ch, zc, tc)].imag / 1e-30
+        assert np.abs(J - Jc).max() <= 1e-11 * np.abs(Jc).max()
+
+
+def check_rest_state(case):
     """Model.rhs (quaternions, the points' forces summed another way) at the equilibrium: every
     body and node force balance within a few of the solver's tolerances (heavy_tolerances)."""
     e = eqm.solve(case)
@@ -139,6 +158,20 @@ def test_the_nonlinear_rhs_vanishes_at_the_equilibrium(case):
     ref, floor = eqm.heavy_tolerances(case, ch, z_of(e))
     assert np.max(np.abs(balance) / (e.tol * ref + floor)) <= 4.0
     assert np.abs(dy[X]).max() == 0.0 and np.abs(dy[7:10]).max() == 0.0
+
+
+@pytest.mark.parametrize("case", [heavy(FIG3, 1.0, 20), heavy(FIG3, 200.0, 20)] + CORPUS,
+                         ids=lambda c: c.name if c.name != "fig3" else f"fig3-{c.cable_mass[0]:g}kg")
+def test_the_nonlinear_rhs_vanishes_at_the_equilibrium(case):
+    check_rest_state(case)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", heavy_corpus(120, seed=99), ids=lambda c: c.name)
+def test_a_large_heavy_corpus_solves_and_passes_the_nonlinear_check(case):
+    """120 generated heavy designs (all solved when this was written; the mixed form's Newton
+    solved the three whose spin strain ~1e-9 had stalled the eliminated form)."""
+    check_rest_state(case)
 
 
 def test_the_equilibrium_and_the_body_modes_converge_to_the_massless_ones_as_the_mass_falls():
