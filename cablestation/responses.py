@@ -37,12 +37,13 @@ class Response:
     """A time response with the CLI's CSV quantities (SI, radians).
 
     ``q`` (n, 9): rotation vectors of each body relative to its equilibrium attitude (body
-    axes) and r = R - R_e; ``qdot`` (n, 9); ``separation`` the distance between the centres
+    axes) and r = R - R_e, then with heavy cables the nodes' displacements (n, 9 + 3 nodes;
+    docs/cables.md); ``qdot`` likewise; ``separation`` the distance between the centres
     (nonlinear: |R|; linear: to first order, :func:`first_order_separation`); ``omega1``, ``omega2``
     absolute angular velocities in body axes; ``tensions`` (n, N) (with heavy cables at body
     1's ends, ``tensions_b`` (n, N) at body 2's and ``deflection`` (n, N) each cable's largest
     distance of a node from its chord [m]; None without heavy cables). Nonlinear responses also
-    carry ``states`` (n, 20), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
+    carry ``states`` (n, 20 + 6 nodes), ``energy`` and ``H`` (inertial angular momentum, (n, 3)), and the
     cables' unstretched lengths ``l0`` (n, N), ``cut`` (n, N) and the winches' power
     ``winch_power`` (n,) [W] (docs/winches.md), the Jacobi integral ``jacobi`` (n,) [J] (the
     energy off orbit) and ``spin_axis`` (n, 3), the inertial direction of H (docs/orbit.md), and
