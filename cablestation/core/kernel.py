@@ -373,6 +373,13 @@ def cable_torques(A, B, ax, ay, az, bx, by, bz, fx, fy, fz):
             -(by * hz - bz * hy), -(bz * hx - bx * hz), -(bx * hy - by * hx))
 
 
+def spin_point(cx, cy, cz, M, x, y, z):
+    """c + Mᵀ v: a body-axes vector v (a body of attitude M, spin -> body) in the spin frame,
+    added to the spin-frame point c (summed from c on, as the chains' points are)."""
+    return (cx + M[0, 0] * x + M[1, 0] * y + M[2, 0] * z, cy + M[0, 1] * x + M[1, 1] * y + M[2, 1] * z,
+            cz + M[0, 2] * x + M[1, 2] * y + M[2, 2] * z)
+
+
 def body_axes(M, x, y, z):
     """M v: a spin-frame vector in the axes of a body of attitude M (A or B, spin -> body)."""
     return (M[0, 0] * x + M[0, 1] * y + M[0, 2] * z, M[1, 0] * x + M[1, 1] * y + M[1, 2] * z,
@@ -451,14 +458,10 @@ def gaps_numba(t, y, P):
         first = int(P[oi + CH_FIRST])
         l0 = (P[o + C_L0] + P[o + C_L0DOT] * tau) / M
         ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
-        px = r1x + A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az
-        py = r1y + A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az
-        pz = r1z + A[0, 2] * ax + A[1, 2] * ay + A[2, 2] * az
+        px, py, pz = spin_point(r1x, r1y, r1z, A, ax, ay, az)
         for s in range(M):
             if s == M - 1:
-                qx = r1x + y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz
-                qy = r1y + y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz
-                qz = r1z + y[9] + B[0, 2] * bx + B[1, 2] * by + B[2, 2] * bz
+                qx, qy, qz = spin_point(r1x + y[7], r1y + y[8], r1z + y[9], B, bx, by, bz)
             else:
                 j = NSTATE + 3 * (first + s)
                 qx, qy, qz = y[j], y[j + 1], y[j + 2]
@@ -529,28 +532,20 @@ def chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, nodes, acc, tensions, k0):
         AE, l0dot, c = P[o + C_AE], P[o + C_L0DOT] / M, P[o + C_C] * M
         l0 = (P[o + C_L0] + P[o + C_L0DOT] * tau) / M
         k_seg = AE / l0
-        px = c1x + A[0, 0] * ax + A[1, 0] * ay + A[2, 0] * az        # body 1's attachment
-        py = c1y + A[0, 1] * ax + A[1, 1] * ay + A[2, 1] * az
-        pz = c1z + A[0, 2] * ax + A[1, 2] * ay + A[2, 2] * az
+        px, py, pz = spin_point(c1x, c1y, c1z, A, ax, ay, az)        # body 1's attachment
         ux = uy = uz = 0.0
         if damped:
             sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
-            ux = v1x + A[0, 0] * sx + A[1, 0] * sy + A[2, 0] * sz
-            uy = v1y + A[0, 1] * sx + A[1, 1] * sy + A[2, 1] * sz
-            uz = v1z + A[0, 2] * sx + A[1, 2] * sy + A[2, 2] * sz
+            ux, uy, uz = spin_point(v1x, v1y, v1z, A, sx, sy, sz)
         if k0 >= 0:
             tensions[k0 + i] = 0.0
         for s in range(M):
             wx = wy = wz = 0.0
             if s == M - 1:                                            # body 2's attachment
-                qx = c1x + y[7] + B[0, 0] * bx + B[1, 0] * by + B[2, 0] * bz
-                qy = c1y + y[8] + B[0, 1] * bx + B[1, 1] * by + B[2, 1] * bz
-                qz = c1z + y[9] + B[0, 2] * bx + B[1, 2] * by + B[2, 2] * bz
+                qx, qy, qz = spin_point(c1x + y[7], c1y + y[8], c1z + y[9], B, bx, by, bz)
                 if damped:
                     sx, sy, sz = r2 * bz - r3 * by, r3 * bx - r1 * bz, r1 * by - r2 * bx
-                    wx = v1x + y[10] + B[0, 0] * sx + B[1, 0] * sy + B[2, 0] * sz
-                    wy = v1y + y[11] + B[0, 1] * sx + B[1, 1] * sy + B[2, 1] * sz
-                    wz = v1z + y[12] + B[0, 2] * sx + B[1, 2] * sy + B[2, 2] * sz
+                    wx, wy, wz = spin_point(v1x + y[10], v1y + y[11], v1z + y[12], B, sx, sy, sz)
             else:
                 j = NSTATE + 3 * (first + s)
                 qx, qy, qz = y[j], y[j + 1], y[j + 2]
@@ -1160,5 +1155,5 @@ def sample(t_eval, i, out, y0, st, sol, sv, K, D, G, sub, subv, K2, work, kink_t
     return i, OK
 
 
-INLINE = ("quat_fill", "relative_rotation", "cable_sums", "cable_torques")
+INLINE = ("quat_fill", "relative_rotation", "cable_sums", "cable_torques", "spin_point")
 """The functions the compiled path inlines where they are called."""
