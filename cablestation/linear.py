@@ -292,7 +292,7 @@ def linearize(case, equilibrium=None):
     C2, Kd2 = _rotational_blocks(I2, Om * e.B[:, 2])
     Ct = np.array([[0.0, -2 * m * Om, 0.0], [2 * m * Om, 0.0, 0.0], [0.0, 0.0, 0.0]])   # eq 8
     Kt = np.diag([-m * Om**2, -m * Om**2, 0.0])
-    M = block_diag(I1, m * np.eye(3), I2)                                              # eq 81
+    M = mass_matrix(case)                                                              # eq 81
     C = block_diag(C1, Ct, C2)                                                         # eq 82
     K_d = block_diag(Kd1, Kt, Kd2)                                                     # eq 83
     active = e.active
@@ -344,7 +344,7 @@ def _linearize_heavy(case, e):
 
     Ct, Kt = translation(m)
     nodes = [translation(mu) for mu in ch.mu]
-    M = block_diag(I1, m * np.eye(3), I2, *[mu * np.eye(3) for mu in ch.mu])
+    M = mass_matrix(case)
     C = block_diag(C1, Ct, C2, *[c for c, _ in nodes])
     K_d = block_diag(Kd1, Kt, Kd2, *[k for _, k in nodes])
     P = chains.points(ch, case.a, case.b, e.A, e.B, e.R, np.asarray(e.nodes))
