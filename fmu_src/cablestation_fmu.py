@@ -197,6 +197,9 @@ class CableStation(Fmi2Slave):
             self._param_array("l0", f"cable[{k + 1}].l0", (k,), "m", f"Unstretched length of cable {k + 1}")
             self._param_array("damping", f"cable[{k + 1}].damping", (k,), "N.s/m",
                               f"Axial damping of cable {k + 1}")
+            self._param_array("cable_mass", f"cable[{k + 1}].mass", (k,), "kg",
+                              f"Mass of cable {k + 1} (its halves lumped into the bodies: this FMU was built with "
+                              "the cable massless, in one segment)")
         self._reg(Boolean, "tension_only", P, None, "Cables carry no compression (slack below l0)",
                   lambda: self.tension_only, set_attr("tension_only"))
         self._reg(Boolean, "linear", P, None, "Integrate the linear model M, C, K instead of the nonlinear one",
@@ -389,7 +392,8 @@ class CableStation(Fmi2Slave):
                           body1=_case.Body(float(p["body1.mass"]), p["body1.inertia"].copy()),
                           body2=_case.Body(float(p["body2.mass"]), p["body2.inertia"].copy()),
                           a=p["a"].copy(), b=p["b"].copy(), AE=p["AE"].copy(), l0=p["l0"].copy(),
-                          damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only)
+                          damping=p["damping"].copy(), Omega=float(p["Omega"]), tension_only=self.tension_only,
+                          cable_mass=p["cable_mass"].copy(), segments=np.ones(self.N, int))
         rtol = _checks.rtol(float(p["rtol"]))
         if self.tolerance is not None:
             if self._rtol_set and self.tolerance != rtol:

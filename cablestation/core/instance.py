@@ -19,6 +19,7 @@ import numpy as np
 
 from . import design as D
 from .design import (
+    EQ_HEAVY_SLACK,
     EQ_NO_EQUILIBRIUM,
     EQ_OK,
     EQ_OK_NOT_DESIGN_BRANCH,
@@ -30,6 +31,8 @@ from .design import (
     design_size,
     equilibrium,
     euler123,
+    heavy_equilibrium,
+    heavy_work_size,
     initial_state,
     to_params,
     tolerance_scale,
@@ -38,6 +41,9 @@ from .design import (
 from .invariants import INV_ENERGY, INV_H, inv_size, invariants
 from .kernel import (
     C_ALIVE,
+    CH_CAB,
+    CH_SEG,
+    CHC,
     C_L0,
     C_L0DOT,
     CAB,
@@ -67,15 +73,31 @@ from .kernel import (
     ST_SPAN_T0,
     ST_SPAN_T1,
     ST_T,
+    chain_offset,
     dense_fill_loop,
     gaps_numba,
+    out_size,
     params_size,
     rhs_numba,
     sample,
     state_jacobi,
     state_outputs,
 )
-from .linear import LIN_GIMBAL, LIN_OK, MAP_WORK, NA, linear_map, linear_model, linear_outputs, tension_rows
+from .linear import (
+    LIN_GIMBAL,
+    LIN_OK,
+    MAP_WORK,
+    heavy_linear_model,
+    heavy_linear_outputs,
+    heavy_rows_size,
+    heavy_te_size,
+    heavy_tension_rows,
+    linear_map,
+    linear_model,
+    linear_outputs,
+    map_work_size,
+    tension_rows,
+)
 
 # ---------------------------------------------------------------- statuses and operations
 STATUS_OK, STATUS_WARNING, STATUS_DISCARD, STATUS_ERROR, STATES_CHANGED = 0, 1, 2, 3, 16
@@ -93,7 +115,8 @@ RTOL_MIN, RTOL_MAX = 1e-14, 1e-2  # cablestation.checks.RTOL_RANGE
 MSG_NONE = -1
 (MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
  MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME,
- MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP, MSG_ORBIT_RATE, MSG_LINEAR_ORBIT) = range(18)
+ MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP, MSG_ORBIT_RATE, MSG_LINEAR_ORBIT, MSG_HEAVY_SLACK,
+ MSG_LAYOUT) = range(20)
 MESSAGES = (
     "{field}: must be a number between 1e-14 and 0.01, got {v0}",
     "{field}: must be finite, got {v0}",
@@ -121,6 +144,9 @@ MESSAGES = (
     "{field}: must be an angular rate >= 0 (0: no orbit), got {v0}",
     "linear: the linear model is the orbit-free system's (M, C, K about the steady spin), and orbit.rate is {v0} "
     "rad/s; use the nonlinear model, which carries the gravity gradient (docs/orbit.md)",
+    "no equilibrium with heavy cables: cable {v0} is slack at the massless equilibrium of the lumped bodies, and a "
+    "slack heavy cable's hanging shape is not modelled (docs/cables.md)",
+    "cable[k].segments: the block was laid out for {v0} nodes and the segment counts give {v1}",
 )
 N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
@@ -140,15 +166,16 @@ them in order)."""
 
 # ---------------------------------------------------------------- the block's layout
 # header: [0] the block's size, [1] N, [2] initialised, [3] outputs fresh, [4] message, [5:11] its
-# arguments, [11] number of problems, then (offset, size) for each region.
-H_SIZE, H_N, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_REGIONS = 0, 1, 2, 3, 4, 5, 11, 12
+# arguments, [11] number of problems, [12] the heavy cables' interior nodes in all, then (offset,
+# size) for each region.
+H_SIZE, H_N, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_NODES, H_REGIONS = 0, 1, 2, 3, 4, 5, 11, 12, 13
 REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applied", "eq_p", "eq_separation",
-           "eq_tension", "active", "eq_info", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
+           "eq_tension", "active", "eq_info", "eq_nodes", "eq_ts", "eq_tension_b", "eq_deflection", "heavy_work", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
            "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
            "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work", "lin_G",
            "lin_te", "names", "orbit", "orbit_out")
 (R_DESIGN, R_LINEAR, R_DQ0, R_DQDOT0, R_RTOL, R_TOL, R_INPUTS, R_APPLIED, R_EQ_P, R_EQ_SEPARATION, R_EQ_TENSION,
- R_ACTIVE, R_EQ_INFO, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
+ R_ACTIVE, R_EQ_INFO, R_EQ_NODES, R_EQ_TS, R_EQ_TENSION_B, R_EQ_DEFLECTION, R_HEAVY_WORK, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
  R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB, R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H,
  R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES, R_ORBIT,
  R_ORBIT_OUT) = range(len(REGIONS))
@@ -156,36 +183,41 @@ REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applie
 body's inertia tensor, each cable, the cables), for the host's table of field names."""
 
 
-def region_sizes(n):
-    """The size of each region of :data:`REGIONS` for n cables."""
-    s = NSTATE
+def region_sizes(n, nodes=0):
+    """The size of each region of :data:`REGIONS` for n cables with ``nodes`` interior nodes in
+    all (docs/cables.md; design.node_count): the state has 20 + 6 nodes numbers, q has
+    dim = 9 + 3 nodes, and there are S = n + nodes segments (each a gap, an event indicator)."""
+    s, dim, S = NSTATE + 6 * nodes, 9 + 3 * nodes, n + nodes
+    heavy = nodes > 0
     sizes = dict(design=design_size(n), linear=1, dq0=9, dqdot0=9, rtol=1, tol=1, inputs=6 + 2 * n,
-                 applied=6 + 2 * n, eq_p=9, eq_separation=1, eq_tension=n, active=n, eq_info=INFO_SIZE, M=81,
-                 C=81, K=81,
-                 Bu=54, Bl=9 * n, out=OUT_TENSION + n, inv=inv_size(n), y=s, P=params_size(n), E=E_SIZE,
+                 applied=6 + 2 * n, eq_p=9, eq_separation=1, eq_tension=n, active=n, eq_info=INFO_SIZE,
+                 eq_nodes=3 * nodes, eq_ts=S, eq_tension_b=n, eq_deflection=n,
+                 heavy_work=heavy_work_size(n, nodes) if heavy else 0, M=dim * dim, C=dim * dim, K=dim * dim,
+                 Bu=6 * dim, Bl=dim * n, out=out_size(n), inv=inv_size(n), y=s, P=params_size(n), E=E_SIZE,
                  st=ST_SIZE, sol=SOL_SIZE, sub=SOL_SIZE, sv=3 * s, subv=3 * s, K_stages=N_STAGES_EXTENDED * s,
-                 K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * n, work=2 * s, AB=18, kink_tol=n,
-                 atol=s, scale=s, t_eval=1, row=s, x=18, Phi=18 * 18, Gam=18 * 6, map_h=1, dx=s, z=n,
-                 problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=MAP_WORK * NA * NA, lin_G=9 * n,
-                 lin_te=n, names=3 + n, orbit=3, orbit_out=4)
+                 K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * S, work=2 * s, AB=18, kink_tol=S,
+                 atol=s, scale=s, t_eval=1, row=s, x=2 * dim, Phi=4 * dim * dim, Gam=12 * dim, map_h=1, dx=s, z=S,
+                 problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=map_work_size(dim),
+                 lin_G=heavy_rows_size(n, nodes) if heavy else 9 * n, lin_te=heavy_te_size(n) if heavy else n,
+                 names=3 + n, orbit=3, orbit_out=4)
     return [sizes[r] for r in REGIONS]
 
 
-def layout(n):
-    """{region: (offset, size)} of the block for n cables, and its total size."""
+def layout(n, nodes=0):
+    """{region: (offset, size)} of the block for n cables and ``nodes`` nodes, and its total size."""
     at, out = H_REGIONS + 2 * len(REGIONS), {}
-    for name, size in zip(REGIONS, region_sizes(n), strict=True):
+    for name, size in zip(REGIONS, region_sizes(n, nodes), strict=True):
         out[name] = (at, size)
         at += size
     return out, at
 
 
-def new_block(n):
-    """A fresh block for n cables: the header filled in, everything else 0 (the caller writes
-    the parameters' start values)."""
-    regions, size = layout(n)
+def new_block(n, nodes=0):
+    """A fresh block for n cables and ``nodes`` nodes: the header filled in, everything else 0
+    (the caller writes the parameters' start values, the segment counts among them)."""
+    regions, size = layout(n, nodes)
     m = np.zeros(size)
-    m[H_SIZE], m[H_N], m[MSG] = size, n, MSG_NONE
+    m[H_SIZE], m[H_N], m[H_NODES], m[MSG] = size, n, nodes, MSG_NONE
     for i, name in enumerate(REGIONS):
         m[H_REGIONS + 2 * i], m[H_REGIONS + 2 * i + 1] = regions[name]
     return m
@@ -292,6 +324,12 @@ def initialize(m):
     m[H_NPROBLEMS] = count
     if count > 0:
         return STATUS_ERROR
+    nodes = 0
+    for k in range(n):          # structural (no FMI variable sets them): a check of the build's block
+        nodes += int(d[D.D_CAB + D.DCAB * k + D.DC_SEG]) - 1
+    if nodes != int(m[H_NODES]):
+        say(m, MSG_LAYOUT, m[H_NODES], nodes, 0.0)
+        return STATUS_ERROR
     if reg(m, R_LINEAR)[0] != 0.0 and orbit[0] != 0.0:
         say(m, MSG_LINEAR_ORBIT, orbit[0], 0.0, 0.0)
         return STATUS_ERROR
@@ -299,7 +337,14 @@ def initialize(m):
     to_params(d, n, P)
     P[P_ORBIT_RATE], P[P_ORBIT_TILT], P[P_ORBIT_ANOMALY] = orbit[0], orbit[1], orbit[2]
     p, tensions, active, info = reg(m, R_EQ_P), reg(m, R_EQ_TENSION), reg(m, R_ACTIVE), reg(m, R_EQ_INFO)
+    X, ts = reg(m, R_EQ_NODES), reg(m, R_EQ_TS)
     status = equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, tensions, active, info)
+    if nodes > 0 and (status == EQ_OK or status == EQ_OK_NOT_DESIGN_BRANCH):
+        # the massless equilibrium of the lumped bodies is the heavy Newton's start (equilibrium._solve_heavy)
+        status = heavy_equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, X, ts, info, reg(m, R_HEAVY_WORK))
+        if status == EQ_HEAVY_SLACK:
+            say(m, MSG_HEAVY_SLACK, info[0], 0.0, 0.0)
+            return STATUS_ERROR
     if status == EQ_NO_EQUILIBRIUM:
         say(m, MSG_NO_EQUILIBRIUM, info[1], info[0], 0.0)
         return STATUS_ERROR
@@ -319,10 +364,17 @@ def initialize(m):
         if slack > 0:
             say(m, MSG_SLACK, slack, first, 0.0)
             result = STATUS_WARNING
-    status = linear_model(P, p, active, reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6),
+    dim = 9 + 3 * nodes
+    Mm, Cm, Km, Bu, Bl = (reg2(m, R_M, dim), reg2(m, R_C, dim), reg2(m, R_K, dim), reg2(m, R_BU, 6),
                           reg2(m, R_BL, max(n, 1)))
-    if status == LIN_OK:
-        status = tension_rows(P, p, active, reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE))
+    if nodes > 0:
+        status = heavy_linear_model(P, p, X, ts, Mm, Cm, Km, Bu, Bl)
+        if status == LIN_OK:
+            status = heavy_tension_rows(P, p, X, ts, reg(m, R_LIN_G), reg(m, R_LIN_TE))
+    else:
+        status = linear_model(P, p, active, Mm, Cm, Km, Bu, Bl)
+        if status == LIN_OK:
+            status = tension_rows(P, p, active, reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE))
     if status != LIN_OK:
         say(m, MSG_GIMBAL if status == LIN_GIMBAL else MSG_ZERO_LENGTH, 0.0, 0.0, 0.0)
         return STATUS_ERROR
@@ -336,16 +388,24 @@ def initialize(m):
             E[E_A + 3 * i + j], E[E_B + 3 * i + j] = AB[i, j], AB[3 + i, j]
         E[E_R + i] = p[3 + i]
     dq0, dqdot0, y = reg(m, R_DQ0), reg(m, R_DQDOT0), reg(m, R_Y)
-    initial_state(P, p, dq0, dqdot0, y)
+    # the equilibrium's tensions at body 2's ends and its bows: the outputs of the state at rest there
+    ye, out = reg(m, R_Y_LINEAR), reg(m, R_OUT)
+    zero = np.zeros(9)
+    initial_state(P, p, zero, zero, ye, X)
+    state_outputs(reg(m, R_ST)[ST_T], ye, P, E, out, AB.reshape((2, 3, 3)))
+    for i in range(n):
+        reg(m, R_EQ_TENSION_B)[i] = out[OUT_TENSION + n + i]
+        reg(m, R_EQ_DEFLECTION)[i] = out[OUT_TENSION + 2 * n + i]
+    initial_state(P, p, dq0, dqdot0, y, X)
     scale = reg(m, R_SCALE)
-    tolerance_scale(P, p, y, scale)
+    tolerance_scale(P, p, y, scale, X)
     if tol > 0.0:
         if tol != rtol and result == STATUS_OK:
             say(m, MSG_TOLERANCE, rtol, tol, 0.0)
             result = STATUS_WARNING
         rtol = tol
-    # DOP853's error norm is an RMS over the 20 components (see propagator.Propagator)
-    rtol_eff = max(rtol / math.sqrt(NSTATE), 100 * 2.220446049250313e-16)
+    # DOP853's error norm is an RMS over the state's components (see propagator.Propagator)
+    rtol_eff = max(rtol / math.sqrt(y.size), 100 * 2.220446049250313e-16)
     reg(m, R_ATOL)[:] = rtol_eff * scale
     reg(m, R_RTOL_EFF)[0] = rtol_eff
     st = reg(m, R_ST)
@@ -357,7 +417,8 @@ def initialize(m):
     applied[:] = np.nan                  # every input counts as changed: apply_inputs takes them all
     apply_inputs(m, True)
     x = reg(m, R_X)
-    x[:9], x[9:] = dq0, dqdot0
+    x[:] = 0.0
+    x[:9], x[dim:dim + 9] = dq0, dqdot0
     reg(m, R_MAP_H)[0] = 0.0
     m[H_INITIALIZED] = 1.0
     fill_outputs(m)
@@ -417,9 +478,14 @@ def apply_inputs(m, cuts):
         tol = reg(m, R_TOL)[0]
         kt = max(tol if tol > 0.0 else rtol, 1e-13)
         kink_tol = reg(m, R_KINK_TOL)
-        for k in range(n):
+        oc = chain_offset(P)
+        j = 0
+        for k in range(n):           # per segment, of the segment's l0 (Propagator._set_kink_tol)
             o = P_CAB + CAB * k
-            kink_tol[k] = kt * abs(P[o + C_L0] + P[o + C_L0DOT] * (t - P[P_TREF]))
+            M = int(P[oc + CH_CAB + CHC * k + CH_SEG])
+            for _ in range(M):
+                kink_tol[j] = kt * abs(P[o + C_L0] + P[o + C_L0DOT] * (t - P[P_TREF])) / M
+                j += 1
         changed = True
     applied[:] = u
     if changed:
@@ -452,20 +518,22 @@ def do_step(m, t1):
         P = reg(m, R_P)
         say(m, MSG_REELED_IN, k, t_zero, P[P_CAB + CAB * (k - 1) + C_L0DOT])
         return STATUS_DISCARD
-    t_eval, row, y = reg(m, R_T_EVAL), reg2(m, R_ROW, NSTATE), reg(m, R_Y)
+    t_eval, y = reg(m, R_T_EVAL), reg(m, R_Y)
+    s = y.size
+    row = reg2(m, R_ROW, s)
     t_eval[0] = t1
     if st[ST_SPAN] != 0.0 and st[ST_SPAN_T0] < t1 <= st[ST_SPAN_T1]:
         # within the last step's dense output (communication steps shorter than the solver's):
         # the interpolant alone, as kernel.sample reads it, without the solver's other arrays
-        dense_fill_loop(row, 0, 1, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], reg2(m, R_D, NSTATE))
+        dense_fill_loop(row, 0, 1, t_eval, st[ST_SPAN_T0], st[ST_SPAN_H], reg2(m, R_D, s))
         y[:] = row[0]
         st[ST_T] = t1
         m[H_FRESH] = 0.0
         return STATUS_OK
     P = reg(m, R_P)
-    status = sample(t_eval, 0, row, y, st, reg(m, R_SOL), reg2(m, R_SV, NSTATE), reg2(m, R_KSTAGES, NSTATE),
-                    reg2(m, R_D, NSTATE), reg2(m, R_G, max(int(m[H_N]), 1)), reg(m, R_SUB),
-                    reg2(m, R_SUBV, NSTATE), reg2(m, R_K2, NSTATE), reg2(m, R_WORK, NSTATE), reg(m, R_KINK_TOL),
+    status = sample(t_eval, 0, row, y, st, reg(m, R_SOL), reg2(m, R_SV, s), reg2(m, R_KSTAGES, s),
+                    reg2(m, R_D, s), reg2(m, R_G, max(reg(m, R_Z).size, 1)), reg(m, R_SUB),
+                    reg2(m, R_SUBV, s), reg2(m, R_K2, s), reg2(m, R_WORK, s), reg(m, R_KINK_TOL),
                     reg(m, R_RTOL_EFF)[0], reg(m, R_ATOL), P, P[P_TO] != 0.0)[1]
     if status != OK:
         restart(st)
@@ -487,24 +555,27 @@ def linear_step(m, t1):
             say(m, MSG_LINEAR_INPUTS, 0.0, 0.0, 0.0)
             return STATUS_ERROR
     h = t1 - st[ST_T]
-    Phi, Gam = reg2(m, R_PHI, 18), reg2(m, R_GAM, 6)
+    nx = x.size                           # 2 dim
+    dim = nx // 2
+    Phi, Gam = reg2(m, R_PHI, nx), reg2(m, R_GAM, 6)
     if reg(m, R_MAP_H)[0] != h:
-        status = linear_map(reg2(m, R_M, 9), reg2(m, R_C, 9), reg2(m, R_K, 9), reg2(m, R_BU, 6), h, Phi, Gam,
-                            reg(m, R_LIN_WORK).reshape((MAP_WORK, NA, NA)))
+        na = nx + 6
+        status = linear_map(reg2(m, R_M, dim), reg2(m, R_C, dim), reg2(m, R_K, dim), reg2(m, R_BU, 6), h, Phi, Gam,
+                            reg(m, R_LIN_WORK)[:MAP_WORK * na * na].reshape((MAP_WORK, na, na)))
         if status != LIN_OK:
             reg(m, R_MAP_H)[0] = 0.0
             say(m, MSG_LINEAR_MAP, h, 0.0, 0.0)
             return STATUS_DISCARD
         reg(m, R_MAP_H)[0] = h
-    x_new = reg(m, R_DX)                 # room for the new x (dx is Model Exchange's only)
-    for i in range(18):
+    x_new = reg(m, R_DX)                 # room for the new x (dx is Model Exchange's only; 20 + 6 nodes > 2 dim)
+    for i in range(nx):
         acc = 0.0
-        for j in range(18):
+        for j in range(nx):
             acc += Phi[i, j] * x[j]
         for j in range(6):
             acc += Gam[i, j] * u[j]
         x_new[i] = acc
-    x[:] = x_new[:18]
+    x[:] = x_new[:nx]
     st[ST_T] = t1
     m[H_FRESH] = 0.0
     return STATUS_OK
@@ -525,9 +596,17 @@ def fill_outputs(m):
     st, P, out, inv = reg(m, R_ST), reg(m, R_P), reg(m, R_OUT), reg(m, R_INV)
     t = st[ST_T]
     if reg(m, R_LINEAR)[0] != 0.0:
-        x, p, y = reg(m, R_X), reg(m, R_EQ_P), reg(m, R_Y_LINEAR)
-        linear_outputs(t, x, P, reg(m, R_E), reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE), out)
-        initial_state(P, p, x[:9], x[9:], y)
+        x, p, y, X = reg(m, R_X), reg(m, R_EQ_P), reg(m, R_Y_LINEAR), reg(m, R_EQ_NODES)
+        dim = x.size // 2
+        nodes = int(m[H_NODES])
+        if nodes > 0:
+            heavy_linear_outputs(t, x, P, reg(m, R_E), reg(m, R_LIN_G), reg(m, R_LIN_TE), X, out)
+        else:
+            linear_outputs(t, x, P, reg(m, R_E), reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE), out)
+        initial_state(P, p, x[:9], x[dim:dim + 9], y, X)
+        for j in range(3 * nodes):        # the nodes' deviations and rates (spin frame), q's tail
+            y[NSTATE + j] += x[9 + j]
+            y[NSTATE + 3 * nodes + j] = x[dim + 9 + j]
         invariants(t, y, P, inv)
     else:
         y = reg(m, R_Y)

@@ -31,15 +31,23 @@ __all__ = ["ENGINES", "FmuBuildError", "FmuBuildWarning", "build", "case_data", 
 
 
 def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
-    """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros)."""
+    """The FMU's start values (SI) for ``case``; dq0, dqdot0 from ``scenario`` (default: none, zeros).
+    The bodies and attachments are the declared ones (the FMU lumps the cables' end halves into
+    them at initialisation, as the case does at load; docs/cables.md); ``segments`` is each
+    cable's segment count, structural (1 for a massless cable)."""
     q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
     orbit = case.orbit_for(case.scenario(scenario) if isinstance(scenario, str) else scenario)
+    d = case.declared
+    body1, body2, a, b = (d.body1, d.body2, d.a, d.b) if d is not None else (case.body1, case.body2, case.a, case.b)
+    mass = np.asarray(case.cable_mass, float)
     return {"name": case.name, "orbit": [orbit.rate, orbit.tilt, orbit.anomaly] if orbit else [0.0, 0.0, 0.0],
             "Omega": case.Omega, "tension_only": bool(case.tension_only),
-            "body1.mass": case.body1.mass, "body1.inertia": np.asarray(case.body1.inertia).tolist(),
-            "body2.mass": case.body2.mass, "body2.inertia": np.asarray(case.body2.inertia).tolist(),
-            "a": case.a.tolist(), "b": case.b.tolist(), "AE": case.AE.tolist(), "l0": case.l0.tolist(),
-            "damping": case.damping.tolist(), "dq0": q0.tolist(), "dqdot0": qdot0.tolist(), "rtol": rtol}
+            "body1.mass": body1.mass, "body1.inertia": np.asarray(body1.inertia).tolist(),
+            "body2.mass": body2.mass, "body2.inertia": np.asarray(body2.inertia).tolist(),
+            "a": np.asarray(a).tolist(), "b": np.asarray(b).tolist(), "AE": case.AE.tolist(),
+            "l0": case.l0.tolist(), "damping": case.damping.tolist(), "cable_mass": mass.tolist(),
+            "segments": [int(M) if m > 0 else 1 for m, M in zip(mass, case.segments, strict=True)],
+            "dq0": q0.tolist(), "dqdot0": qdot0.tolist(), "rtol": rtol}
 
 
 def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEFAULT_RTOL, with_reference=False,
@@ -55,9 +63,6 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     from . import native, python_slave
 
     case = load_case(case) if isinstance(case, (str, Path)) else case
-    if any(float(m) > 0 for m in case.cable_mass):
-        raise InputError(f"case {case.name}: its cables have mass (docs/cables.md), and the FMU carries the massless "
-                         "model only (eqs 1-15); use the library (for a sweep: --engine library)")
     if scenario == "default":
         scenario = next(iter(case.scenarios), None)
     if engine not in (None, *ENGINES):
@@ -67,12 +72,19 @@ def build(case="fig3", out="dist/CableStation.fmu", scenario="default", rtol=DEF
     if out.suffix != ".fmu":
         raise FmuBuildError(f"{out}: the FMU's file name must end in .fmu")
     out.parent.mkdir(parents=True, exist_ok=True)
+    heavy = any(M > 1 for M in data["segments"])
     if engine is None:
         missing = native.missing()
+        if missing and heavy:
+            raise FmuBuildError(f"case {case.name}: its cables have mass (docs/cables.md), which only the native FMU "
+                                f"carries, and the native FMU cannot be built here: {missing}")
         engine = "python" if missing else "native"
         if missing:
             warnings.warn(f"the native FMU cannot be built here ({missing}): built the Python-slave FMU, which "
                           "needs Python with numpy and scipy at the target", FmuBuildWarning, stacklevel=2)
+    if engine == "python" and heavy:
+        raise InputError(f"engine: the Python-slave FMU carries no cable nodes, and case {case.name}'s cables have "
+                         "mass in segments (docs/cables.md); build the native FMU (engine='native')")
     if engine == "native":
         t_end = case.scenario(scenario).t_end if scenario is not None else T_END
         native.build(case, data, out, stop_time=t_end, step=DT)

@@ -59,15 +59,37 @@ class Variable:
 
 
 def _matrix_unit(name, i, j):
-    """Units of M, C, K entries: rows are torques or forces, columns angles or lengths."""
-    row_ang, col_ang = i not in (3, 4, 5), j not in (3, 4, 5)
+    """Units of M, C, K entries: rows are torques or forces, columns angles or lengths (the rotations
+    φ', θ' are q's first and third triples; r and the nodes' coordinates are lengths)."""
+    row_ang, col_ang = i < 3 or 6 <= i < 9, j < 3 or 6 <= j < 9
     base = {(True, True): "kg.m2", (False, False): "kg", (True, False): "kg.m", (False, True): "kg.m"}[
         (row_ang, col_ang)]
     return {"M": base, "C": base + "/s", "K": base + "/s2"}[name]
 
 
-def table(n):
-    """The variables of an FMU with n cables, with value references assigned per type in table order."""
+def nodes_of(segments):
+    """The interior nodes in all of cables with ``segments`` (M_i each; 1 for a massless cable)."""
+    return int(sum(int(M) - 1 for M in segments))
+
+
+def segments_of(data):
+    """The segment count of each cable of the start values ``data`` (structural: fixed at build)."""
+    return tuple(int(M) for M in data.get("segments", [1] * len(data["l0"])))
+
+
+def q_names(segments):
+    """The names of q's coordinates: the paper's 9, then each heavy cable's nodes (linear.node_names)."""
+    return Q_NAMES + tuple(f"cable{i + 1}.node{j + 1}.{c}" for i, M in enumerate(segments) for j in range(M - 1)
+                           for c in "xyz")
+
+
+def table(n, segments=None):
+    """The variables of an FMU with n cables of ``segments`` (M_i each, None: all 1, the massless
+    model), with value references assigned per type in table order."""
+    segments = tuple(segments) if segments is not None else (1,) * n
+    nodes = nodes_of(segments)
+    dim = 9 + 3 * nodes
+    names_q = q_names(segments)
     v = []
 
     def add(name, type_, causality, variability, unit, description, region, index, derivative_of=None):
@@ -95,6 +117,10 @@ def table(n):
         par(f"cable[{k + 1}].AE", "N", f"Axial stiffness AE of cable {k + 1}", o + design.DC_AE)
         par(f"cable[{k + 1}].l0", "m", f"Unstretched length of cable {k + 1}", o + design.DC_L0)
         par(f"cable[{k + 1}].damping", "N.s/m", f"Axial damping of cable {k + 1}", o + design.DC_C)
+        par(f"cable[{k + 1}].mass", "kg", f"Mass of cable {k + 1}" + (
+            f", in {segments[k]} segments (fixed at build; docs/cables.md)" if segments[k] > 1 else
+            " (its halves lumped into the bodies: this FMU was built with the cable massless, in one segment)"),
+            o + design.DC_MASS)
     par("tension_only", None, "Cables carry no compression (slack below l0)", design.D_TENSION_ONLY,
         type_="Boolean")
     par("linear", None, "Integrate the linear model M, C, K instead of the nonlinear one", 0, "linear", "Boolean")
@@ -118,12 +144,26 @@ def table(n):
                  "eq_p", o + i)
     calc("eq.separation", "m", "Equilibrium distance between the centres", "eq_separation", 0)
     for k in range(n):
-        calc(f"eq.tension[{k + 1}]", "N", f"Equilibrium tension of cable {k + 1}", "eq_tension", k)
+        calc(f"eq.tension[{k + 1}]", "N", f"Equilibrium tension of cable {k + 1} (at body 1)", "eq_tension", k)
+    if nodes:
+        for k in range(n):
+            calc(f"eq.tension_b[{k + 1}]", "N", f"Equilibrium tension of cable {k + 1} at body 2", "eq_tension_b", k)
+        for k in range(n):
+            calc(f"eq.deflection[{k + 1}]", "m", f"Equilibrium bow of cable {k + 1}: the largest distance of a node "
+                 "from the chord between the attachments", "eq_deflection", k)
+        j = 0
+        for k, M in enumerate(segments):
+            for node in range(M - 1):
+                for i in range(3):
+                    calc(f"eq.cable[{k + 1}].node[{node + 1}][{i + 1}]", "m", f"Equilibrium position of node "
+                         f"{node + 1} of cable {k + 1}, spin frame about the system's centre of mass", "eq_nodes",
+                         3 * j + i)
+                j += 1
     for name in ("M", "C", "K"):
-        for i in range(9):
-            for j in range(9):
+        for i in range(dim):
+            for j in range(dim):
                 calc(f"{name}[{i + 1},{j + 1}]", _matrix_unit(name, i, j),
-                     f"Linear model {name} (eq 87), row {Q_NAMES[i]}, column {Q_NAMES[j]}", name, 9 * i + j)
+                     f"Linear model {name} (eq 87), row {names_q[i]}, column {names_q[j]}", name, dim * i + j)
 
     for body in (1, 2):
         for i in range(3):
@@ -149,7 +189,14 @@ def table(n):
             out(f"omega{body}[{i + 1}]", "rad/s", f"Absolute angular velocity of body {body}, body-{body} axes", "out",
                 slot + i)
     for k in range(n):
-        out(f"tension[{k + 1}]", "N", f"Tension of cable {k + 1}", "out", K.OUT_TENSION + k)
+        out(f"tension[{k + 1}]", "N", f"Tension of cable {k + 1}" + (" at body 1" if nodes else ""), "out",
+            K.OUT_TENSION + k)
+    if nodes:
+        for k in range(n):
+            out(f"tension_b[{k + 1}]", "N", f"Tension of cable {k + 1} at body 2", "out", K.OUT_TENSION + n + k)
+        for k in range(n):
+            out(f"cable[{k + 1}].deflection", "m", f"Largest distance of a node of cable {k + 1} from the chord "
+                "between its attachments (0 for a massless cable)", "out", K.OUT_TENSION + 2 * n + k)
     for k in range(n):
         out(f"cable[{k + 1}].l0_now", "m", f"Unstretched length of cable {k + 1} now", "inv", invariants.INV_L0 + k)
     out("winch_power", "W", "Power the winches put into the system (docs/winches.md); energy changes by its "
@@ -163,17 +210,19 @@ def table(n):
     for i in range(3):
         out(f"spin_axis[{i + 1}]", "1", "Inertial direction of the system's angular momentum", "orbit_out", 1 + i)
 
-    at = 0
-    for part, size, unit, description in STATE_PARTS:
-        for i in range(size):
-            add(f"state.{part}[{i + 1}]", "Real", "local", "continuous", unit, description, "y", at + i)
-        at += size
-    at = 0
-    for part, size, unit, _ in STATE_PARTS:
-        for i in range(size):
-            add(f"der(state.{part}[{i + 1}])", "Real", "local", "continuous", _derivative_unit(unit),
-                f"Time derivative of state.{part}[{i + 1}]", "dx", at + i, derivative_of=f"state.{part}[{i + 1}]")
-        at += size
+    states = [(f"state.{part}[{i + 1}]", unit, description) for part, size, unit, description in STATE_PARTS
+              for i in range(size)]
+    for xv, unit, what in (("x", "m", "Position"), ("v", "m/s", "Velocity")):
+        for k, M in enumerate(segments):
+            for node in range(M - 1):
+                states += [(f"state.cable[{k + 1}].node[{node + 1}].{xv}[{i + 1}]", unit,
+                            f"{what} of node {node + 1} of cable {k + 1}, spin frame about the system's centre of "
+                            "mass") for i in range(3)]
+    for at, (name, unit, description) in enumerate(states):
+        add(name, "Real", "local", "continuous", unit, description, "y", at)
+    for at, (name, unit, _) in enumerate(states):
+        add(f"der({name})", "Real", "local", "continuous", _derivative_unit(unit), f"Time derivative of {name}",
+            "dx", at, derivative_of=name)
 
     counters = {"Real": 0, "Boolean": 0}
     numbered = []
@@ -187,22 +236,23 @@ def _derivative_unit(unit):
     return {"1": "1/s", "rad/s": "rad/s2", "m": "m/s", "m/s": "m/s2"}[unit]
 
 
-def parameter_names(n):
+def parameter_names(n, segments=None):
     """The names of the FMU's parameters for n cables (the sweep's parameter grammar reads them)."""
-    return [v.name for v in table(n) if v.causality == "parameter"]
+    return [v.name for v in table(n, segments) if v.causality == "parameter"]
 
 
-def offsets(variables, n):
-    """Each variable's offset in the block of an instance with n cables."""
-    regions, _ = instance.layout(n)
+def offsets(variables, n, segments=None):
+    """Each variable's offset in the block of an instance with n cables of ``segments``."""
+    regions, _ = instance.layout(n, nodes_of(segments or (1,) * n))
     return [regions[v.region][0] + v.index for v in variables]
 
 
 def start_block(data):
     """A fresh instance's block with the start values of ``data`` (:func:`cablestation.fmu.case_data`)."""
     n = len(data["l0"])
-    m = instance.new_block(n)
-    regions, _ = instance.layout(n)
+    segments = segments_of(data)
+    m = instance.new_block(n, nodes_of(segments))
+    regions, _ = instance.layout(n, nodes_of(segments))
 
     def put(region, values):
         o, size = regions[region]
@@ -222,6 +272,8 @@ def start_block(data):
         d[o + design.DC_B:o + design.DC_B + 3] = data["b"][k]
         d[o + design.DC_AE], d[o + design.DC_L0], d[o + design.DC_C] = (data["AE"][k], data["l0"][k],
                                                                       data["damping"][k])
+        d[o + design.DC_MASS] = data.get("cable_mass", [0.0] * n)[k]
+        d[o + design.DC_SEG] = segments[k]
     put("design", d)
     put("dq0", data["dq0"])
     put("dqdot0", data["dqdot0"])
@@ -233,13 +285,13 @@ def start_block(data):
 def start_values(data):
     """{name: start value} of every parameter for the start values ``data`` (:func:`cablestation.fmu.case_data`),
     read off the start block, so that a host can set a case's values by the FMU's names."""
-    n = len(data["l0"])
+    n, segments = len(data["l0"]), segments_of(data)
     block = start_block(data)
-    table = [v for v in _table(n) if v.causality == "parameter"]
+    table = [v for v in _table(n, segments) if v.causality == "parameter"]
     return {v.name: bool(block[o]) if v.type == "Boolean" else float(block[o])
-            for v, o in zip(table, offsets(table, n), strict=True)}
+            for v, o in zip(table, offsets(table, n, segments), strict=True)}
 
 
 @functools.lru_cache(maxsize=8)
-def _table(n):
-    return table(n)
+def _table(n, segments):
+    return table(n, segments)
