@@ -338,12 +338,13 @@ def test_a_sweep_point_of_a_heavy_case_is_lumped_once(tmp_path):
     assert np.array_equal(case.body1.inertia, base.body1.inertia)
 
 
-def test_segments_are_not_swept_and_the_fmu_refuses_cable_mass(tmp_path):
+def test_segments_are_not_swept_and_the_python_slave_fmu_refuses_cable_nodes(tmp_path):
     with pytest.raises(CaseError, match=r'grid\."cable\[2\]\.segments": a cable\'s segments set the model\'s size'):
         heavy_sweep(tmp_path, '"cable[2].segments" = { values = [4.0] }')
     from cablestation import fmu
-    with pytest.raises(InputError, match="its cables have mass .* the FMU carries the massless model only"):
-        fmu.build(load_case(EXAMPLE), tmp_path / "x.fmu")
+    with pytest.raises(InputError, match="the Python-slave FMU carries no cable nodes"):
+        fmu.build(load_case(EXAMPLE), tmp_path / "x.fmu", engine="python")
+    assert not (tmp_path / "x.fmu").exists()
 
 
 def test_a_heavy_sweep_on_a_local_cluster_gives_each_points_equilibrium_and_modes(tmp_path):
