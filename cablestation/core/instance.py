@@ -88,9 +88,7 @@ from .linear import (
     LIN_OK,
     MAP_WORK,
     heavy_linear_model,
-    heavy_linear_outputs,
     heavy_rows_size,
-    heavy_te_size,
     heavy_tension_rows,
     linear_map,
     linear_model,
@@ -198,7 +196,8 @@ def region_sizes(n, nodes=0):
                  K2=N_STAGES_EXTENDED * s, D=(INTERPOLATOR_POWER + 1) * s, G=2 * S, work=2 * s, AB=18, kink_tol=S,
                  atol=s, scale=s, t_eval=1, row=s, x=2 * dim, Phi=4 * dim * dim, Gam=12 * dim, map_h=1, dx=s, z=S,
                  problems=5 * MAX_PROBLEMS, y_linear=s, rtol_eff=1, lin_work=map_work_size(dim),
-                 lin_G=heavy_rows_size(n, nodes) if heavy else 9 * n, lin_te=heavy_te_size(n) if heavy else n,
+                 lin_G=heavy_rows_size(n, nodes) * dim if heavy else 9 * n,
+                 lin_te=heavy_rows_size(n, nodes) if heavy else n,
                  names=3 + n, orbit=3, orbit_out=4)
     return [sizes[r] for r in REGIONS]
 
@@ -341,10 +340,19 @@ def initialize(m):
     status = equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, tensions, active, info)
     if nodes > 0 and (status == EQ_OK or status == EQ_OK_NOT_DESIGN_BRANCH):
         # the massless equilibrium of the lumped bodies is the heavy Newton's start (equilibrium._solve_heavy)
-        status = heavy_equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, X, ts, info, reg(m, R_HEAVY_WORK))
-        if status == EQ_HEAVY_SLACK:
+        heavy = heavy_equilibrium(P, EQ_TOL, EQ_MAX_ITER, p, X, ts, info, reg(m, R_HEAVY_WORK))
+        if heavy == EQ_HEAVY_SLACK:
             say(m, MSG_HEAVY_SLACK, info[0], 0.0, 0.0)
             return STATUS_ERROR
+        if heavy != EQ_OK:
+            status = heavy
+        oc = chain_offset(P)
+        at = 0
+        for i in range(n):      # the tension at body 1's end and at body 2's: the end segments' (Equilibrium)
+            M = int(P[oc + CH_CAB + CHC * i + CH_SEG])
+            tensions[i] = ts[at]
+            reg(m, R_EQ_TENSION_B)[i] = ts[at + M - 1]
+            at += M
     if status == EQ_NO_EQUILIBRIUM:
         say(m, MSG_NO_EQUILIBRIUM, info[1], info[0], 0.0)
         return STATUS_ERROR
@@ -370,7 +378,7 @@ def initialize(m):
     if nodes > 0:
         status = heavy_linear_model(P, p, X, ts, Mm, Cm, Km, Bu, Bl)
         if status == LIN_OK:
-            status = heavy_tension_rows(P, p, X, ts, reg(m, R_LIN_G), reg(m, R_LIN_TE))
+            status = heavy_tension_rows(P, p, X, ts, reg2(m, R_LIN_G, dim), reg(m, R_LIN_TE))
     else:
         status = linear_model(P, p, active, Mm, Cm, Km, Bu, Bl)
         if status == LIN_OK:
@@ -388,13 +396,14 @@ def initialize(m):
             E[E_A + 3 * i + j], E[E_B + 3 * i + j] = AB[i, j], AB[3 + i, j]
         E[E_R + i] = p[3 + i]
     dq0, dqdot0, y = reg(m, R_DQ0), reg(m, R_DQDOT0), reg(m, R_Y)
-    # the equilibrium's tensions at body 2's ends and its bows: the outputs of the state at rest there
+    # the equilibrium's bows: the deflection outputs of the state at rest there
     ye, out = reg(m, R_Y_LINEAR), reg(m, R_OUT)
     zero = np.zeros(9)
     initial_state(P, p, zero, zero, ye, X)
     state_outputs(reg(m, R_ST)[ST_T], ye, P, E, out, AB.reshape((2, 3, 3)))
     for i in range(n):
-        reg(m, R_EQ_TENSION_B)[i] = out[OUT_TENSION + n + i]
+        if nodes == 0:
+            reg(m, R_EQ_TENSION_B)[i] = tensions[i]
         reg(m, R_EQ_DEFLECTION)[i] = out[OUT_TENSION + 2 * n + i]
     initial_state(P, p, dq0, dqdot0, y, X)
     scale = reg(m, R_SCALE)
@@ -599,10 +608,7 @@ def fill_outputs(m):
         x, p, y, X = reg(m, R_X), reg(m, R_EQ_P), reg(m, R_Y_LINEAR), reg(m, R_EQ_NODES)
         dim = x.size // 2
         nodes = int(m[H_NODES])
-        if nodes > 0:
-            heavy_linear_outputs(t, x, P, reg(m, R_E), reg(m, R_LIN_G), reg(m, R_LIN_TE), X, out)
-        else:
-            linear_outputs(t, x, P, reg(m, R_E), reg2(m, R_LIN_G, 9), reg(m, R_LIN_TE), out)
+        linear_outputs(t, x, P, reg(m, R_E), reg2(m, R_LIN_G, dim), reg(m, R_LIN_TE), out)
         initial_state(P, p, x[:9], x[dim:dim + 9], y, X)
         for j in range(3 * nodes):        # the nodes' deviations and rates (spin frame), q's tail
             y[NSTATE + j] += x[9 + j]
