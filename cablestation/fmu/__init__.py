@@ -36,6 +36,7 @@ def case_data(case, scenario=None, rtol=DEFAULT_RTOL):
     them at initialisation, as the case does at load; docs/cables.md); ``segments`` is each
     cable's segment count, structural (1 for a massless cable)."""
     q0, qdot0 = Station(case).initial_conditions(scenario) if scenario is not None else (np.zeros(9), np.zeros(9))
+    q0, qdot0 = q0[:9], qdot0[:9]          # the nodes start at equilibrium, at rest (docs/cables.md)
     orbit = case.orbit_for(case.scenario(scenario) if isinstance(scenario, str) else scenario)
     d = case.declared
     body1, body2, a, b = (d.body1, d.body2, d.a, d.b) if d is not None else (case.body1, case.body2, case.a, case.b)
