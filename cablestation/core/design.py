@@ -10,7 +10,15 @@ hold these to, are :func:`cablestation.case.validate`, :func:`cablestation.core.
 
 Design vector ``d`` (what the FMU's parameters set), offsets below: spin rate Ω [rad/s], body 1's
 mass [kg] and inertia [kg m²] (3x3 row-major), body 2's likewise, tension_only (0 or 1), then
-per cable a (3) [m], b (3) [m], AE [N], l0 [m] and axial damping c [N s/m].
+per cable a (3) [m], b (3) [m], AE [N], l0 [m], axial damping c [N s/m], its mass [kg] and its
+segment count M (a whole number; structural: the FMU's build fixes it). The bodies and
+attachments are the declared ones (``Case.declared``, before the cables' end halves are lumped
+into the bodies; :func:`to_params` lumps them as :func:`cablestation.case.lump` does).
+
+Heavy cables (docs/cables.md): :func:`heavy_equilibrium` finds the interior nodes' steady spin
+after :func:`equilibrium` has found the lumped bodies' massless one, as
+:func:`cablestation.equilibrium._solve_heavy` does; :func:`initial_state` and
+:func:`tolerance_scale` take the nodes' positions X (3 n_nodes,).
 
 Problems found by :func:`validate` are rows (code, offset in d, v0, v1, v2); ``MESSAGES[code]``
 words them as :func:`cablestation.case.validate` does. The equilibrium's status codes (EQ_*)
@@ -32,8 +40,11 @@ from .kernel import (
     C_L0,
     CAB,
     CH_CAB,
+    CH_FIRST,
     CH_M1,
     CH_M2,
+    CH_MU,
+    CH_NODES,
     CH_SEG,
     CHC,
     P_CAB,
@@ -51,8 +62,10 @@ from .kernel import (
 
 # ---------------------------------------------------------------- design layout
 D_OMEGA, D_M1, D_I1, D_M2, D_I2, D_TENSION_ONLY, D_CAB = 0, 1, 2, 11, 12, 21, 22
-DCAB = 9                                   # numbers per cable
-DC_A, DC_B, DC_AE, DC_L0, DC_C = 0, 3, 6, 7, 8
+DCAB = 11                                  # numbers per cable
+DC_A, DC_B, DC_AE, DC_L0, DC_C, DC_MASS, DC_SEG = 0, 3, 6, 7, 8, 9, 10
+MAX_SEGMENTS = 1000
+"""The most segments a cable may have (cablestation.case.MAX_SEGMENTS)."""
 
 
 def design_size(n_cables):
@@ -61,17 +74,30 @@ def design_size(n_cables):
 
 
 def design_from_case(case):
-    """The design vector of a :class:`cablestation.case.Case` (plain Python, not core)."""
+    """The design vector of a :class:`cablestation.case.Case` (plain Python, not core): the
+    declared bodies and attachments (``case.declared`` where the case lumped its cables' ends),
+    each cable's mass and its segments (1 for a massless cable)."""
     n = case.N
+    declared = case.declared if case.declared is not None else case
     d = np.zeros(design_size(n))
     d[D_OMEGA] = case.Omega
-    d[D_M1], d[D_I1:D_I1 + 9] = case.body1.mass, np.asarray(case.body1.inertia, float).ravel()
-    d[D_M2], d[D_I2:D_I2 + 9] = case.body2.mass, np.asarray(case.body2.inertia, float).ravel()
+    d[D_M1], d[D_I1:D_I1 + 9] = declared.body1.mass, np.asarray(declared.body1.inertia, float).ravel()
+    d[D_M2], d[D_I2:D_I2 + 9] = declared.body2.mass, np.asarray(declared.body2.inertia, float).ravel()
     d[D_TENSION_ONLY] = float(case.tension_only)
     cab = d[D_CAB:].reshape(n, DCAB)
-    cab[:, DC_A:DC_A + 3], cab[:, DC_B:DC_B + 3] = case.a, case.b
+    cab[:, DC_A:DC_A + 3], cab[:, DC_B:DC_B + 3] = declared.a, declared.b
     cab[:, DC_AE], cab[:, DC_L0], cab[:, DC_C] = case.AE, case.l0, case.damping
+    cab[:, DC_MASS] = case.cable_mass
+    cab[:, DC_SEG] = np.where(case.cable_mass > 0, case.segments, 1)
     return d
+
+
+def node_count(d, n):
+    """The interior nodes of design d's cables, Σ (M_i - 1) (the FMU's state has 6 numbers each)."""
+    count = 0
+    for i in range(n):
+        count += int(d[D_CAB + DCAB * i + DC_SEG]) - 1
+    return count
 
 
 def field_names(n_cables):
@@ -84,13 +110,13 @@ def field_names(n_cables):
     for k in range(n_cables):
         c = f"cable[{k + 1}]"
         names += [f"{c}.a[{i + 1}]" for i in range(3)] + [f"{c}.b[{i + 1}]" for i in range(3)]
-        names += [f"{c}.AE", f"{c}.l0", f"{c}.damping"]
+        names += [f"{c}.AE", f"{c}.l0", f"{c}.damping", f"{c}.mass", f"{c}.segments"]
     return tuple(names)
 
 
 # ---------------------------------------------------------------- checks (case.validate)
 (V_FINITE, V_POSITIVE, V_SYMMETRIC, V_DEFINITE, V_TRIANGLE, V_SPIN_ZERO, V_NO_CABLE, V_NEGATIVE, V_FLAG,
- V_SEPARATION, V_ZERO_LENGTH) = range(11)
+ V_SEPARATION, V_ZERO_LENGTH, V_SEGMENTS, V_NODE_MASS) = range(13)
 PROBLEM_SIZE = 5                           # a problem row: code, offset, v0, v1, v2
 SCOPE_ENTRY, SCOPE_ARRAY, SCOPE_CABLE, SCOPE_CABLES = range(4)
 
@@ -108,10 +134,13 @@ MESSAGES = (
     "{field}: the unstretched separation along body x is {v0} m; cables must run generally from body 1 "
     "along +x to body 2 (R = (x, 0, 0), x > 0)",
     "{field}: zero length at the unstretched configuration",
+    "{field}: must be a whole number from 1 to {v1}, got {v0}",
+    "{field}: must be > 0: the FMU was built with {v0} segments for this cable, whose nodes need mass (build it "
+    "from a case with mass 0 for a massless cable)",
 )
 """Words of each problem code, indexed by code; {field} is named as MESSAGE_SCOPE says."""
 MESSAGE_SCOPE = (SCOPE_ENTRY, SCOPE_ENTRY, SCOPE_ARRAY, SCOPE_ARRAY, SCOPE_ARRAY, SCOPE_ENTRY, SCOPE_CABLES,
-                 SCOPE_ENTRY, SCOPE_ENTRY, SCOPE_CABLES, SCOPE_CABLE)
+                 SCOPE_ENTRY, SCOPE_ENTRY, SCOPE_CABLES, SCOPE_CABLE, SCOPE_ENTRY, SCOPE_ENTRY)
 """What {field} names, by code: the entry at the row's offset ("cable[2].AE"), its array (the name
 without its last index: "body1.inertia"), its cable ("cable[2]"), or the cables ("cable")."""
 
@@ -209,12 +238,21 @@ def validate(d, n, problems):
                 o = D_CAB + DCAB * i + oc
                 if not d[o] > 0:
                     count = add_problem(problems, count, V_POSITIVE, o, d[o], 0.0, 0.0)
-    count, ok = check_finite(d, D_CAB + DC_C, DCAB, n, 1, problems, count)
-    if ok:
+    for oc in (DC_C, DC_MASS):
+        count, ok = check_finite(d, D_CAB + oc, DCAB, n, 1, problems, count)
+        if ok:
+            for i in range(n):
+                o = D_CAB + DCAB * i + oc
+                if d[o] < 0:
+                    count = add_problem(problems, count, V_NEGATIVE, o, d[o], 0.0, 0.0)
+    count, ok_seg = check_finite(d, D_CAB + DC_SEG, DCAB, n, 1, problems, count)
+    if ok_seg:
         for i in range(n):
-            o = D_CAB + DCAB * i + DC_C
-            if d[o] < 0:
-                count = add_problem(problems, count, V_NEGATIVE, o, d[o], 0.0, 0.0)
+            o = D_CAB + DCAB * i + DC_SEG
+            if not (d[o] >= 1 and d[o] == math.floor(d[o]) and d[o] <= MAX_SEGMENTS):
+                count = add_problem(problems, count, V_SEGMENTS, o, d[o], float(MAX_SEGMENTS), 0.0)
+            elif d[o] > 1 and d[o - DC_SEG + DC_MASS] == 0.0:
+                count = add_problem(problems, count, V_NODE_MASS, o - DC_SEG + DC_MASS, d[o], 0.0, 0.0)
     if not (d[D_TENSION_ONLY] == 0.0 or d[D_TENSION_ONLY] == 1.0):
         count = add_problem(problems, count, V_FLAG, D_TENSION_ONLY, d[D_TENSION_ONLY], 0.0, 0.0)
     if ok_a and ok_b and count == 0:
@@ -371,29 +409,87 @@ def lstsq(M, g, rows, cols, x):
 def to_params(d, n, P):
     """Fill the kernel's flat parameters P (size kernel.params_size(n)) from design d, as
     :func:`cablestation.core.kernel.params` fills them for the case with no external torques,
-    winches at rest from t_ref = 0 and every cable alive: reduced mass m = m1 m2 / (m1 + m2)
-    (eq 8), I and I⁻¹ of each body. Fields not named here are 0. Returns 0, or 1 if an inertia
-    is singular."""
+    winches at rest from t_ref = 0 and every cable alive: the bodies with the cables' end halves
+    lumped in (:func:`lump`), reduced mass m = m1 m2 / (m1 + m2) (eq 8) of the lumped bodies, I
+    and I⁻¹ of each, the attachments about the lumped centres, and the chain block (segments
+    M_i, node mass μ_i = m_i / M_i where M_i > 1, the first node of each cable). Fields not named
+    here are 0. Returns 0, or 1 if an inertia is singular."""
     for j in range(P.shape[0]):
         P[j] = 0.0
-    m1, m2 = d[D_M1], d[D_M2]
+    c1, c2 = np.zeros(3), np.zeros(3)
+    m1, m2 = lump(d, n, P, c1, c2)
     P[P_OM], P[P_M], P[P_TO], P[P_NC] = d[D_OMEGA], m1 * m2 / (m1 + m2), d[D_TENSION_ONLY], n
     damped = 0.0
-    for j in range(9):
-        P[P_I1 + j], P[P_I2 + j] = d[D_I1 + j], d[D_I2 + j]
     for i in range(n):
         o, od = P_CAB + CAB * i, D_CAB + DCAB * i
         for j in range(3):
-            P[o + j], P[o + 3 + j] = d[od + DC_A + j], d[od + DC_B + j]
+            P[o + j], P[o + 3 + j] = d[od + DC_A + j] - c1[j], d[od + DC_B + j] - c2[j]
         P[o + C_AE], P[o + C_L0], P[o + C_C], P[o + C_ALIVE] = d[od + DC_AE], d[od + DC_L0], d[od + DC_C], 1.0
         if d[od + DC_C] > 0:
             damped = 1.0
     P[P_DAMPED] = damped
-    oc = P_CAB + CAB * n                    # the chain block: massless cables, one segment each
+    oc = P_CAB + CAB * n                    # the chain block (kernel.params' chain = (m1, m2, M, μ))
     P[oc + CH_M1], P[oc + CH_M2] = m1, m2
+    first = 0
     for i in range(n):
-        P[oc + CH_CAB + CHC * i + CH_SEG] = 1.0
+        od, oi = D_CAB + DCAB * i, oc + CH_CAB + CHC * i
+        M = d[od + DC_SEG]
+        P[oi + CH_SEG], P[oi + CH_FIRST] = M, first
+        P[oi + CH_MU] = d[od + DC_MASS] / M if M > 1 else 0.0
+        first += int(M) - 1
+    P[oc + CH_NODES] = first
     return inv3(P, P_I1, P_I1INV) + inv3(P, P_I2, P_I2INV)
+
+
+def lump(d, n, P, c1, c2):
+    """The bodies with the cables' end halves, μ_i / 2 = m_i / (2 M_i) each, added as point
+    masses at the attachments (as :func:`cablestation.case.lump`): returns (m1, m2), puts the
+    inertias about the new centres (parallel-axis theorem) into P's I1, I2 and the new centres,
+    in body axes relative to the declared ones, into c1, c2 (3,). Without cable mass the
+    declared bodies, unchanged."""
+    total = 0.0
+    for i in range(n):
+        total += d[D_CAB + DCAB * i + DC_MASS]
+    ends = (D_M1, D_I1, DC_A, P_I1, c1), (D_M2, D_I2, DC_B, P_I2, c2)
+    masses = np.empty(2)
+    for k in range(2):
+        om, oi, oa, oI, c = ends[k]
+        mass = d[om]
+        for j in range(9):
+            P[oI + j] = d[oi + j]
+        if total == 0.0:
+            masses[k] = mass
+            continue
+        end_sum = 0.0
+        for i in range(n):
+            od = D_CAB + DCAB * i
+            if d[od + DC_MASS] > 0:
+                end_sum += d[od + DC_MASS] / (2.0 * d[od + DC_SEG])
+        m = mass + end_sum
+        for j in range(3):
+            s = 0.0
+            for i in range(n):
+                od = D_CAB + DCAB * i
+                if d[od + DC_MASS] > 0:
+                    s += d[od + DC_MASS] / (2.0 * d[od + DC_SEG]) * d[od + oa + j]
+            c[j] = s / m
+        _point_inertia(P, oI, mass, -c[0], -c[1], -c[2])
+        for i in range(n):
+            od = D_CAB + DCAB * i
+            if d[od + DC_MASS] > 0:
+                _point_inertia(P, oI, d[od + DC_MASS] / (2.0 * d[od + DC_SEG]), d[od + oa] - c[0],
+                               d[od + oa + 1] - c[1], d[od + oa + 2] - c[2])
+        masses[k] = m
+    return masses[0], masses[1]
+
+
+def _point_inertia(P, oI, m, x, y, z):
+    """P[oI:oI + 9] += the inertia of a point mass m at (x, y, z), m (|r|² E - r rᵀ), about the origin."""
+    r = (x, y, z)
+    rr = x * x + y * y + z * z
+    for i in range(3):
+        for j in range(3):
+            P[oI + 3 * i + j] += m * ((rr if i == j else 0.0) - r[i] * r[j])
 
 
 # ---------------------------------------------------------------- rotations (rotations.py)
