@@ -663,7 +663,7 @@ EPS = 2.220446049250313e-16
 
 
 EQ_OK, EQ_OK_NOT_DESIGN_BRANCH, EQ_NO_EQUILIBRIUM, EQ_NOT_CONVERGED, EQ_BAD_TOL, EQ_BAD_MAX_ITER = range(6)
-"""Status codes of :func:`equilibrium`."""
+"""Status codes of :func:`equilibrium` (and EQ_HEAVY_SLACK = 6 of :func:`heavy_equilibrium`)."""
 EQ_MESSAGES = (
     "equilibrium found",
     "continuation from the symmetric relative failed, so this equilibrium (reached by Newton from the design "
@@ -675,6 +675,8 @@ EQ_MESSAGES = (
     "rate, continuation stopped at spin rate {v1} rad/s, tol {v2}); try a larger max_iter, a looser tol",
     "tol: must be a number in (0, 1e-3], got {v0}",
     "max_iter: must be an integer >= 1, got {v0}",
+    "cable {v0} is slack at the massless equilibrium; a slack heavy cable's hanging shape is not modelled "
+    "(docs/cables.md)",
 )
 """Words of each status, indexed by status, filled from info[0:3] ({v0}.. {v2})."""
 EQ_I_ITERATIONS, EQ_I_STRETCH, EQ_I_STEPS, EQ_I_RESIDUAL, EQ_I_FLAGS, INFO_SIZE = 3, 4, 5, 6, 7, 8
@@ -1351,6 +1353,624 @@ def finish(P, ps, act, lg, stretch, steps, flags, p, tensions, active, info):
     info[EQ_I_ITERATIONS], info[EQ_I_STRETCH], info[EQ_I_STEPS] = lg[LG_NEWTON], stretch, steps
     info[EQ_I_RESIDUAL], info[EQ_I_FLAGS] = norm, flags
     return EQ_OK_NOT_DESIGN_BRANCH if flags & EQ_FLAG_NOT_DESIGN else EQ_OK
+
+
+# ---------------------------------------------------------------- heavy cables (equilibrium._solve_heavy)
+EQ_HEAVY_SLACK = 6
+"""Status of :func:`heavy_equilibrium`: a cable is slack at the massless equilibrium."""
+MASS_STEP_MIN = 1e-3
+"""The smallest step of the continuation in the nodes' mass before it gives up (equilibrium._solve_heavy)."""
+
+
+def heavy_sizes(P):
+    """(N, n, S, nz): cables, interior nodes, segments (N + n) and unknowns 9 + 3n of z = (p, X)."""
+    N = int(P[P_NC])
+    n = int(P[P_CAB + CAB * N + CH_NODES])
+    return N, n, N + n, 9 + 3 * n
+
+
+def heavy_work_size(n_cables, n_nodes):
+    """The size of :func:`heavy_equilibrium`'s work array: the mixed form's dense Jacobian and
+    its scaled copy, (9 + 3n + S)² and (9 + 3n + S)(8 + 3n + S), S = N + n, and room for the vectors."""
+    S = n_cables + n_nodes
+    size = 9 + 3 * n_nodes + S
+    points = 2 * n_cables + n_nodes
+    return size * size + size * (size - 1) + 16 * size + 9 * points + 6 * S
+
+
+def _segment(P, oc, N, i, k):
+    """Segment k of cable i: (from-point, to-point, l0_s, AE) in the points' order
+    [body-1 attachments; body-2 attachments; nodes] (chains.py)."""
+    oi = oc + CH_CAB + CHC * i
+    M = int(P[oi + CH_SEG])
+    first = int(P[oi + CH_FIRST])
+    frm = i if k == 0 else 2 * N + first + k - 1
+    to = N + i if k == M - 1 else 2 * N + first + k
+    o = P_CAB + CAB * i
+    return frm, to, P[o + C_L0] / M, P[o + C_AE]
+
+
+def heavy_points(P, z, lam, A, B, pts):
+    """A, B at z's angles and every point (2N + n, 3) in the spin frame about the system's centre
+    (chains.points): r1 + Aᵀa_i, r1 + R + Bᵀb_i, the nodes; r1 = -(m2 R + Σ μ_j x_j) / (m1 + m2),
+    the nodes' masses μ_j scaled by lam (the continuation in mass)."""
+    N, n, S, nz = heavy_sizes(P)
+    oc = P_CAB + CAB * N
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    euler123(z[0], z[1], z[2], A)
+    euler123(z[6], z[7], z[8], B)
+    sx = sy = sz = 0.0
+    for i in range(N):
+        oi = oc + CH_CAB + CHC * i
+        mu = P[oi + CH_MU] * lam
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            j = 9 + 3 * (first + k)
+            sx += mu * z[j]
+            sy += mu * z[j + 1]
+            sz += mu * z[j + 2]
+    r = (-(m2 * z[3] + sx) / (m1 + m2), -(m2 * z[4] + sy) / (m1 + m2), -(m2 * z[5] + sz) / (m1 + m2))
+    for i in range(N):
+        o = P_CAB + CAB * i
+        for c in range(3):
+            pts[i, c] = r[c] + (P[o] * A[0, c] + P[o + 1] * A[1, c] + P[o + 2] * A[2, c])
+            pts[N + i, c] = (r[c] + z[3 + c]) + (P[o + 3] * B[0, c] + P[o + 4] * B[1, c] + P[o + 5] * B[2, c])
+    for j in range(n):
+        for c in range(3):
+            pts[2 * N + j, c] = z[9 + 3 * j + c]
+
+
+def heavy_segments(P, pts, l, L, t, given):
+    """Every segment's vector l (S, 3) from its from-point to its to-point, length L (S,) and,
+    unless ``given``, its two-sided tension t = AE / l0_s (L - l0_s) (eq 13 per segment)."""
+    N = int(P[P_NC])
+    oc = P_CAB + CAB * N
+    s = 0
+    for i in range(N):
+        for k in range(int(P[oc + CH_CAB + CHC * i + CH_SEG])):
+            frm, to, l0, AE = _segment(P, oc, N, i, k)
+            for c in range(3):
+                l[s, c] = pts[to, c] - pts[frm, c]
+            L[s] = math.sqrt(l[s, 0] * l[s, 0] + l[s, 1] * l[s, 1] + l[s, 2] * l[s, 2])
+            if not given:
+                t[s] = AE / l0 * (L[s] - l0)
+            s += 1
+
+
+def heavy_residual(P, z, t, given, lam, g, A, B, pts, l, L, frc):
+    """g[:nz] = f(z) of :func:`cablestation.equilibrium.heavy_residual`: the bodies' torque
+    balances with the end segments' forces (eq 26's rows), μ (F1/m1 - F2/m2) - μ Ω² (x, y, 0),
+    and per node -f_j - μ_j Ω² (x_j, y_j, 0); the segments' tensions t (S,) two-sided (filled
+    in) or ``given`` (the mixed form, then g[nz:] = the laws L_s - l0_s - t_s l0_s / AE).
+    frc (2N + n, 3) receives the forces on the points."""
+    N, n, S, nz = heavy_sizes(P)
+    oc = P_CAB + CAB * N
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    Om = P[P_OM]
+    W2 = Om ** 2
+    heavy_points(P, z, lam, A, B, pts)
+    heavy_segments(P, pts, l, L, t, given)
+    for j in range(2 * N + n):
+        frc[j, 0] = frc[j, 1] = frc[j, 2] = 0.0
+    s = 0
+    for i in range(N):
+        for k in range(int(P[oc + CH_CAB + CHC * i + CH_SEG])):
+            frm, to, l0, AE = _segment(P, oc, N, i, k)
+            q = t[s] / L[s]
+            for c in range(3):
+                frc[frm, c] += l[s, c] * q
+                frc[to, c] -= l[s, c] * q
+            if given:
+                g[nz + s] = L[s] - l0 - t[s] * l0 / AE
+            s += 1
+    dynamic_torque(Om, P, P_I1, A, g, 0)
+    dynamic_torque(Om, P, P_I2, B, g, 6)
+    F1x = F1y = F1z = F2x = F2y = F2z = 0.0
+    for i in range(N):
+        o = P_CAB + CAB * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        f1, f2 = frc[i], frc[N + i]
+        u0, u1, u2 = (A[0, 0] * f1[0] + A[0, 1] * f1[1] + A[0, 2] * f1[2], A[1, 0] * f1[0] + A[1, 1] * f1[1]
+                      + A[1, 2] * f1[2], A[2, 0] * f1[0] + A[2, 1] * f1[1] + A[2, 2] * f1[2])
+        w0, w1, w2 = (B[0, 0] * f2[0] + B[0, 1] * f2[1] + B[0, 2] * f2[2], B[1, 0] * f2[0] + B[1, 1] * f2[1]
+                      + B[1, 2] * f2[2], B[2, 0] * f2[0] + B[2, 1] * f2[1] + B[2, 2] * f2[2])
+        g[0] -= ay * u2 - az * u1
+        g[1] -= az * u0 - ax * u2
+        g[2] -= ax * u1 - ay * u0
+        g[6] -= by * w2 - bz * w1
+        g[7] -= bz * w0 - bx * w2
+        g[8] -= bx * w1 - by * w0
+        F1x += f1[0]
+        F1y += f1[1]
+        F1z += f1[2]
+        F2x += f2[0]
+        F2y += f2[1]
+        F2z += f2[2]
+    mu = m1 * m2 / (m1 + m2)
+    g[3] = mu * (F1x / m1 - F2x / m2) - mu * W2 * z[3]
+    g[4] = mu * (F1y / m1 - F2y / m2) - mu * W2 * z[4]
+    g[5] = mu * (F1z / m1 - F2z / m2)
+    for i in range(N):
+        oi = oc + CH_CAB + CHC * i
+        mu_j = P[oi + CH_MU] * lam
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            j = first + k
+            r = 9 + 3 * j
+            g[r] = -frc[2 * N + j, 0] - W2 * mu_j * z[r]
+            g[r + 1] = -frc[2 * N + j, 1] - W2 * mu_j * z[r + 1]
+            g[r + 2] = -frc[2 * N + j, 2]
+
+
+def heavy_tolerances(P, z, lam, t, pts, L, ref, floor):
+    """Reference size ref (nz,) and rounding floor (nz,) of each row of :func:`heavy_residual` at
+    z (pts, L, t: the points, segment lengths and two-sided tensions there), as
+    :func:`cablestation.equilibrium.heavy_tolerances`: the forces and torques present, and
+    FLOOR_FACTOR eps k_s (L_s + |from-point|) per segment."""
+    N, n, S, nz = heavy_sizes(P)
+    oc = P_CAB + CAB * N
+    W2 = P[P_OM] ** 2
+    for r in range(nz):
+        ref[r] = floor[r] = 0.0
+    s_a = s_b = s_t = r_a = r_b = r_t = 0.0
+    s = 0
+    for i in range(N):
+        o = P_CAB + CAB * i
+        M = int(P[oc + CH_CAB + CHC * i + CH_SEG])
+        na = math.sqrt(P[o] * P[o] + P[o + 1] * P[o + 1] + P[o + 2] * P[o + 2])
+        nb = math.sqrt(P[o + 3] * P[o + 3] + P[o + 4] * P[o + 4] + P[o + 5] * P[o + 5])
+        for k in range(M):
+            frm, to, l0, AE = _segment(P, oc, N, i, k)
+            pf = math.sqrt(pts[frm, 0] ** 2 + pts[frm, 1] ** 2 + pts[frm, 2] ** 2)
+            rounding = FLOOR_FACTOR * EPS * (AE / l0) * (L[s] + pf)
+            at = abs(t[s])
+            if k == 0:
+                s_a += at * na
+                r_a += rounding * na
+                s_t += at
+                r_t += rounding
+            if k == M - 1:
+                s_b += at * nb
+                r_b += rounding * nb
+                s_t += at
+                r_t += rounding
+            for q in (frm, to):
+                if q >= 2 * N:
+                    r = 9 + 3 * (q - 2 * N)
+                    ref[r] += at
+                    floor[r] += rounding
+            s += 1
+    size1 = size2 = 0.0
+    for j in range(9):
+        size1 += P[P_I1 + j] * P[P_I1 + j]
+        size2 += P[P_I2 + j] * P[P_I2 + j]
+    Rn = math.sqrt(z[3] * z[3] + z[4] * z[4] + z[5] * z[5])
+    for j in range(3):
+        ref[j], ref[3 + j] = W2 * math.sqrt(size1) + s_a, P[P_M] * W2 * Rn + s_t
+        ref[6 + j] = W2 * math.sqrt(size2) + s_b
+        floor[j], floor[3 + j], floor[6 + j] = r_a, r_t, r_b
+    for i in range(N):
+        oi = oc + CH_CAB + CHC * i
+        mu = P[oi + CH_MU] * lam
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            r = 9 + 3 * (first + k)
+            x = math.sqrt(z[r] ** 2 + z[r + 1] ** 2 + z[r + 2] ** 2)
+            ref[r] += mu * W2 * x
+            ref[r + 1], ref[r + 2], floor[r + 1], floor[r + 2] = ref[r], ref[r], floor[r], floor[r]
+
+
+def _add_rows(J, kind, coef, T, vx, vy, vz, X, rr, c, width):
+    """J[rows, c:c + width] += the rows' map of a change X (3, width) of the force on a point of
+    ``kind``: body-1 attachment (0) at v: torque rows -ṽ A X, R rows coef X; body-2 attachment (1)
+    at v: torque rows +ṽ B X (its force is -F_s), R rows coef X; node (2): its rows rr, coef X.
+    T is A or B."""
+    if kind == 2:
+        for r in range(3):
+            for q in range(width):
+                J[rr + r, c + q] += coef * X[r, q]
+        return
+    r0, sign = (0, -1.0) if kind == 0 else (6, 1.0)
+    for q in range(width):
+        y0 = T[0, 0] * X[0, q] + T[0, 1] * X[1, q] + T[0, 2] * X[2, q]
+        y1 = T[1, 0] * X[0, q] + T[1, 1] * X[1, q] + T[1, 2] * X[2, q]
+        y2 = T[2, 0] * X[0, q] + T[2, 1] * X[1, q] + T[2, 2] * X[2, q]
+        J[r0, c + q] += sign * (vy * y2 - vz * y1)
+        J[r0 + 1, c + q] += sign * (vz * y0 - vx * y2)
+        J[r0 + 2, c + q] += sign * (vx * y1 - vy * y0)
+        for r in range(3):
+            J[3 + r, c + q] += coef * X[r, q]
+
+
+def heavy_jacobian(P, z, t, mixed, lam, J, A, B, pts, l, L, W):
+    """∂g/∂(z, t) of :func:`heavy_residual` into J: with ``mixed`` the mixed form's (nz + S)² at
+    the tensions t (∂F_s/∂l_s = t_s (E - u uᵀ) / L_s, the columns ∂F_s/∂t_s = u_s and the laws'
+    rows u_sᵀ ∂l_s/∂z, -l0_s / AE), else the eliminated form's nz² with two-sided tensions
+    (∂F_s/∂l_s = k_s [(1 - l0_s/L_s) E + (l0_s/L_s) u uᵀ], eq 54). Each segment's ∂l/∂z from its
+    points' (chains.point_maps, with Euler angles: ∂(Aᵀa)/∂φ_m = ∂Aᵀ/∂φ_m a, eq 42), mapped onto the
+    rows its force enters (eqs 11-12, 62-67); plus the lever arms' turn, ∇d (eqs 41, 43) and the
+    centrifugal -m Ω², -μ_j Ω². pts, l, L, t as :func:`heavy_residual` left them; W (8, 3, 3) room."""
+    N, n, S, nz = heavy_sizes(P)
+    oc = P_CAB + CAB * N
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    Mb = m1 + m2
+    mu_red = m1 * m2 / Mb
+    size = nz + S if mixed else nz
+    for r in range(size):
+        for c in range(size):
+            J[r, c] = 0.0
+    Dp, Dq = np.empty((3, 3, 3)), np.empty((3, 3, 3))
+    euler123_partials(z[0], z[1], z[2], Dp)
+    euler123_partials(z[6], z[7], z[8], Dq)
+    Ks, dl, dF = W[0], W[1], W[2]
+    u = np.empty(3)
+    mu_node, seg_first = np.empty(n), np.empty(N, np.int64)
+    s = 0
+    for i in range(N):
+        oi = oc + CH_CAB + CHC * i
+        seg_first[i] = s
+        s += int(P[oi + CH_SEG])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            mu_node[int(P[oi + CH_FIRST]) + k] = P[oi + CH_MU] * lam
+    s = 0
+    for i in range(N):
+        o = P_CAB + CAB * i
+        ax, ay, az, bx, by, bz = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+        M = int(P[oc + CH_CAB + CHC * i + CH_SEG])
+        for k in range(M):
+            frm, to, l0, AE = _segment(P, oc, N, i, k)
+            for c in range(3):
+                u[c] = l[s, c] / L[s]
+            if mixed:
+                q = t[s] / L[s]
+                for r in range(3):
+                    for c in range(3):
+                        Ks[r, c] = q * ((1.0 if r == c else 0.0) - u[r] * u[c])
+            else:
+                kk, ratio = AE / l0, 1.0 - l0 / L[s]
+                for r in range(3):
+                    for c in range(3):
+                        Ks[r, c] = kk * ((ratio if r == c else 0.0) + (l0 / L[s]) * u[r] * u[c])
+            # the rows F_s enters: +F_s on the from-point, -F_s on the to-point
+            kf = 0 if frm < N else 2
+            kt = 1 if to < 2 * N else 2
+            cf = mu_red / m1 if kf == 0 else -1.0
+            ct = mu_red / m2 if kt == 1 else 1.0
+            rf, rt = 9 + 3 * (frm - 2 * N), 9 + 3 * (to - 2 * N)
+            if mixed:                      # ∂/∂t_s = u_s: the column nz + s
+                for r in range(3):
+                    for c in range(3):
+                        dF[r, c] = u[r] if c == 0 else 0.0
+                _add_rows(J, kf, cf, A, ax, ay, az, dF, rf, nz + s, 1)
+                _add_rows(J, kt, ct, B, bx, by, bz, dF, rt, nz + s, 1)
+                J[nz + s, nz + s] = -l0 / AE
+            body = (kf == 0) != (kt == 1)           # r1 enters l_s (one end on a body, not both)
+            r1_sign = -1.0 if kf == 0 else 1.0      # l = P_to - P_frm; r1 in the body-end point
+            for blk in range(3 + n):
+                if blk < 3:
+                    c0 = 3 * blk
+                    if blk == 0:
+                        if kf != 0:
+                            continue
+                        for r in range(3):
+                            for c in range(3):
+                                dl[r, c] = -(Dp[0, r, c] * ax + Dp[1, r, c] * ay + Dp[2, r, c] * az)
+                    elif blk == 1:
+                        cR = (m1 / Mb if kt == 1 else 0.0) - (-m2 / Mb if kf == 0 else 0.0)
+                        if cR == 0.0:
+                            continue
+                        for r in range(3):
+                            for c in range(3):
+                                dl[r, c] = cR if r == c else 0.0
+                    else:
+                        if kt != 1:
+                            continue
+                        for r in range(3):
+                            for c in range(3):
+                                dl[r, c] = Dq[0, r, c] * bx + Dq[1, r, c] * by + Dq[2, r, c] * bz
+                else:
+                    j = blk - 3
+                    own = (1.0 if to == 2 * N + j else 0.0) - (1.0 if frm == 2 * N + j else 0.0)
+                    share = 0.0
+                    if body:
+                        share = r1_sign * (-mu_node[j] / Mb)
+                    if own == 0.0 and share == 0.0:
+                        continue
+                    c0 = 9 + 3 * j
+                    for r in range(3):
+                        for c in range(3):
+                            dl[r, c] = (own + share) if r == c else 0.0
+                _product(Ks, dl, dF)
+                _add_rows(J, kf, cf, A, ax, ay, az, dF, rf, c0, 3)
+                _add_rows(J, kt, ct, B, bx, by, bz, dF, rt, c0, 3)
+                if mixed:
+                    for c in range(3):
+                        J[nz + s, c0 + c] += u[0] * dl[0, c] + u[1] * dl[1, c] + u[2] * dl[2, c]
+            s += 1
+    # the lever arms turn with the bodies: -ã (∂A/∂φ_m) f on body 1, -b̃ (∂B/∂θ_m) f on body 2
+    frc_a, frc_b = W[5], W[6]
+    for i in range(N):
+        o = P_CAB + CAB * i
+        M = int(P[oc + CH_CAB + CHC * i + CH_SEG])
+        s_first, s_last = seg_first[i], seg_first[i] + M - 1
+        q1, q2 = t[s_first] / L[s_first], t[s_last] / L[s_last]
+        F = (l[s_first, 0] * q1, l[s_first, 1] * q1, l[s_first, 2] * q1)     # on the body-1 attachment
+        G = (-l[s_last, 0] * q2, -l[s_last, 1] * q2, -l[s_last, 2] * q2)     # on the body-2 attachment
+        for r in range(3):
+            for c in range(3):
+                frc_a[r, c] = Dp[r, 0, c] * F[0] + Dp[r, 1, c] * F[1] + Dp[r, 2, c] * F[2]
+                frc_b[r, c] = Dq[r, 0, c] * G[0] + Dq[r, 1, c] * G[1] + Dq[r, 2, c] * G[2]
+        _cross_rows(P[o], P[o + 1], P[o + 2], frc_a, J, 0, 0, -1.0)
+        _cross_rows(P[o + 3], P[o + 4], P[o + 5], frc_b, J, 6, 6, -1.0)
+    torque_partial(P[P_OM], P, P_I1, A, Dp, J, 0)
+    torque_partial(P[P_OM], P, P_I2, B, Dq, J, 6)
+    W2 = P[P_OM] ** 2
+    J[3, 3] -= mu_red * W2
+    J[4, 4] -= mu_red * W2
+    for i in range(N):
+        oi = oc + CH_CAB + CHC * i
+        mu = P[oi + CH_MU] * lam
+        first = int(P[oi + CH_FIRST])
+        for k in range(int(P[oi + CH_SEG]) - 1):
+            r = 9 + 3 * (first + k)
+            J[r, r] -= mu * W2
+            J[r + 1, r + 1] -= mu * W2
+
+
+def heavy_start(P, p, z):
+    """z0 (nz,) = (p, the nodes): the massless equilibrium p with each cable's nodes evenly on its
+    chord, the system's centre at the origin (as :func:`cablestation.equilibrium.heavy_start`):
+    x_j = r1 + c1_i + (k/M_i) (R + Bᵀb_i - Aᵀa_i), c1_i = Aᵀa_i, r1 = -(m2 R + Σ μ_j (x_j - r1)) /
+    (m1 + m2 + Σ μ_j)."""
+    N, n, S, nz = heavy_sizes(P)
+    oc = P_CAB + CAB * N
+    m1, m2 = P[oc + CH_M1], P[oc + CH_M2]
+    A, B = np.empty((3, 3)), np.empty((3, 3))
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    for j in range(9):
+        z[j] = p[j]
+    sx, sm = np.zeros(3), 0.0
+    for i in range(N):
+        o, oi = P_CAB + CAB * i, oc + CH_CAB + CHC * i
+        M = int(P[oi + CH_SEG])
+        first, mu = int(P[oi + CH_FIRST]), P[oi + CH_MU]
+        for k in range(1, M):
+            r = 9 + 3 * (first + k - 1)
+            for c in range(3):
+                c1 = P[o] * A[0, c] + P[o + 1] * A[1, c] + P[o + 2] * A[2, c]
+                chord = p[3 + c] + (P[o + 3] * B[0, c] + P[o + 4] * B[1, c] + P[o + 5] * B[2, c]) - c1
+                z[r + c] = c1 + k / M * chord
+                sx[c] += mu * z[r + c]
+            sm += mu
+    for c in range(3):
+        r1 = -(m2 * p[3 + c] + sx[c]) / (m1 + m2 + sm)
+        for j in range(n):
+            z[9 + 3 * j + c] += r1
+
+
+def heavy_layout(N, n):
+    """Offsets in :func:`heavy_equilibrium`'s work array (see :func:`heavy_work_size`)."""
+    S = N + n
+    size = 9 + 3 * n + S
+    o_J = 0
+    o_Js = o_J + size * size
+    o_vec = o_Js + size * (size - 1)
+    o_pts = o_vec + 16 * size
+    o_seg = o_pts + 9 * (2 * N + n)
+    return size, o_J, o_Js, o_vec, o_pts, o_seg
+
+
+def heavy_newton(P, z, tol, max_iter, mixed, lam, work, lg):
+    """Globalised Newton on the heavy steady spin from z (nz,), changed in place to the last
+    iterate (as :func:`cablestation.equilibrium._heavy_newton`): in the ``mixed`` form the
+    segment tensions are unknowns beside z with the laws as equations, else on f(z) alone. Rows
+    scaled by the tolerance (the balances by tol ref + floor, the laws by tol L_s + the floor of
+    L_s), columns by |R| and the tensions' size, y held at 0 (least squares: one column fewer than
+    rows), steps bounded (MAX_ANGLE_STEP, a quarter of |R| for every length) and Armijo
+    backtracking on the scaled |g|². True when f(z) passes :func:`heavy_tolerances`. lg: the
+    log (LG_*), LG_BEST_OWN the best scaled residual at the full mass (lam = 1)."""
+    N, n, S, nz = heavy_sizes(P)
+    size, o_J, o_Js, o_vec, o_pts, o_seg = heavy_layout(N, n)
+    rows = nz + S if mixed else nz
+    J = work[o_J:o_J + rows * rows].reshape(rows, rows)
+    Js = work[o_Js:o_Js + rows * (rows - 1)].reshape(rows, rows - 1)
+    v = work[o_vec:o_vec + 16 * size].reshape(16, size)
+    g, gt, gs, row, col, step, x, zt = v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7]
+    t, tt, ref, floor = v[8], v[9], v[10], v[11]
+    npt = 2 * N + n
+    pts = work[o_pts:o_pts + 3 * npt].reshape(npt, 3)
+    frc = work[o_pts + 3 * npt:o_pts + 6 * npt].reshape(npt, 3)
+    l = work[o_seg:o_seg + 3 * S].reshape(S, 3)
+    L, tw = work[o_seg + 3 * S:o_seg + 4 * S], work[o_seg + 4 * S:o_seg + 5 * S]
+    A, B, W = np.empty((3, 3)), np.empty((3, 3)), np.empty((8, 3, 3))
+    z[Y_INDEX] = 0.0
+    heavy_residual(P, z, t, False, lam, g, A, B, pts, l, L, frc)     # t: the two-sided tensions at z
+    for it in range(max_iter + 1):
+        heavy_residual(P, z, tw, False, lam, g, A, B, pts, l, L, frc)
+        heavy_tolerances(P, z, lam, tw, pts, L, ref, floor)
+        finite, norm, done = True, 0.0, True
+        for r in range(nz):
+            if not math.isfinite(g[r]):
+                finite = False
+            else:
+                norm = max(norm, abs(g[r]) / ref[r])
+            if not abs(g[r]) <= tol * ref[r] + floor[r]:
+                done = False
+        log_add(lg, norm if finite else math.nan, lam == 1.0, it > 0)
+        if not finite:
+            return False
+        if done:
+            return True
+        if it == max_iter:
+            return False
+        Lc = max(math.sqrt(z[3] * z[3] + z[4] * z[4] + z[5] * z[5]), 1e-300)
+        tmax = 0.0
+        for s in range(S):
+            tmax = max(tmax, abs(t[s]))
+        for r in range(nz):
+            row[r] = 1.0 / (tol * ref[r] + floor[r])
+            col[r] = Lc if (3 <= r < 6 or r >= 9) else 1.0
+        for s in range(S if mixed else 0):
+            pf = math.sqrt(pts[_from_point(P, s), 0] ** 2 + pts[_from_point(P, s), 1] ** 2
+                           + pts[_from_point(P, s), 2] ** 2)
+            row[nz + s] = 1.0 / (tol * L[s] + FLOOR_FACTOR * EPS * (L[s] + pf))
+            col[nz + s] = max(tmax, 1e-300)
+        heavy_residual(P, z, t, mixed, lam, g, A, B, pts, l, L, frc)
+        heavy_jacobian(P, z, t, mixed, lam, J, A, B, pts, l, L, W)
+        merit = 0.0
+        for r in range(rows):
+            gs[r] = g[r] * row[r]
+            merit += gs[r] * gs[r]
+            cc = 0
+            for c in range(rows):
+                if c != Y_INDEX:
+                    Js[r, cc] = J[r, c] * row[r] * col[c]
+                    cc += 1
+        if lstsq(Js, gs, rows, rows - 1, x) != 0:
+            return False
+        big = 1.0
+        cc = 0
+        for c in range(rows):
+            if c == Y_INDEX:
+                step[c] = 0.0
+                continue
+            step[c] = -x[cc] * col[c]
+            cc += 1
+            if c < 3 or 6 <= c < 9:
+                big = max(big, abs(step[c]) / MAX_ANGLE_STEP)
+            elif c < nz:
+                big = max(big, abs(step[c]) / (0.25 * Lc))
+        for c in range(rows):
+            step[c] /= big
+        alpha, descent = 1.0, False
+        for _ in range(30):
+            for r in range(nz):
+                zt[r] = z[r] + alpha * step[r]
+            for s in range(S):
+                tt[s] = t[s] + alpha * step[nz + s] if mixed else t[s]
+            heavy_residual(P, zt, tt, mixed, lam, gt, A, B, pts, l, L, frc)
+            mt = 0.0
+            for r in range(rows):
+                mt += (gt[r] * row[r]) ** 2
+            if math.isfinite(mt) and mt <= (1 - 1e-4 * alpha) * merit:
+                descent = True
+                break
+            alpha *= 0.5
+        if not descent:
+            return False
+        for r in range(nz):
+            z[r] = zt[r]
+        for s in range(S):
+            t[s] = tt[s]
+    return False
+
+
+def _from_point(P, s):
+    """The from-point of segment s (chains.py's order)."""
+    N = int(P[P_NC])
+    oc = P_CAB + CAB * N
+    for i in range(N):
+        M = int(P[oc + CH_CAB + CHC * i + CH_SEG])
+        if s < M:
+            return i if s == 0 else 2 * N + int(P[oc + CH_CAB + CHC * i + CH_FIRST]) + s - 1
+        s -= M
+    return -1
+
+
+def heavy_solve(P, z, tol, max_iter, lam, work, lg):
+    """Newton in the mixed form from z, else in the eliminated form from the same z (a compressed
+    two-sided chain needs it); z is the answer on success (True)."""
+    nz = 9 + 3 * heavy_sizes(P)[1]
+    z_start = np.empty(nz)
+    for r in range(nz):
+        z_start[r] = z[r]
+    if heavy_newton(P, z, tol, max_iter, True, lam, work, lg):
+        return True
+    for r in range(nz):
+        z[r] = z_start[r]
+    return heavy_newton(P, z, tol, max_iter, False, lam, work, lg)
+
+
+def heavy_equilibrium(P, tol, max_iter, p, X, ts, info, work):
+    """The steady spin with heavy cables (docs/cables.md): the interior nodes and the bodies, from
+    the massless equilibrium of the lumped bodies that :func:`equilibrium` has put into p (with
+    active and info), by the algorithm of :func:`cablestation.equilibrium._solve_heavy`: the
+    nodes evenly on the chords (:func:`heavy_start`), Newton in the mixed form, else the
+    eliminated form (:func:`heavy_solve`), and continuation in the nodes' mass (0 -> 1) if both
+    stall; converged by :func:`heavy_tolerances`.
+
+    p (9,) = (φ, R, θ) (eq 28) in and out; X (3n,) the nodes' positions (spin frame, the system's
+    centre at the origin, the state's order); ts (S,) the segments' two-sided tensions [N], cable
+    by cable from body 1 to body 2; ``active`` (N,) the massless equilibrium's. info as
+    :func:`equilibrium` left it: its counters are added to (EQ_I_ITERATIONS, EQ_I_STEPS), the
+    scaled residual EQ_I_RESIDUAL is the heavy one, EQ_FLAG_COMPRESSED is set for a compressed
+    segment. work (:func:`heavy_work_size`) is the caller's. Returns EQ_OK at once without nodes;
+    EQ_HEAVY_SLACK (info[0] = the first slack cable, from 1) if a cable is slack at the massless
+    equilibrium; EQ_NOT_CONVERGED (info[0] = the best scaled residual at the full mass, info[1]
+    = the spin rate, info[2] = tol) if the continuation in mass stalls."""
+    N, n, S, nz = heavy_sizes(P)
+    if n == 0:
+        return EQ_OK
+    if P[P_TO] != 0.0:                     # the slack set of equilibrium: tension-only and shorter than l0
+        taut = np.empty(N)
+        taut_set(P, p, taut)
+        for i in range(N):
+            if taut[i] == 0.0:
+                info[0], info[1], info[2] = i + 1.0, 0.0, 0.0
+                return EQ_HEAVY_SLACK
+    lg = np.zeros(LOG_SIZE)
+    lg[LG_BEST] = lg[LG_BEST_OWN] = math.inf
+    z0, z, zt = np.empty(nz), np.empty(nz), np.empty(nz)
+    heavy_start(P, p, z0)
+    for r in range(nz):
+        z[r] = z0[r]
+    steps = 0
+    if not heavy_solve(P, z, tol, max_iter, 1.0, work, lg):
+        for r in range(nz):
+            z[r] = z0[r]
+        lam, dlam = 0.0, 0.25
+        while lam < 1.0:
+            trial = min(1.0, lam + dlam)
+            for r in range(nz):
+                zt[r] = z[r]
+            if heavy_solve(P, zt, tol, max_iter, trial, work, lg):
+                for r in range(nz):
+                    z[r] = zt[r]
+                lam, steps = trial, steps + 1
+                dlam = min(2 * dlam, 0.5)
+            elif dlam < MASS_STEP_MIN:
+                info[0], info[1], info[2] = lg[LG_BEST_OWN], P[P_OM], tol
+                info[EQ_I_ITERATIONS] += lg[LG_NEWTON]
+                return EQ_NOT_CONVERGED
+            else:
+                dlam /= 4
+    size, o_J, o_Js, o_vec, o_pts, o_seg = heavy_layout(N, n)
+    v = work[o_vec:o_vec + 16 * size].reshape(16, size)
+    g, ref, floor = v[0], v[1], v[2]
+    npt = 2 * N + n
+    pts = work[o_pts:o_pts + 3 * npt].reshape(npt, 3)
+    frc = work[o_pts + 3 * npt:o_pts + 6 * npt].reshape(npt, 3)
+    l, L = work[o_seg:o_seg + 3 * S].reshape(S, 3), work[o_seg + 3 * S:o_seg + 4 * S]
+    A, B = np.empty((3, 3)), np.empty((3, 3))
+    heavy_residual(P, z, ts, False, 1.0, g, A, B, pts, l, L, frc)
+    heavy_tolerances(P, z, 1.0, ts, pts, L, ref, floor)
+    norm = 0.0
+    for r in range(nz):
+        norm = max(norm, abs(g[r]) / ref[r])
+    flags = int(info[EQ_I_FLAGS])
+    for s in range(S):
+        if ts[s] < 0:
+            flags |= EQ_FLAG_COMPRESSED
+    for j in range(9):
+        p[j] = z[j]
+    for j in range(3 * n):
+        X[j] = z[9 + j]
+    info[0] = info[1] = info[2] = 0.0
+    info[EQ_I_ITERATIONS] += lg[LG_NEWTON]
+    info[EQ_I_STEPS] += steps
+    info[EQ_I_RESIDUAL], info[EQ_I_FLAGS] = norm, flags
+    return EQ_OK
 
 
 PYTHON_ONLY = ("design_from_case", "field_names", "problem_text", "_number", "eq_text")
