@@ -562,10 +562,12 @@ Y_Q1, Y_W1, Y_R, Y_RDOT, Y_Q2, Y_W2, Y_SIZE = 0, 4, 7, 10, 13, 17, 20
 quaternion and ω of body 2."""
 
 
-def initial_state(P, p, dq0, dqdot0, y):
-    """y (20,) = the nonlinear state at deviation dq0 (9,) and rates dqdot0 (9,) from the
+def initial_state(P, p, dq0, dqdot0, y, X=None):
+    """y (20 + 6n,) = the nonlinear state at deviation dq0 (9,) and rates dqdot0 (9,) from the
     equilibrium p = (φ, R, θ) (eq 28), as :func:`cablestation.coords.state_from_q`:
-    A = exp(-φ̃') A_e, B = exp(-θ̃') B_e (eq 71), ω = Ω A ẑ + φ̇', R = R_e + r."""
+    A = exp(-φ̃') A_e, B = exp(-θ̃') B_e (eq 71), ω = Ω A ẑ + φ̇', R = R_e + r; with heavy cables
+    the nodes at X (3n,) (:func:`heavy_equilibrium`), at rest in the spin frame (nonlinear.node_slices:
+    positions y[20:20 + 3n], velocities y[20 + 3n:]). Without X, or with n = 0, y is (20,)."""
     Om = P[P_OM]
     Ae, E, A = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for op, oq, ow in ((0, Y_Q1, Y_W1), (6, Y_Q2, Y_W2)):
@@ -580,18 +582,26 @@ def initial_state(P, p, dq0, dqdot0, y):
     for i in range(3):
         y[Y_R + i] = p[3 + i] + dq0[3 + i]
         y[Y_RDOT + i] = dqdot0[3 + i]
+    if X is not None:
+        m = X.shape[0]
+        for j in range(m):
+            y[Y_SIZE + j] = X[j] + 0.0
+            y[Y_SIZE + m + j] = 0.0
 
 
 AMPLITUDE_FLOOR = 1e-3
 """Smallest excursion tolerance_scale assumes, relative to 1 rad and to |R_e| (propagator's)."""
 
 
-def tolerance_scale(P, p, y0, scale):
-    """scale (20,) = the size of each state component's excursion about the equilibrium p, for
+def tolerance_scale(P, p, y0, scale, X=None):
+    """scale (20 + 6n,) = the size of each state component's excursion about the equilibrium p, for
     atol = rtol scale, as :func:`cablestation.propagator.tolerance_scale` (see there): rotation
     and translation amplitudes from y0's deviation, rates by Ω and by the axial frequency
     ω_a = sqrt(Σ k_i cos² / m) of the taut cables (eqs 8, 13), each floored at AMPLITUDE_FLOOR.
-    A cable counts as taut unless tension-only and shorter than l0 at p (the solver's slack set)."""
+    A cable counts as taut unless tension-only and shorter than l0 at p (the solver's slack set;
+    with heavy cables every cable is taut, :func:`heavy_equilibrium`). With the nodes at X (3n,):
+    each node's the largest of the translation, the rotation on the longest lever arm and the
+    nodes' own deviations, its rate by ω_a."""
     ye = np.empty(Y_SIZE)
     zero = np.zeros(9)
     initial_state(P, p, zero, zero, ye)
@@ -601,10 +611,11 @@ def tolerance_scale(P, p, y0, scale):
     Rn = math.sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5])
     Om = max(abs(P[P_OM]), 1e-12)
     n = int(P[P_NC])
+    heavy = X is not None and X.shape[0] > 0
     ks = 0.0
     for i in range(n):
         lx, ly, lz, L = _cable(P, i, A, B, p[3], p[4], p[5])
-        if P[P_TO] != 0.0 and L < P[P_CAB + CAB * i + C_L0]:
+        if P[P_TO] != 0.0 and L < P[P_CAB + CAB * i + C_L0] and not heavy:
             continue
         along = (lx * (p[3] / Rn) + ly * (p[4] / Rn) + lz * (p[5] / Rn)) / L
         ks += P[P_CAB + CAB * i + C_AE] / P[P_CAB + CAB * i + C_L0] * along ** 2
@@ -618,6 +629,23 @@ def tolerance_scale(P, p, y0, scale):
         scale[Y_W1 + j] = scale[Y_W2 + j] = rot * Om
         scale[Y_R + j] = trans
         scale[Y_RDOT + j] = trans * w_a
+    if heavy:
+        m = X.shape[0]
+        arm = 0.0
+        for i in range(n):
+            o = P_CAB + CAB * i
+            arm = max(arm, math.sqrt(P[o] ** 2 + P[o + 1] ** 2 + P[o + 2] ** 2),
+                      math.sqrt(P[o + 3] ** 2 + P[o + 4] ** 2 + P[o + 5] ** 2))
+        dx = dv = 0.0
+        for j in range(0, m, 3):
+            x0, x1, x2 = y0[Y_SIZE + j] - X[j], y0[Y_SIZE + j + 1] - X[j + 1], y0[Y_SIZE + j + 2] - X[j + 2]
+            v0, v1, v2 = y0[Y_SIZE + m + j], y0[Y_SIZE + m + j + 1], y0[Y_SIZE + m + j + 2]
+            dx = max(dx, math.sqrt(x0 * x0 + x1 * x1 + x2 * x2))
+            dv = max(dv, math.sqrt(v0 * v0 + v1 * v1 + v2 * v2))
+        node = max(trans, rot * arm, dx, dv / w_a)
+        for j in range(m):
+            scale[Y_SIZE + j] = node
+            scale[Y_SIZE + m + j] = node * w_a
 
 
 def _dist(y, z, o):
