@@ -337,20 +337,21 @@ def test_the_library_refuses_a_slack_heavy_case_with_its_own_error():
 
 
 def test_a_heavy_solve_that_cannot_converge_says_so_where_the_library_gives_up(core):
-    """max_iter = 1 in the heavy stage (the massless one at the default): where the library's
+    """max_iter of 1 or 2 in the heavy stage (the massless one at the default): where the library's
     _solve_heavy raises ConvergenceError the core returns EQ_NOT_CONVERGED with the best scaled
-    residual above tol; where it succeeds the core finds the same point."""
+    residual above tol; where it succeeds the core finds the same point. (fig3 200 kg x 7 at
+    max_iter 1 succeeds after a long continuation in mass: 40 s in the library, left out.)"""
     failed = 0
-    for case in [FIG3_200KG, *CORPUS[:3]]:
+    for case, max_iter in [(MIXED, 1), (CORPUS[0], 1), (FIG3_200KG, 2), (CORPUS[4], 2), (CORPUS[7], 1)]:
         e0 = eqm.solve(eqm._massless(case))
         P = params_of(case)
         N, n, S, nz = D.heavy_sizes(P)
         p, tensions, active, info = np.zeros(9), np.zeros(N), np.zeros(N), np.zeros(D.INFO_SIZE)
         core.equilibrium(P, eqm.DEFAULT_TOL, eqm.DEFAULT_MAX_ITER, p, tensions, active, info)
         X, ts, work = np.zeros(3 * n), np.zeros(S), np.zeros(D.heavy_work_size(N, n))
-        status = core.heavy_equilibrium(P, eqm.DEFAULT_TOL, 1, p, X, ts, info, work)
+        status = core.heavy_equilibrium(P, eqm.DEFAULT_TOL, max_iter, p, X, ts, info, work)
         try:
-            e = eqm._solve_heavy(case, e0, eqm.DEFAULT_TOL, 1)
+            e = eqm._solve_heavy(case, e0, eqm.DEFAULT_TOL, max_iter)
         except eqm.ConvergenceError:
             failed += 1
             assert status == D.EQ_NOT_CONVERGED, case.name
@@ -358,7 +359,7 @@ def test_a_heavy_solve_that_cannot_converge_says_so_where_the_library_gives_up(c
         else:
             assert status == D.EQ_OK, case.name
             assert np.abs(X - np.ravel(e.nodes)).max() <= 1e-9 * e.separation
-    assert failed >= 1
+    assert failed >= 2
 
 
 def test_the_work_array_holds_the_dense_jacobian_and_its_scaled_copy():
