@@ -205,7 +205,7 @@ def test_the_cables_own_checks_and_their_words(core):
     d[D.D_I1:D.D_I1 + 9] = d[D.D_I2:D.D_I2 + 9] = np.diag([1.0, 2.0, 2.5]).ravel()
     for i, (bx, l0) in enumerate(((-100.0, 50.0), (-160.0, 10.0))):
         o = D.D_CAB + D.DCAB * i
-        d[o + D.DC_B], d[o + D.DC_AE], d[o + D.DC_L0] = bx, 1e5, l0
+        d[o + D.DC_B], d[o + D.DC_AE], d[o + D.DC_L0], d[o + D.DC_SEG] = bx, 1e5, l0, 1.0
     count, texts = _same_problems(core, d, 2)
     assert texts == ["cable[2]: zero length at the unstretched configuration"]
     d[D.D_CAB + D.DC_B::D.DCAB] = [100.0, 160.0]
