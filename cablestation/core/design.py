@@ -217,9 +217,11 @@ def check_body(d, om, oi, problems, count, J):
 
 def validate(d, n, problems):
     """Every reason why design d of n cables is invalid, in the order of
-    :func:`cablestation.case.validate`, plus "must be finite" for every entry and tension_only
-    in {0, 1}. Rows of ``problems`` (shape (max_problems, 5)) get (code, offset, v0, v1, v2),
-    as many as fit; returns the number of problems found."""
+    :func:`cablestation.case.validate` (cable mass >= 0, segments a whole number from 1 to
+    MAX_SEGMENTS among them), plus "must be finite" for every entry, tension_only in {0, 1}, and
+    a cable of more than one segment without mass (its nodes would have none: the FMU's build
+    fixed the segments for a heavy cable). Rows of ``problems`` (shape (max_problems, 5)) get
+    (code, offset, v0, v1, v2), as many as fit; returns the number of problems found."""
     count = 0
     J = np.empty(3)
     count = check_body(d, D_M1, D_I1, problems, count, J)
@@ -1930,7 +1932,8 @@ def heavy_equilibrium(P, tol, max_iter, p, X, ts, info, work):
 
     p (9,) = (φ, R, θ) (eq 28) in and out; X (3n,) the nodes' positions (spin frame, the system's
     centre at the origin, the state's order); ts (S,) the segments' two-sided tensions [N], cable
-    by cable from body 1 to body 2; ``active`` (N,) the massless equilibrium's. info as
+    by cable from body 1 to body 2. A cable is slack where :func:`equilibrium`'s slack set has it
+    (tension-only and shorter than l0 at p, :func:`taut_set`). info as
     :func:`equilibrium` left it: its counters are added to (EQ_I_ITERATIONS, EQ_I_STEPS), the
     scaled residual EQ_I_RESIDUAL is the heavy one, EQ_FLAG_COMPRESSED is set for a compressed
     segment. work (:func:`heavy_work_size`) is the caller's. Returns EQ_OK at once without nodes;
