@@ -500,9 +500,10 @@ def chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, nodes, acc, tensions, k0):
     its force F_s = t_s l_s / L_s pulls its start by +F_s and its end by -F_s. Returns the
     forces on body 1 and body 2 (spin axes) and their torques (body axes, eqs 11-12): (F1x,
     F1y, F1z, F2x, F2y, F2z, T1x, T1y, T1z, T2x, T2y, T2z); with ``nodes`` the forces
-    on the nodes are added to acc[3j:3j + 3] (node j); if k0 >= 0, each cable's tension at body
-    1's end is written to tensions[k0 + i] (0 for a slack or cut end segment).
-    (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ."""
+    on the nodes are added to acc[3j:3j + 3] (node j); if k0 >= 0, each segment's tension is
+    written to tensions[k0 + k] (0 for a slack or cut one), k = first_i + i + s the segment's
+    index, cable by cable as in gaps_numba (so cable i's at body 1's end is k = first_i + i, at
+    body 2's k = first_i + i + M_i - 1). (p1, p2, p3) = ω1 - AΩẑ, (r1, r2, r3) = ω2 - BΩẑ."""
     tension_only, damped = P[P_TO] != 0.0, P[P_DAMPED] != 0.0
     oc = chain_offset(P)
     nn = int(P[oc + CH_NODES])
@@ -537,8 +538,6 @@ def chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, nodes, acc, tensions, k0):
         if damped:
             sx, sy, sz = p2 * az - p3 * ay, p3 * ax - p1 * az, p1 * ay - p2 * ax
             ux, uy, uz = spin_point(v1x, v1y, v1z, A, sx, sy, sz)
-        if k0 >= 0:
-            tensions[k0 + i] = 0.0
         for s in range(M):
             wx = wy = wz = 0.0
             if s == M - 1:                                            # body 2's attachment
@@ -558,12 +557,12 @@ def chain_sums(t, y, P, A, B, p1, p2, p3, r1, r2, r3, nodes, acc, tensions, k0):
             if damped and c != 0.0:
                 tn += c * ((lx * (wx - ux) + ly * (wy - uy) + lz * (wz - uz)) / L - l0dot)
             carries = not (s == 0 and P[o + C_ALIVE] == 0.0) and not (tension_only and (tn <= 0.0 or L <= l0))
+            if k0 >= 0:
+                tensions[k0 + first + i + s] = tn if carries else 0.0
             if carries:
                 f = tn / L
                 fx, fy, fz = f * lx, f * ly, f * lz
                 if s == 0:
-                    if k0 >= 0:
-                        tensions[k0 + i] = tn
                     F1x += fx
                     F1y += fy
                     F1z += fz
@@ -651,9 +650,26 @@ def rhs_chains(t, y, P):
 
 
 # Response quantities of one state (state_outputs): q = (φ', r, θ') (9), q' (9), |R|, ω1 (3), ω2 (3),
-# the cables' tensions (n); and the equilibrium they refer to, E: A_e, B_e (row-major), R_e.
+# the cables' tensions (n; at body 1's ends), then those at body 2's ends (n) and each cable's
+# deflection (n); and the equilibrium they refer to, E: A_e, B_e (row-major), R_e.
 OUT_Q, OUT_QDOT, OUT_SEP, OUT_OMEGA1, OUT_OMEGA2, OUT_TENSION = 0, 9, 18, 19, 22, 25
 E_A, E_B, E_R, E_SIZE = 0, 9, 18, 21
+
+
+def OUT_TENSION_B(n):
+    """Where the tensions at body 2's ends start, for n cables."""
+    return OUT_TENSION + n
+
+
+def OUT_DEFLECTION(n):
+    """Where the cables' deflections start, for n cables."""
+    return OUT_TENSION + 2 * n
+
+
+def out_size(n):
+    """The size of state_outputs' full output for n cables (OUT_TENSION + n: without the body-2
+    tensions and deflections)."""
+    return OUT_TENSION + 3 * n
 
 
 def equilibrium_params(A_e, B_e, R_e):
@@ -683,10 +699,16 @@ def relative_rotation(M, E, o, out, k):
 def state_outputs(t, y, P, E, out, AB):
     """out = the response quantities of state y at time t (layout OUT_*), as
     :func:`cablestation.responses.nonlinear_outputs` gives them for one state (which the tests
-    hold equal): the FMU's outputs, one state at a time, on both paths; with heavy cables the
-    tension OUT_TENSION + i is cable i's at body 1's end. AB, shape (2, 3, 3), is room for A
-    and B (no allocation per call)."""
+    hold equal): the FMU's outputs, one state at a time, on both paths. The tension
+    OUT_TENSION + i is cable i's at body 1's end; if out holds :func:`out_size` (n) numbers,
+    OUT_TENSION_B(n) + i is its tension at body 2's end (``tensions_b``; a massless cable's
+    tension again) and OUT_DEFLECTION(n) + i the largest distance of one of its nodes from the
+    chord between its attachments (``deflection``, :func:`cablestation.chains.deflection`; 0 for
+    a massless cable). An out of OUT_TENSION + n numbers gets the tensions at body 1's ends only.
+    AB, shape (2, 3, 3), is room for A and B."""
     Om = P[P_OM]
+    n = int(P[P_NC])
+    full = len(out) >= out_size(n)
     A, B = AB[0], AB[1]
     quat_fill(y[0], y[1], y[2], y[3], A)
     quat_fill(y[13], y[14], y[15], y[16], B)
@@ -700,14 +722,56 @@ def state_outputs(t, y, P, E, out, AB):
         out[OUT_OMEGA1 + r] = y[4 + r]
         out[OUT_OMEGA2 + r] = y[17 + r]
     out[OUT_SEP] = math.sqrt(y[7] * y[7] + y[8] * y[8] + y[9] * y[9])
-    if P[chain_offset(P) + CH_NODES] != 0.0:          # heavy cables: the tension at body 1's end
+    oc = chain_offset(P)
+    if P[oc + CH_NODES] != 0.0:                       # heavy cables: each segment's tension
+        ts = np.empty(segments_count(P))
         chain_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
-                   out[OUT_QDOT + 7], out[OUT_QDOT + 8], False, out, out, OUT_TENSION)
+                   out[OUT_QDOT + 7], out[OUT_QDOT + 8], False, ts, ts, 0)
+        for i in range(n):
+            oi = oc + CH_CAB + CHC * i
+            k = int(P[oi + CH_FIRST]) + i
+            out[OUT_TENSION + i] = ts[k]
+            if full:
+                out[OUT_TENSION + n + i] = ts[k + int(P[oi + CH_SEG]) - 1]
+        if full:
+            chain_deflections(y, P, A, B, out, OUT_TENSION + 2 * n)
         return
-    for i in range(int(P[P_NC])):
+    for i in range(n):
         out[OUT_TENSION + i] = 0.0
     cable_sums(t, y, P, A, B, out[OUT_QDOT], out[OUT_QDOT + 1], out[OUT_QDOT + 2], out[OUT_QDOT + 6],
                out[OUT_QDOT + 7], out[OUT_QDOT + 8], out, OUT_TENSION)
+    if full:
+        for i in range(n):
+            out[OUT_TENSION + n + i] = out[OUT_TENSION + i]
+            out[OUT_TENSION + 2 * n + i] = 0.0
+
+
+def chain_deflections(y, P, A, B, out, k0):
+    """out[k0 + i] = cable i's largest distance of a node from the chord between its attachments
+    at state y [m] (:func:`cablestation.chains.deflection`; 0 for a cable without nodes)."""
+    oc = chain_offset(P)
+    nn = int(P[oc + CH_NODES])
+    c1x, c1y, c1z = body_centre(y, P, oc, nn, P[oc + CH_M1], P[oc + CH_M2])
+    for i in range(int(P[P_NC])):
+        o, oi = P_CAB + CAB * i, oc + CH_CAB + CHC * i
+        out[k0 + i] = 0.0
+        M = int(P[oi + CH_SEG])
+        if M < 2:
+            continue
+        first = int(P[oi + CH_FIRST])
+        px, py, pz = spin_point(c1x, c1y, c1z, A, P[o], P[o + 1], P[o + 2])
+        qx, qy, qz = spin_point(c1x + y[7], c1y + y[8], c1z + y[9], B, P[o + 3], P[o + 4], P[o + 5])
+        ux, uy, uz = qx - px, qy - py, qz - pz
+        c = math.sqrt(ux * ux + uy * uy + uz * uz)
+        ux, uy, uz = ux / c, uy / c, uz / c
+        worst = 0.0
+        for s in range(M - 1):
+            j = NSTATE + 3 * (first + s)
+            dx, dy, dz = y[j] - px, y[j + 1] - py, y[j + 2] - pz
+            a = dx * ux + dy * uy + dz * uz
+            wx, wy, wz = dx - a * ux, dy - a * uy, dz - a * uz
+            worst = max(worst, math.sqrt(wx * wx + wy * wy + wz * wz))
+        out[k0 + i] = worst
 
 
 def orbit_potential(t, y, P, A, B):
