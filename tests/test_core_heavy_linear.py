@@ -244,31 +244,38 @@ def test_a_short_out_gets_the_tensions_at_body_1s_ends_only_and_massless_cables_
 
 
 # ---------------------------------------------------------------- 3. the exact map with nodes
-def test_heavy_linear_map_equals_the_library_propagator(jitted):
+def test_heavy_linear_map_equals_the_library_propagator_and_obeys_the_semigroup_law(jitted):
     # fig3 with 1 kg cables of 5 segments, dim 57 (a 120 x 120 exponential: compiled only, the
     # plain path is the same code, held bit-equal on the massless map by test_core_linear).
-    # The map's input -M⁻¹[K, C] is formed by a solve here and by the node block's inverse in
-    # the library; exp turns that rounding δF into up to |h δF|_1 of relative difference
-    # (test_core_linear's argument): the tolerance is 1e-12 or 16 (|h δF|_1 + eps |hF|_1).
+    # The chains' stiff segments make |hZ|_1 large (2e3 at h = 1 ms, 2e6 at 1 s), and exp's
+    # relative condition number is at least that (Van Loan 1977): the core and scipy, each
+    # accurate to about eps |hZ|_1, agree to 1e-12 only at small steps (measured 2.6e-14 at 1 ms,
+    # 1.4e-12 at 0.1 s, 5.3e-11 at 1 s, as scipy's expm on the core's own Z does), and to
+    # 16 (|h δF|_1 + eps |hZ|_1) beyond, δF the rounding of -M⁻¹[K, C] (a solve here, the node
+    # block's inverse there); the semigroup law Φ(2h) = Φ(h)² holds to 16 eps (measured 4e-16).
     lin = jitted[0]
     case, e, lm, P = solved("fig3-1kg-5")
     d = lm.dim
     M, C, K, Bu, Bl = core_model(lin, P, e, d, case.N)
     F, Gu = lm.state_space()
     X = np.linalg.solve(M, np.c_[K, C, Bu])
-    dF = np.abs(F[d:] + X[:, :2 * d]).sum() + np.abs(Gu[d:] - X[:, 2 * d:]).sum()
+    dF = np.abs(np.c_[F[d:] + X[:, :2 * d], Gu[d:] - X[:, 2 * d:]]).sum(axis=0).max()
     na = 2 * d + 6
     assert core_linear.map_work_size(d) == lin.MAP_WORK * na * na
     W = np.empty(core_linear.map_work_size(d)).reshape(lin.MAP_WORK, na, na)
     Phi, Gam = np.empty((2 * d, 2 * d)), np.empty((2 * d, 6))
+    Phi2, Gam2 = np.empty((2 * d, 2 * d)), np.empty((2 * d, 6))
     for h in (1e-3, 0.1, 1.0, 10.0):
         assert lin.linear_map(M, C, K, Bu, h, Phi, Gam, W) == lin.LIN_OK
+        assert lin.linear_map(M, C, K, Bu, 2 * h, Phi2, Gam2, W) == lin.LIN_OK
         ref_Phi, ref_Gam = responses.linear_propagator(lm, h)
-        hF = h * np.abs(np.block([[F, Gu]])).sum(axis=0).max()
-        tol = max(1e-12, 16 * (h * dF + EPS * hF))
+        hZ = h * np.abs(np.c_[F, Gu]).sum(axis=0).max()
+        tol = 1e-12 if h <= 1e-3 else 16 * (h * dF + EPS * hZ)
         for x, ref in ((Phi, ref_Phi), (Gam, ref_Gam)):
             r = np.linalg.norm(x - ref) / np.linalg.norm(ref)
             assert r <= tol, f"h = {h:g} s: {r:.3g} > {tol:.3g}"
+        assert np.linalg.norm(Phi @ Phi - Phi2) <= 16 * EPS * np.linalg.norm(Phi2)
+        assert np.linalg.norm(Phi @ Gam + Gam - Gam2) <= 16 * EPS * np.linalg.norm(Gam2)
 
 
 # ---------------------------------------------------------------- 4. outputs of a nonlinear state
