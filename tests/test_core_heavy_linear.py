@@ -295,27 +295,37 @@ def nonlinear_want(model, e, t, Y):
                             r.tensions_b, r.deflection])
 
 
-@pytest.mark.parametrize("compiled", [False, True], ids=["plain", "compiled"])
-def test_state_outputs_equal_the_librarys_before_and_after_a_cut(compiled):
-    # responses.nonlinear_outputs: the tensions at both ends (Model.cable_tensions,
-    # end_tensions) and the deflections (Model.deflections) along a kicked run of fig3 with
-    # damped heavy cables of mixed segments (one massless), cable 1 cut at 0.3 s. Each column
-    # within 1e-12 of its largest size (measured up to 3e-15).
+@pytest.fixture(scope="module")
+def cut_run():
+    """A kicked run of fig3 with damped heavy cables of mixed segments (one massless), cable 1
+    cut at 0.3 s, on the compiled path (the plain path takes ~1 min over these stiff chains):
+    (case, e, times and states before the cut, after it)."""
+    pytest.importorskip("numba", reason="the run uses the compiled path")
     case = NAMED["fig3-mixed-damped"]()
     e = eqm.solve(case)
-    N = case.N
-    model = Model(case)
     qd = np.r_[0.01, 0.01, 0.01, 0.0, 0.02, 0.0, -0.01, -0.01, -0.01]
     y0 = coords.state_from_q(e, case.Omega, np.r_[0, 0, 0, 0.05, 0, 0, 0, 0, 0], qd)
-    p = propagator.Propagator(model, 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0), compiled=compiled)
-    assert p.compiled == compiled
-    E = kernel.equilibrium_params(e.A, e.B, e.R)
+    p = propagator.Propagator(Model(case), 0.0, y0, 1e-10, propagator.tolerance_scale(case, e, y0), compiled=True)
     t1, t2 = np.linspace(0.1, 0.3, 4), np.linspace(0.35, 0.8, 5)
     before = p.run(t1)
+    p.set_input(np.zeros(3), np.zeros(3), None, np.r_[True, np.zeros(case.N - 1, bool)])
+    return case, e, t1, before, t2, p.run(t2)
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["plain", "compiled"])
+def test_state_outputs_equal_the_librarys_before_and_after_a_cut(cut_run, compiled):
+    # responses.nonlinear_outputs: the tensions at both ends (Model.cable_tensions,
+    # end_tensions) and the deflections (Model.deflections), each column within 1e-12 of its
+    # largest size (measured up to 3e-15).
+    case, e, t1, before, t2, after = cut_run
+    N = case.N
+    model = Model(case)
+    p = propagator.Propagator(model, 0.0, before[0], 1e-10, np.ones(model.size), compiled=compiled)
+    assert p.compiled == compiled
+    E = kernel.equilibrium_params(e.A, e.B, e.R)
     got1 = outputs_of(p, E, t1, before, kernel.out_size(N))
     want1 = nonlinear_want(model, e, t1, before)
     p.set_input(np.zeros(3), np.zeros(3), None, np.r_[True, np.zeros(N - 1, bool)])
-    after = p.run(t2)
     got2 = outputs_of(p, E, t2, after, kernel.out_size(N))
     want2 = nonlinear_want(model, e, t2, after)
     got, want = np.vstack([got1, got2]), np.vstack([want1, want2])
