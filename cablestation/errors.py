@@ -44,10 +44,11 @@ class ConvergenceError(CablestationError, RuntimeError):
 
 
 class NoEquilibriumError(CablestationError, ValueError):
-    """The design has no steady spin: the spin rate is at or beyond the centrifugal limit.
-    ``limit`` and ``Omega`` are in rad/s."""
+    """The design has no steady spin: the spin rate is at or beyond the centrifugal limit
+    (``limit`` and ``Omega``, in rad/s), or a heavy cable is slack at the massless equilibrium
+    (``limit`` and ``Omega`` None: no spin rate bounds that)."""
 
-    def __init__(self, message, limit, Omega):
+    def __init__(self, message, limit=None, Omega=None):
         self.limit, self.Omega = limit, Omega
         super().__init__(message)
 

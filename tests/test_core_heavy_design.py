@@ -339,12 +339,11 @@ def test_a_cable_slack_at_the_massless_equilibrium_is_refused_as_solve_refuses_i
     assert D.eq_text(status, info).startswith(f"cable {slack[0] + 1} is slack at the massless equilibrium")
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="equilibrium._solve_heavy raises NoEquilibriumError "
-                   "without its required limit and Omega arguments (a TypeError instead; reported to the lead)")
 def test_the_library_refuses_a_slack_heavy_case_with_its_own_error():
     case, slack = _slack_design()
-    with pytest.raises(eqm.NoEquilibriumError, match="slack at the massless equilibrium"):
+    with pytest.raises(eqm.NoEquilibriumError, match="slack at the massless equilibrium") as info:
         eqm.solve(case)
+    assert info.value.limit is None and info.value.Omega is None
 
 
 def test_a_heavy_solve_that_cannot_converge_says_so_where_the_library_gives_up(core):

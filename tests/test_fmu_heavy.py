@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from cablestation import Station
-from cablestation.caseio import load_case
 from cablestation.case import Cut, Scenario, Winch
+from cablestation.caseio import load_case
 
 fmpy = pytest.importorskip("fmpy")
 pytestmark = pytest.mark.fmu

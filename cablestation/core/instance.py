@@ -41,12 +41,12 @@ from .design import (
 from .invariants import INV_ENERGY, INV_H, inv_size, invariants
 from .kernel import (
     C_ALIVE,
-    CH_CAB,
-    CH_SEG,
-    CHC,
     C_L0,
     C_L0DOT,
     CAB,
+    CH_CAB,
+    CH_SEG,
+    CHC,
     E_A,
     E_B,
     E_R,
@@ -114,7 +114,7 @@ MSG_NONE = -1
 (MSG_RTOL, MSG_NONFINITE, MSG_NO_EQUILIBRIUM, MSG_NOT_CONVERGED, MSG_NOT_DESIGN_BRANCH, MSG_SLACK, MSG_FAIL_STEP,
  MSG_FAIL_NONFINITE, MSG_REELED_IN, MSG_LINEAR_INPUTS, MSG_NOT_INITIALIZED, MSG_TOLERANCE, MSG_LINEAR_ME,
  MSG_GIMBAL, MSG_ZERO_LENGTH, MSG_LINEAR_MAP, MSG_ORBIT_RATE, MSG_LINEAR_ORBIT, MSG_HEAVY_SLACK,
- MSG_LAYOUT) = range(20)
+ MSG_LAYOUT, MSG_HEAVY_NOT_CONVERGED) = range(21)
 MESSAGES = (
     "{field}: must be a number between 1e-14 and 0.01, got {v0}",
     "{field}: must be finite, got {v0}",
@@ -145,6 +145,9 @@ MESSAGES = (
     "no equilibrium with heavy cables: cable {v0} is slack at the massless equilibrium of the lumped bodies, and a "
     "slack heavy cable's hanging shape is not modelled (docs/cables.md)",
     "cable[k].segments: the block was laid out for {v0} nodes and the segment counts give {v1}",
+    "equilibrium with heavy cables not found: Newton on the nodes from the massless equilibrium and continuation "
+    "in the nodes' mass stalled (best scaled residual {v0}, tol {v1}); more segments or lighter cables converge "
+    "more easily",
 )
 N_MESSAGES = len(MESSAGES)
 """The host's message table is MESSAGES followed by design.MESSAGES (the parameters' problems)."""
@@ -168,15 +171,16 @@ them in order)."""
 # size) for each region.
 H_SIZE, H_N, H_INITIALIZED, H_FRESH, MSG, MSG_ARGS, H_NPROBLEMS, H_NODES, H_REGIONS = 0, 1, 2, 3, 4, 5, 11, 12, 13
 REGIONS = ("design", "linear", "dq0", "dqdot0", "rtol", "tol", "inputs", "applied", "eq_p", "eq_separation",
-           "eq_tension", "active", "eq_info", "eq_nodes", "eq_ts", "eq_tension_b", "eq_deflection", "heavy_work", "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol",
-           "sub", "sv", "subv", "K_stages", "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval",
-           "row", "x", "Phi", "Gam", "map_h", "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work", "lin_G",
-           "lin_te", "names", "orbit", "orbit_out")
+           "eq_tension", "active", "eq_info", "eq_nodes", "eq_ts", "eq_tension_b", "eq_deflection", "heavy_work",
+           "M", "C", "K", "Bu", "Bl", "out", "inv", "y", "P", "E", "st", "sol", "sub", "sv", "subv", "K_stages",
+           "K2", "D", "G", "work", "AB", "kink_tol", "atol", "scale", "t_eval", "row", "x", "Phi", "Gam", "map_h",
+           "dx", "z", "problems", "y_linear", "rtol_eff", "lin_work", "lin_G", "lin_te", "names", "orbit",
+           "orbit_out")
 (R_DESIGN, R_LINEAR, R_DQ0, R_DQDOT0, R_RTOL, R_TOL, R_INPUTS, R_APPLIED, R_EQ_P, R_EQ_SEPARATION, R_EQ_TENSION,
- R_ACTIVE, R_EQ_INFO, R_EQ_NODES, R_EQ_TS, R_EQ_TENSION_B, R_EQ_DEFLECTION, R_HEAVY_WORK, R_M, R_C, R_K, R_BU, R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV,
- R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB, R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H,
- R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR, R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES, R_ORBIT,
- R_ORBIT_OUT) = range(len(REGIONS))
+ R_ACTIVE, R_EQ_INFO, R_EQ_NODES, R_EQ_TS, R_EQ_TENSION_B, R_EQ_DEFLECTION, R_HEAVY_WORK, R_M, R_C, R_K, R_BU,
+ R_BL, R_OUT, R_INV, R_Y, R_P, R_E, R_ST, R_SOL, R_SUB, R_SV, R_SUBV, R_KSTAGES, R_K2, R_D, R_G, R_WORK, R_AB,
+ R_KINK_TOL, R_ATOL, R_SCALE, R_T_EVAL, R_ROW, R_X, R_PHI, R_GAM, R_MAP_H, R_DX, R_Z, R_PROBLEMS, R_Y_LINEAR,
+ R_RTOL_EFF, R_LIN_WORK, R_LIN_G, R_LIN_TE, R_NAMES, R_ORBIT, R_ORBIT_OUT) = range(len(REGIONS))
 """``names`` holds no data: its offsets stand for fields named as a whole in problems (each
 body's inertia tensor, each cable, the cables), for the host's table of field names."""
 
@@ -344,8 +348,9 @@ def initialize(m):
         if heavy == EQ_HEAVY_SLACK:
             say(m, MSG_HEAVY_SLACK, info[0], 0.0, 0.0)
             return STATUS_ERROR
-        if heavy != EQ_OK:
-            status = heavy
+        if heavy != EQ_OK:                # EQ_NOT_CONVERGED
+            say(m, MSG_HEAVY_NOT_CONVERGED, info[0], info[2], 0.0)
+            return STATUS_ERROR
         oc = chain_offset(P)
         at = 0
         for i in range(n):      # the tension at body 1's end and at body 2's: the end segments' (Equilibrium)

@@ -254,7 +254,7 @@ def field_names(table, n, segments=None):
     """The name of the field at each block offset that a problem can name (None elsewhere): the
     parameter's or input's name, and the fields named as a whole (an inertia tensor, a cable, the
     cables) at the offsets of the block's ``names`` region, as case.validate names them."""
-    from ..core import instance
+    from ..core import design, instance
 
     regions, size = instance.layout(n, variables.nodes_of(segments or (1,) * n))
     names = [None] * size
@@ -262,6 +262,8 @@ def field_names(table, n, segments=None):
         if var.causality in ("parameter", "input"):
             names[offset] = var.name
     names[regions["tol"][0]] = "fmi2SetupExperiment: tolerance"
+    for k in range(n):                              # structural, no FMI variable: the build's segment counts
+        names[regions["design"][0] + design.D_CAB + design.DCAB * k + design.DC_SEG] = f"cable[{k + 1}].segments"
     o = regions["names"][0]                         # fields named as a whole (instance.REGIONS)
     names[o:o + 3 + n] = ["body1.inertia", "body2.inertia", *(f"cable[{k + 1}]" for k in range(n)), "cable"]
     return names
