@@ -124,7 +124,8 @@ def equilibrium_names(case):
     names = [f"eq.{v}[{i + 1}]" for v in ("phi", "R", "theta") for i in range(3)]
     names += [f"eq.tension[{k + 1}]" for k in range(n)] + [f"eq.tension_b[{k + 1}]" for k in range(n)]
     names += [f"eq.deflection[{k + 1}]" for k in range(n)]
-    names += [f"eq.cable[{k + 1}].node[{j + 1}][{i + 1}]" for k in range(n) for j in range(counts[k]) for i in range(3)]
+    names += [f"eq.cable[{k + 1}].node[{j + 1}].x[{i + 1}]" for k in range(n) for j in range(counts[k])
+              for i in range(3)]
     return names
 
 
@@ -166,7 +167,12 @@ def test_the_heavy_fmu_declares_the_nodes_states_and_the_cables_segments(heavy_f
         assert names[f"cable[{k}].mass"].causality == "parameter" and names[f"cable[{k}].mass"].unit == "kg"
         assert names[f"tension_b[{k}]"].causality == "output"
         assert names[f"cable[{k}].deflection"].causality == "output"
-    assert f"M[{9 + 3 * nodes},{9 + 3 * nodes}]" in names
+    dim = 9 + 3 * nodes
+    M = names[f"M[{dim},{dim}]"]
+    assert (M.causality, M.variability, M.initial) == ("local", "fixed", "calculated")
+    assert f"M[{dim + 1},{dim + 1}]" not in names
+    initial = {u.variable.name for u in md.initialUnknowns}
+    assert "eq.tension_b[1]" in initial and "state.cable[1].node[1].x[1]" in initial and "M[1,1]" not in initial
     assert "4, 4, 4, 4 segments" in md.description
 
 
@@ -184,10 +190,11 @@ def test_the_cable_masses_are_parameters_lumped_at_initialisation(heavy_fmu):
 
 
 def test_bad_cable_masses_are_refused_naming_the_field(heavy_fmu):
-    for value, words in ((0.0, "cable[2].mass: must be > 0"), (-3.0, "cable[2].mass"), (float("nan"), "cable[2].mass")):
+    for value, words in ((0.0, "cable[2].mass: must be > 0: the FMU was built with 4 segments"),
+                         (-3.0, "cable[2].mass: must be"), (float("nan"), "fmi2SetReal: cable[2].mass = nan")):
         out = run("bad", heavy_fmu, {"start_values": {"cable[2].mass": value}})
-        log = " | ".join(m for _, _, m in out["log"])
-        assert out["status"] != "ok", log
+        log = " | ".join(out["log"])
+        assert "failed with status 3 (error)" in out["status"], (out["status"], log)
         assert words in log, log
 
 
@@ -282,8 +289,8 @@ def test_the_linear_mode_with_nodes_is_the_librarys_linear_response(heavy_fmu):
     q0, qd0 = st.initial_conditions("case1")
     lm = st.linear
     t = np.linspace(0.0, 20.0, 201)
-    r = responses.simulate_linear(lm, np.r_[q0, np.zeros(lm.M.shape[0] - 9)], np.r_[qd0, np.zeros(lm.M.shape[0] - 9)],
-                                  t)
+    assert len(q0) == lm.M.shape[0] and not np.any(q0[9:]) and not np.any(qd0[9:])   # the nodes at rest there
+    r = responses.simulate_linear(lm, q0, qd0, t)
     for name, ref in (("q[1]", r.q[:, 0]), ("q[8]", r.q[:, 7]), ("tension[1]", r.tensions[:, 0]),
                       ("tension_b[1]", r.tensions_b[:, 0]), ("cable[1].deflection", r.deflection[:, 0])):
         assert np.abs(res[name] - ref).max() <= 1e-9 * np.abs(ref).max(), name
@@ -313,7 +320,10 @@ def test_fmucheck_cs_and_me_run_the_heavy_fmu_with_every_python_hidden(heavy_fmu
     r = Station(HEAVY).simulate("case1", t_end=10.0, dt=0.1)
     assert np.abs(cols["separation"] - np.interp(cols["time"], r.t, r.separation)).max() <= 1e-9
     me = hosts.read_csv(tmp_path / "me.csv")
-    assert np.abs(me["separation"] - np.interp(me["time"], r.t, r.separation)).max() <= 1e-4
+    # at the library's 0, 0.1, ... 0.5 s from fmuCheck's output every ~1 ms (interpolation error ~3e-9 m);
+    # forward Euler's global error is first order in its step (2e-5 s over 0.5 s)
+    sep = np.interp(r.t[:6], me["time"], me["separation"])
+    assert np.abs(sep - r.separation[:6]).max() <= 1e-5
 
 
 def test_omsimulator_runs_the_heavy_fmu_with_every_python_hidden(heavy_fmu, no_python, tmp_path):
@@ -361,3 +371,40 @@ def test_the_heavy_win64_dll_runs_under_wine_with_the_linux_digits(heavy_fmu, tm
     b = np.array([[float(x) for x in ln.split()] for ln in win.stdout.replace("\r", "").splitlines()])
     assert a.shape == b.shape == (51, 5)
     assert np.abs(a - b).max() <= 1e-12 * np.abs(a).max()
+
+
+# ---------------------------------------------------------------- sweeps through the FMU
+def test_a_heavy_sweep_through_the_fmu_on_a_local_cluster_equals_the_library_engine(tmp_path):
+    """The FMU engine builds one FMU from the sweep's base case (4 segments a cable) and sets each
+    point's cable masses as its parameters, on a real dask LocalCluster; its rows (the FMU's
+    equilibrium and the modes of its M, C, K with the nodes) equal the library engine's."""
+    pytest.importorskip("dask.distributed")
+    pq = pytest.importorskip("pyarrow.parquet")
+    from dask.distributed import LocalCluster
+
+    from cablestation import sweep
+    from cablestation.fmu import native
+
+    if native.missing():
+        pytest.skip(f"the native FMU cannot be built here: {native.missing()}")
+    example = Path(__file__).parents[1] / "examples" / "fig3_heavy.toml"
+    case_file = tmp_path / "fig3_heavy4.toml"
+    case_file.write_text(example.read_text().replace("segments = 10", "segments = 4"))
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'case = "{case_file}"\n[units]\nmass = "lb"\n[grid]\n'
+                    '"cable[*].mass" = { values = [100.0, 400.0] }\n')
+    s = sweep.load_sweep(spec)
+    rows = {}
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
+        for engine in ("fmu", "library"):
+            sweep.run(s, tmp_path / f"{engine}.parquet", engine=engine, scheduler=c.scheduler_address, quiet=True)
+            rows[engine] = pq.read_table(tmp_path / f"{engine}.parquet").to_pylist()
+    assert len(rows["fmu"]) == len(rows["library"]) == 2
+    for a, b in zip(rows["fmu"], rows["library"], strict=True):
+        assert a["error"] is None and b["error"] is None, (a["error"], b["error"])
+        assert a["separation"] == pytest.approx(b["separation"], rel=1e-12)
+        assert a["tension_min"] == pytest.approx(b["tension_min"], rel=1e-10)
+        assert a["tension_max"] == pytest.approx(b["tension_max"], rel=1e-10)
+        assert a["freq_max"] == pytest.approx(b["freq_max"], rel=1e-10)
+        assert abs(a["freq_min"] - b["freq_min"]) <= 1e-10 * b["freq_max"]
+    assert rows["fmu"][1]["tension_max"] > rows["fmu"][0]["tension_max"]     # the heavier cables pull harder

@@ -272,3 +272,41 @@ def test_an_orbit_the_fmu_cannot_run_is_refused_with_its_reason(native_fmu):
                           logger=lambda *a: log.append(a[-1].decode() if isinstance(a[-1], bytes) else str(a[-1])),
                           debug_logging=True)
     assert any("linear: the linear model is the orbit-free system's" in m for m in log), log
+
+
+def test_a_massless_builds_cable_masses_are_lumped_into_the_bodies(native_fmu, fig3):
+    """cable[k].mass on an FMU built with massless cables (one segment each): the cables' halves go
+    into the bodies at initialisation, as case.lump does with one segment (docs/cables.md)."""
+    import dataclasses
+
+    from fmpy.fmi2 import FMU2Slave
+
+    from cablestation import Station
+
+    mass = np.array([300.0, 100.0, 0.0, 50.0])
+    case = dataclasses.replace(fig3, cable_mass=mass, segments=np.ones(4, int), declared=None)
+    st = Station(case)
+    e, lm = st.equilibrium, st.linear
+    assert case.body1.mass == fig3.body1.mass + mass.sum() / 2
+    md = fmpy.read_model_description(str(native_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    names = [f"eq.{v}[{i + 1}]" for v in ("phi", "R", "theta") for i in range(3)] + [
+        f"eq.tension[{k + 1}]" for k in range(4)] + [f"{m}[{i + 1},{j + 1}]" for m in "MCK" for i in range(9)
+                                                     for j in range(9)]
+    unzipped = fmpy.extract(str(native_fmu))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="lumped")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([vr[f"cable[{k + 1}].mass"] for k in range(4)], list(mass))
+    fmu.exitInitializationMode()
+    got = np.array(fmu.getReal([vr[n] for n in names]))
+    fmu.terminate()
+    fmu.freeInstance()
+    shutil.rmtree(unzipped, ignore_errors=True)
+    assert np.abs(got[0:9] - e.p).max() <= 1e-9 * e.separation
+    assert np.abs(got[9:13] - e.tensions).max() <= 1e-9 * e.tensions.max()
+    for got_m, want in zip(got[13:].reshape(3, 9, 9), (lm.M, lm.C, lm.K), strict=True):
+        assert np.abs(got_m - want).max() <= 1e-9 * np.abs(want).max()
+    assert abs(got[13] - case.body1.inertia[0, 0]) <= 1e-12 * case.body1.inertia[0, 0]   # M's I1 is the lumped one

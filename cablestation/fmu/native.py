@@ -399,7 +399,8 @@ def model_description(case, data, guid, stop_time, step, platforms):
             SubElement(ders, "Unknown", {"index": str(index[v.name])})
     init = SubElement(ms, "InitialUnknowns")
     for v in table:
-        if v.causality in ("output", "calculatedParameter") or v.causality == "local":
+        state = v.causality == "local" and v.variability == "continuous"          # the states and derivatives
+        if v.causality in ("output", "calculatedParameter") or state:
             SubElement(init, "Unknown", {"index": str(index[v.name])})
     ElementTree.indent(root)
     return ElementTree.tostring(root, encoding="unicode", xml_declaration=True) + "\n"

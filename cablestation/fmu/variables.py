@@ -155,15 +155,20 @@ def table(n, segments=None):
         for k, M in enumerate(segments):
             for node in range(M - 1):
                 for i in range(3):
-                    calc(f"eq.cable[{k + 1}].node[{node + 1}][{i + 1}]", "m", f"Equilibrium position of node "
+                    calc(f"eq.cable[{k + 1}].node[{node + 1}].x[{i + 1}]", "m", f"Equilibrium position of node "
                          f"{node + 1} of cable {k + 1}, spin frame about the system's centre of mass", "eq_nodes",
                          3 * j + i)
                 j += 1
+    # With nodes M, C and K hold 3 dim² numbers. As calculated parameters each would be an initial
+    # unknown that a host orders in its initialisation graph (OMSimulator 3.0 took 150 s to load
+    # fig3 with 4-segment cables, 6,466 variables, against 1.3 s with these as locals: docs/fmu.md);
+    # as locals, fixed and calculated at initialisation, a host reads them all the same.
+    causality = "local" if nodes else "calculatedParameter"
     for name in ("M", "C", "K"):
         for i in range(dim):
             for j in range(dim):
-                calc(f"{name}[{i + 1},{j + 1}]", _matrix_unit(name, i, j),
-                     f"Linear model {name} (eq 87), row {names_q[i]}, column {names_q[j]}", name, dim * i + j)
+                add(f"{name}[{i + 1},{j + 1}]", "Real", causality, "fixed", _matrix_unit(name, i, j),
+                    f"Linear model {name} (eq 87), row {names_q[i]}, column {names_q[j]}", name, dim * i + j)
 
     for body in (1, 2):
         for i in range(3):
