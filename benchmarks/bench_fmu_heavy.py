@@ -58,8 +58,11 @@ def runs(path, span):
     cs = fmpy.simulate_fmu(str(path), stop_time=span, step_size=0.1, output_interval=0.1, output=out)
     t_cs = time.perf_counter() - t0
     t0 = time.perf_counter()
-    me = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10,
-                           stop_time=span, output_interval=0.1, output=out)
+    try:
+        me = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10,
+                               stop_time=span, output_interval=0.1, output=out)
+    except RuntimeError as exc:            # fmpy's CVode gives up after its mxstep (500) steps per output interval
+        return t_cs, time.perf_counter() - t0, f"CVode stopped: {str(exc).split(': ', 1)[-1].strip()}"
     t_me = time.perf_counter() - t0
     n = min(len(cs["time"]), len(me["time"]))
     return t_cs, t_me, float(np.abs(cs["separation"][:n] - me["separation"][:n]).max())
@@ -89,9 +92,10 @@ def main():
                           f"{xml / 1e6:.1f} MB, read_model_description {t_md:.2f} s, initialisation "
                           f"{initialisation_time(path):.3f} s")
                 t_cs, t_me, diff = runs(path, span)
+                me = (f"{t_me:.2f} s (ME/CS {t_me / t_cs:.2f}); |separation ME - CS| <= {diff:.1e} m"
+                      if isinstance(diff, float) else f"{diff} (after {t_me:.2f} s)")
                 print(f"  {'damped c = 50 N s/m' if damping else 'undamped'}, Case I over {span:g} s: "
-                      f"Co-Simulation (DOP853) {t_cs:.2f} s, Model Exchange (CVode, rtol 1e-10) {t_me:.2f} s "
-                      f"(ME/CS {t_me / t_cs:.2f}); |separation ME - CS| <= {diff:.1e} m")
+                      f"Co-Simulation (DOP853) {t_cs:.2f} s, Model Exchange (CVode, rtol 1e-10) {me}")
 
 
 if __name__ == "__main__":
