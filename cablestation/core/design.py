@@ -950,6 +950,33 @@ def mixed(P, p, tt, idx, na, g, J, jac, A, B, Dp, Dq, l, L, tall, W):
     J[4, 4] -= mW2
 
 
+def scaled_step(g, J, row, col, size, gs, Js, x, step):
+    """The Newton step of the row- and column-scaled system (the residual g, its Jacobian J, the
+    first ``size`` rows and columns): gs = row g, Js = row J col without the column of y
+    (Y_INDEX, held at 0), least squares Js x = gs, step = -col x (0 for y). Returns the merit
+    |gs|², or -1.0 if the least squares is singular. :func:`newton` and :func:`heavy_newton`
+    share it."""
+    merit = 0.0
+    for r in range(size):
+        gs[r] = g[r] * row[r]
+        merit += gs[r] * gs[r]
+        cc = 0
+        for c in range(size):
+            if c != Y_INDEX:
+                Js[r, cc] = J[r, c] * row[r] * col[c]
+                cc += 1
+    if lstsq(Js, gs, size, size - 1, x) != 0:
+        return -1.0
+    cc = 0
+    for c in range(size):
+        if c == Y_INDEX:
+            step[c] = 0.0
+        else:
+            step[c] = -x[cc] * col[c]
+            cc += 1
+    return merit
+
+
 def newton(P, p, active, tol, max_iter, lg, own):
     """Globalised Newton from p (changed in place) with the cables ``active`` (n,) (1.0/0.0);
     True when f(p) passes the test of :func:`tolerances`.
@@ -1014,24 +1041,9 @@ def newton(P, p, active, tol, max_iter, lg, own):
             row[9 + jj] = 1.0 / (tol * Li + FLOOR_FACTOR * EPS * (Lc + Li))
             col[9 + jj] = ref[3]
         mixed(P, p, tt, idx, na, g, J, True, A, B, Dp, Dq, l, L, tall, W)
-        merit = 0.0
-        for r in range(size):
-            gs[r] = g[r] * row[r]
-            merit += gs[r] * gs[r]
-            cc = 0
-            for c in range(size):
-                if c != Y_INDEX:
-                    Js[r, cc] = J[r, c] * row[r] * col[c]
-                    cc += 1
-        if lstsq(Js, gs, size, size - 1, x) != 0:
+        merit = scaled_step(g, J, row, col, size, gs, Js, x, step)
+        if merit < 0.0:
             return False
-        cc = 0
-        for c in range(size):
-            if c == Y_INDEX:
-                step[c] = 0.0
-            else:
-                step[c] = -x[cc] * col[c]
-                cc += 1
         big = max(math.sqrt(step[3] ** 2 + step[4] ** 2 + step[5] ** 2) / (0.25 * Lc), 1.0)
         for j in (0, 1, 2, 6, 7, 8):
             big = max(big, abs(step[j]) / MAX_ANGLE_STEP)
@@ -1848,25 +1860,11 @@ def heavy_newton(P, z, tol, max_iter, mixed, lam, work, lg):
             col[nz + s] = max(tmax, 1e-300)
         heavy_residual(P, z, t, mixed, lam, g, A, B, pts, l, L, frc)
         heavy_jacobian(P, z, t, mixed, lam, J, A, B, pts, l, L, W)
-        merit = 0.0
-        for r in range(rows):
-            gs[r] = g[r] * row[r]
-            merit += gs[r] * gs[r]
-            cc = 0
-            for c in range(rows):
-                if c != Y_INDEX:
-                    Js[r, cc] = J[r, c] * row[r] * col[c]
-                    cc += 1
-        if lstsq(Js, gs, rows, rows - 1, x) != 0:
+        merit = scaled_step(g, J, row, col, rows, gs, Js, x, step)
+        if merit < 0.0:
             return False
         big = 1.0
-        cc = 0
         for c in range(rows):
-            if c == Y_INDEX:
-                step[c] = 0.0
-                continue
-            step[c] = -x[cc] * col[c]
-            cc += 1
             if c < 3 or 6 <= c < 9:
                 big = max(big, abs(step[c]) / MAX_ANGLE_STEP)
             elif c < nz:

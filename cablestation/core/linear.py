@@ -690,6 +690,16 @@ def node_columns(P, i, s, cols):
     return k
 
 
+def equilibrium_frame(P, p, X, A, B, mu):
+    """At the heavy equilibrium (p, X): A, B (eqs 9-10), the nodes' masses mu and body 1's centre
+    r1 (chains.body_centre), which :func:`heavy_linear_model` and :func:`heavy_tension_rows` build
+    their maps on; returns r1."""
+    euler123(p[0], p[1], p[2], A)
+    euler123(p[6], p[7], p[8], B)
+    node_masses(P, mu)
+    return body_one_centre(P, p[3:6], X, mu)
+
+
 def heavy_linear_model(P, p, X, ts, M, C, K, Bu, Bl):
     """M, C, K (dim, dim), B_u (dim, 6) and B_l (dim, N) of the linear model with heavy cables
     about the equilibrium (p, X, ts), as :func:`cablestation.linear._linearize_heavy` builds them
@@ -726,13 +736,9 @@ def heavy_linear_model(P, p, X, ts, M, C, K, Bu, Bl):
     dim = M.shape[0]
     nn = (dim - NQ) // 3
     oc = chain_offset(P)
-    A, B = np.empty((3, 3)), np.empty((3, 3))
-    euler123(p[0], p[1], p[2], A)
-    euler123(p[6], p[7], p[8], B)
+    A, B, mu = np.empty((3, 3)), np.empty((3, 3)), np.zeros(nn)
     R = p[3:6]
-    mu = np.zeros(nn)
-    node_masses(P, mu)
-    r1 = body_one_centre(P, R, X, mu)
+    r1 = equilibrium_frame(P, p, X, A, B, mu)
     M[:, :] = 0.0
     C[:, :] = 0.0
     K[:, :] = 0.0
@@ -845,13 +851,9 @@ def heavy_tension_rows(P, p, X, ts, G, te):
     dim = G.shape[1]
     nn = (dim - NQ) // 3
     oc = chain_offset(P)
-    A, B = np.empty((3, 3)), np.empty((3, 3))
-    euler123(p[0], p[1], p[2], A)
-    euler123(p[6], p[7], p[8], B)
+    A, B, mu = np.empty((3, 3)), np.empty((3, 3)), np.zeros(nn)
     R = p[3:6]
-    mu = np.zeros(nn)
-    node_masses(P, mu)
-    r1 = body_one_centre(P, R, X, mu)
+    r1 = equilibrium_frame(P, p, X, A, B, mu)
     G[:, :] = 0.0
     for r in range(len(te)):
         te[r] = 0.0
