@@ -80,6 +80,31 @@ def body_momentum(P, oI, M, y, w):
     return ke, h0, h1, h2
 
 
+def bodies_momentum(P, A, B, y, m, Om):
+    """(m |v|² + ω1ᵀ I1 ω1 + ω2ᵀ I2 ω2, m R × v + Aᵀ I1 ω1 + Bᵀ I2 ω2) of state y, spin frame,
+    v = Ṙ + Ω ẑ × R (eq 8's frame): the bodies' part of the kinetic energy (twice it) and of H."""
+    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]            # Ṙ + Ω ẑ × R
+    ke = m * (vx * vx + vy * vy + vz * vz)
+    H0 = m * (y[8] * vz - y[9] * vy)
+    H1 = m * (y[9] * vx - y[7] * vz)
+    H2 = m * (y[7] * vy - y[8] * vx)
+    k1, a0, a1, a2 = body_momentum(P, P_I1, A, y, 4)
+    k2, b0, b1, b2 = body_momentum(P, P_I2, B, y, 17)
+    return ke + (k1 + k2), H0 + (a0 + b0), H1 + (a1 + b1), H2 + (a2 + b2)
+
+
+def write_invariants(t, Om, ke, U, H0, H1, H2, power, out):
+    """out[INV_ENERGY] = ½ ke + ½ U, out[INV_H] = H turned by Ω t about z into the inertial frame,
+    out[INV_WINCH_POWER] = power; returns INV_OK."""
+    out[INV_ENERGY] = 0.5 * ke + 0.5 * U
+    c, s = math.cos(Om * t), math.sin(Om * t)
+    out[INV_H] = c * H0 - s * H1
+    out[INV_H + 1] = s * H0 + c * H1
+    out[INV_H + 2] = H2
+    out[INV_WINCH_POWER] = power
+    return INV_OK
+
+
 def invariants(t, y, P, out):
     """out = the invariants of state y (20,) at time t [s] (layout INV_*), with the winch and cut
     inputs of P (l0_i(t) = l0_i + l0dot_i (t - t_ref)); with heavy cables (y (20 + 6 n_nodes,))
@@ -135,24 +160,8 @@ def invariants(t, y, P, out):
             else:
                 power -= out[INV_L0 + i] * l0dot
         out[INV_L0 + i] = l0
-    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]            # Ṙ + Ω ẑ × R
-    ke = m * (vx * vx + vy * vy + vz * vz)
-    H0 = m * (y[8] * vz - y[9] * vy)
-    H1 = m * (y[9] * vx - y[7] * vz)
-    H2 = m * (y[7] * vy - y[8] * vx)
-    k1, a0, a1, a2 = body_momentum(P, P_I1, A, y, 4)
-    k2, b0, b1, b2 = body_momentum(P, P_I2, B, y, 17)
-    ke += k1 + k2
-    H0 += a0 + b0
-    H1 += a1 + b1
-    H2 += a2 + b2
-    out[INV_ENERGY] = 0.5 * ke + 0.5 * U
-    c, s = math.cos(Om * t), math.sin(Om * t)
-    out[INV_H] = c * H0 - s * H1
-    out[INV_H + 1] = s * H0 + c * H1
-    out[INV_H + 2] = H2
-    out[INV_WINCH_POWER] = power
-    return INV_OK
+    ke, H0, H1, H2 = bodies_momentum(P, A, B, y, m, Om)
+    return write_invariants(t, Om, ke, U, H0, H1, H2, power, out)
 
 
 def heavy_invariants(t, y, P, out):
@@ -227,17 +236,7 @@ def heavy_invariants(t, y, P, out):
             else:
                 power -= ts[k] * l0dot
         out[INV_L0 + i] = P[o + C_L0] + P[o + C_L0DOT] * tau
-    vx, vy, vz = y[10] - Om * y[8], y[11] + Om * y[7], y[12]            # Ṙ + Ω ẑ × R
-    ke = m * (vx * vx + vy * vy + vz * vz)
-    H0 = m * (y[8] * vz - y[9] * vy)
-    H1 = m * (y[9] * vx - y[7] * vz)
-    H2 = m * (y[7] * vy - y[8] * vx)
-    k1, a0, a1, a2 = body_momentum(P, P_I1, A, y, 4)
-    k2, b0, b1, b2 = body_momentum(P, P_I2, B, y, 17)
-    ke += k1 + k2
-    H0 += a0 + b0
-    H1 += a1 + b1
-    H2 += a2 + b2
+    ke, H0, H1, H2 = bodies_momentum(P, A, B, y, m, Om)
     Sx = Sy = Sz = Dx = Dy = Dz = 0.0            # S = Σ μ_j x_j, its inertial rate Ṡ
     for i in range(n):
         oi = oc + CH_CAB + CHC * i
@@ -263,10 +262,4 @@ def heavy_invariants(t, y, P, out):
     H0 += (Sy * Dz - Sz * Dy) / Mb
     H1 += (Sz * Dx - Sx * Dz) / Mb
     H2 += (Sx * Dy - Sy * Dx) / Mb
-    out[INV_ENERGY] = 0.5 * ke + 0.5 * U
-    cw, sw = math.cos(Om * t), math.sin(Om * t)
-    out[INV_H] = cw * H0 - sw * H1
-    out[INV_H + 1] = sw * H0 + cw * H1
-    out[INV_H + 2] = H2
-    out[INV_WINCH_POWER] = power
-    return INV_OK
+    return write_invariants(t, Om, ke, U, H0, H1, H2, power, out)
