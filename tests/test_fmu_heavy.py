@@ -210,19 +210,22 @@ def library_columns(r):
             "cable[3].deflection": r.deflection[:, 2]}
 
 
-def assert_follows(res, r, rel, names=None):
+def assert_follows(res, r):
+    """Each output within its bound of its size over the run from the library's: 1e-10 for the
+    motion (measured up to 1.3e-11, a deflection of the mixed design) and 1e-9 for the tensions
+    (3.3e-11: a segment's tension k_s (L - l0) magnifies a length's rounding by 1/strain)."""
     lib = library_columns(r)
-    for name in names or lib:
+    for name in lib:
         size = max(np.abs(lib[name]).max(), 1e-300)
         err = np.abs(res[name] - lib[name]).max() / size
-        assert err <= rel, (name, err)
+        assert err <= (1e-9 if name.startswith("tension") else 1e-10), (name, err)
 
 
 def test_the_heavy_fmu_equals_the_library_after_a_kick(heavy_fmu):
     res = fmpy.simulate_fmu(str(heavy_fmu), stop_time=20.0, step_size=0.1, output_interval=0.1, output=OUT)
     r = Station(HEAVY).simulate("case1", t_end=20.0, dt=0.1)
     assert len(res["time"]) == len(r.t)
-    assert_follows(res, r, 1e-9)
+    assert_follows(res, r)
     E, H = res["energy"], res["H[3]"]            # undamped: both held
     assert np.abs(E - E[0]).max() <= 1e-9 * np.abs(E).max()
     assert np.abs(H - H[0]).max() <= 1e-9 * np.abs(H).max()
@@ -249,7 +252,7 @@ def test_a_mixed_design_runs_as_the_library_does(mixed_fmu):
     qd = np.zeros(9)
     qd[1], qd[8] = 1e-3, -2e-3
     r = Station(MIXED).simulate(Scenario(dq=q0, rates=qd), t_end=20.0, dt=0.1)
-    assert_follows(res, r, 1e-9)
+    assert_follows(res, r)
 
 
 def test_a_winch_and_a_cut_through_the_heavy_fmu_follow_the_library(heavy_fmu):
