@@ -39,7 +39,12 @@ def jit():
     return compiled.core().design
 
 
-@pytest.fixture(params=["python", "numba"])
+# The compiled variants are slow tests: numba compiles the heavy solver in-process for a minute,
+# and the default run holds the same source compiled natively through the FMU (test_fmu_heavy.py).
+COMPILED = pytest.param("numba", marks=pytest.mark.slow)
+
+
+@pytest.fixture(params=["python", COMPILED])
 def core(request):
     return D if request.param == "python" else request.getfixturevalue("jit")
 
@@ -279,6 +284,7 @@ def test_small_heavy_designs_are_solves_and_the_rhs_vanishes_plain_python(case):
 
 @pytest.mark.parametrize("case", [FIG3_1KG, FIG3_200KG, heavy(FIG3, 200.0, 20, name="fig3-200kg-20"), *CORPUS],
                          ids=lambda c: c.name)
+@pytest.mark.slow
 def test_heavy_designs_are_solves_and_the_rhs_vanishes_compiled(jit, case):
     e, p, X, ts, P, _ = assert_equals_solve(jit, case)
     assert_rhs_vanishes(case, p, X, P)
@@ -299,6 +305,7 @@ def test_a_large_heavy_corpus_is_solves_compiled(jit):
     assert len(differ) <= 3, differ
 
 
+@pytest.mark.slow
 def test_plain_python_and_compiled_give_the_same_bits(jit):
     for case in [MIXED, FIG3_200KG, CORPUS[0]]:
         python, compiled = core_heavy(D, case), core_heavy(jit, case)

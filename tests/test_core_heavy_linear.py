@@ -56,6 +56,11 @@ def compile_core():
     return core.linear, core.invariants
 
 
+# The compiled variants are slow tests: numba compiles the heavy functions in-process, and the
+# default run holds the same source compiled natively through the FMU (test_fmu_heavy.py).
+COMPILED = pytest.param("compiled", marks=pytest.mark.slow)
+
+
 @pytest.fixture(scope="module")
 def jitted():
     return compile_core()
@@ -81,6 +86,7 @@ def test_heavy_linear_model_equals_the_librarys(name):
         assert err <= 1e-12, f"{name}: {what} differs from _linearize_heavy's by {err:.3g} of its largest entry"
 
 
+@pytest.mark.slow
 def test_the_compiled_heavy_linear_model_equals_the_plain_one_to_the_bit(jitted):
     for name in ("fig3-mixed-damped", CORPUS[0].name, CORPUS[3].name):
         case, e, lm, P = solved(name)
@@ -189,7 +195,7 @@ def linear_rows(lin, case, e, P, dim):
     return G, te
 
 
-@pytest.mark.parametrize("path", ["plain", "compiled"])
+@pytest.mark.parametrize("path", ["plain", COMPILED])
 @pytest.mark.parametrize("name", ["fig3-1kg-20", "fig3-mixed-damped", CORPUS[1].name, CORPUS[4].name])
 def test_heavy_linear_outputs_equal_the_librarys(path, name, request):
     # responses.linear_outputs: LinearModel.tensions, end_tensions and deflections. The
@@ -312,7 +318,7 @@ def cut_run():
     return case, e, t1, before, t2, p.run(t2)
 
 
-@pytest.mark.parametrize("compiled", [False, True], ids=["plain", "compiled"])
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["plain", "compiled"])
 def test_state_outputs_equal_the_librarys_before_and_after_a_cut(cut_run, compiled):
     # responses.nonlinear_outputs: the tensions at both ends (Model.cable_tensions,
     # end_tensions) and the deflections (Model.deflections), each column within 1e-12 of its
@@ -338,7 +344,7 @@ def test_state_outputs_equal_the_librarys_before_and_after_a_cut(cut_run, compil
     assert np.all(got[:, kernel.OUT_DEFLECTION(N) + np.r_[0, 2, 3]] > 0)
 
 
-@pytest.mark.parametrize("compiled", [False, True], ids=["plain", "compiled"])
+@pytest.mark.parametrize("compiled", [False, pytest.param(True, marks=pytest.mark.slow)], ids=["plain", "compiled"])
 def test_state_outputs_of_a_massless_case_fill_the_new_slots_and_keep_the_old_bits(compiled):
     e = eqm.solve(FIG3)
     model = Model(FIG3)
@@ -393,7 +399,7 @@ def invariant_floors(model, y, cab):
             float(np.sum(AE / seg.l0[0] * (1 + L[0] / seg.l0[0]) * np.abs(seg.l0dot[0])) * dL))
 
 
-@pytest.mark.parametrize("path", ["plain", "compiled"])
+@pytest.mark.parametrize("path", ["plain", COMPILED])
 @pytest.mark.parametrize("name", ["fig3-mixed-damped", "fig3-200kg-7", CORPUS[0].name, CORPUS[2].name])
 def test_heavy_invariants_equal_the_library(path, name, request):
     inv = core_invariants if path == "plain" else request.getfixturevalue("jitted")[1]
