@@ -21,7 +21,10 @@ def python_paths():
     for pattern in ("/usr/lib/*/libpython3*", "/usr/lib/libpython3*", "/usr/local/lib/libpython3*",
                     "/usr/bin/python3*", "/usr/local/bin/python3*"):
         files.update(p for p in glob.glob(pattern) if os.path.isfile(p) and not os.path.islink(p))
-    folders = sorted(os.path.realpath(f) for f in folders if os.path.isdir(f) and f != "/")
+    # a system Python's prefix (/usr, /usr/local) is everyone's: its Python parts are the globs
+    # above, and covering the whole of it would hide the C library and the host itself
+    shared = {"/", "/usr", "/usr/local"}
+    folders = sorted(os.path.realpath(f) for f in folders if os.path.isdir(f) and os.path.realpath(f) not in shared)
     # a folder inside one already covered is hidden with it (and could not be bound over)
     top = [f for f in folders if not any(f != g and f.startswith(g + os.sep) for g in folders)]
     files = [f for f in sorted(files) if not any(os.path.realpath(f).startswith(g + os.sep) for g in top)]

@@ -484,7 +484,8 @@ def base_runs(tmp_path_factory, numba):
         pytest.skip(f"needs the git history of the repository (commit {BASE})")
     root = tmp_path_factory.mktemp("base")
     with tarfile.open(fileobj=io.BytesIO(tar)) as t:
-        t.extractall(root, filter="data")
+        # the "data" filter where this Python has it (3.11.4 on; 3.11.2 is Debian 12's)
+        t.extractall(root, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     env = {**os.environ, "PYTHONPATH": str(root), "CABLESTATION_NUMBA": "1" if numba else "0"}
     done = subprocess.run([sys.executable, "-c", BASE_SCRIPT, str(root)], capture_output=True, text=True, env=env,
                           cwd=root)
