@@ -320,10 +320,10 @@ def mass_matrix(case):
     return block_diag(case.body1.inertia, case.m * np.eye(3), case.body2.inertia, *nodes)
 
 
-def node_names(case):
-    """Names of the nodes' coordinates in q: "cable2.node3.x" (cable and node from 1)."""
-    counts = chains.node_counts(case.cable_mass, case.segments)
-    return tuple(f"cable{i + 1}.node{j + 1}.{c}" for i in range(case.N) for j in range(counts[i]) for c in "xyz")
+def node_names(counts):
+    """Names of the nodes' coordinates in q, ``counts`` the interior nodes of each cable
+    (chains.node_counts): "cable2.node3.x" (cable and node from 1)."""
+    return tuple(f"cable{i + 1}.node{j + 1}.{c}" for i in range(len(counts)) for j in range(counts[i]) for c in "xyz")
 
 
 def _linearize_heavy(case, e):
@@ -365,7 +365,7 @@ def _linearize_heavy(case, e):
     B_l = np.zeros((len(M), case.N))
     np.add.at(B_l.T, ch.cable, (np.einsum("sia,sa->si", Es, unit) * (-AE * L / (l0**2 * Ms))[:, None]))
     return LinearModel(case=case, equilibrium=e, M=M, C=C + C_c, K=K_d + K_c, K_d=K_d, K_c=K_c, B_u=B_u, B_l=B_l,
-                       G=Gs, unit=unit, q_names=Q_NAMES + node_names(case))
+                       G=Gs, unit=unit, q_names=Q_NAMES + node_names(ch.M - 1))
 
 
 class StringMode(NamedTuple):

@@ -124,6 +124,22 @@ def rotational_blocks(P, oI, Om, A, M, C, K, o):
             K[o + r, o + c] += wiw - hw
 
 
+def body_blocks(P, Om, m, A, B, M, C, K, Bu):
+    """The bodies' part of M, C, K and B_u (eqs 77, 81-83): each body's rotational blocks
+    (:func:`rotational_blocks`), m at r, eq 8's Coriolis and centrifugal terms on r, the torques'
+    columns of B_u. :func:`linear_model` and :func:`heavy_linear_model` add the cables' part."""
+    rotational_blocks(P, P_I1, Om, A, M, C, K, 0)
+    rotational_blocks(P, P_I2, Om, B, M, C, K, 6)
+    for r in range(3):
+        M[3 + r, 3 + r] = m                                                      # eq 81
+        Bu[r, r] = 1.0
+        Bu[6 + r, 3 + r] = 1.0
+    C[3, 4] -= 2.0 * m * Om                                                      # eq 8 (eq 82)
+    C[4, 3] += 2.0 * m * Om
+    K[3, 3] -= m * Om * Om                                                       # eq 83
+    K[4, 4] -= m * Om * Om
+
+
 def skew_fill(x, y, z, S):
     """S[:] = ṽ for v = (x, y, z): ṽ u = v × u."""
     S[0, 0], S[0, 1], S[0, 2] = 0.0, -z, y
@@ -260,16 +276,7 @@ def linear_model(P, p, active, M, C, K, Bu, Bl):
         status = s_inverse_columns(K, 6, p[7], p[8])                            # eq 86
     if status != LIN_OK:
         return status
-    rotational_blocks(P, P_I1, Om, A, M, C, K, 0)
-    rotational_blocks(P, P_I2, Om, B, M, C, K, 6)
-    for r in range(3):
-        M[3 + r, 3 + r] = m                                                      # eq 81
-        Bu[r, r] = 1.0
-        Bu[6 + r, 3 + r] = 1.0
-    C[3, 4] -= 2.0 * m * Om                                                      # eq 8 (eq 82)
-    C[4, 3] += 2.0 * m * Om
-    K[3, 3] -= m * Om * Om                                                       # eq 83
-    K[4, 4] -= m * Om * Om
+    body_blocks(P, Om, m, A, B, M, C, K, Bu)
     return LIN_OK
 
 
@@ -804,16 +811,7 @@ def heavy_linear_model(P, p, X, ts, M, C, K, Bu, Bl):
             for r in range(3):
                 for c in range(3):
                     K[blk + r, blk + c] -= gv[r] * P[ao + c] - (ad if r == c else 0.0)
-    rotational_blocks(P, P_I1, Om, A, M, C, K, 0)
-    rotational_blocks(P, P_I2, Om, B, M, C, K, 6)
-    for r in range(3):
-        M[3 + r, 3 + r] = m                                                      # eq 81
-        Bu[r, r] = 1.0
-        Bu[6 + r, 3 + r] = 1.0
-    C[3, 4] -= 2.0 * m * Om                                                      # eq 8 (eq 82)
-    C[4, 3] += 2.0 * m * Om
-    K[3, 3] -= m * Om * Om                                                       # eq 83
-    K[4, 4] -= m * Om * Om
+    body_blocks(P, Om, m, A, B, M, C, K, Bu)
     for j in range(nn):
         x = NQ + 3 * j
         for r in range(3):

@@ -15,6 +15,7 @@ import numpy as np
 from ..case import Q_NAMES
 from ..core import design, instance, invariants
 from ..core import kernel as K
+from ..linear import node_names
 
 Q_UNITS = ("rad",) * 3 + ("m",) * 3 + ("rad",) * 3
 QDOT_UNITS = ("rad/s",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3
@@ -78,9 +79,8 @@ def segments_of(data):
 
 
 def q_names(segments):
-    """The names of q's coordinates: the paper's 9, then each heavy cable's nodes (linear.node_names)."""
-    return Q_NAMES + tuple(f"cable{i + 1}.node{j + 1}.{c}" for i, M in enumerate(segments) for j in range(M - 1)
-                           for c in "xyz")
+    """The names of q's coordinates: the paper's 9, then each heavy cable's nodes."""
+    return Q_NAMES + node_names([M - 1 for M in segments])
 
 
 def table(n, segments=None):

@@ -234,12 +234,13 @@ def fmu_point(sweep, values, row, blob):
     inst.initialize(fmu_start_values(case, q0, qdot0, sweep.rtol, orbit=orbit) | inputs)
     N = case.N
     e = _equilibrium(inst, N)
-    dim = 9 + 3 * int(chains.node_counts(case.cable_mass, case.segments).sum())    # q with the heavy cables' nodes
+    counts = chains.node_counts(case.cable_mass, case.segments)
+    dim = 9 + 3 * int(counts.sum())                                      # q with the heavy cables' nodes
     M, C, K = (inst.get([f"{m}[{i},{j}]" for i in range(1, dim + 1) for j in range(1, dim + 1)]).reshape(dim, dim)
                for m in ("M", "C", "K"))
     # B_u does not enter the eigenvalues; the modes are those of the FMU's M, C, K.
     lm = linear.LinearModel(case=case, equilibrium=e, M=M, C=C, K=K, K_d=None, K_c=None, B_u=np.zeros((dim, 6)),
-                            B_l=None, G=None, unit=None, q_names=Q_NAMES + linear.node_names(case))
+                            B_l=None, G=None, unit=None, q_names=Q_NAMES + linear.node_names(counts))
     row.update(equilibrium_metrics(e, lm.modes()))
     if scenario is None:
         return
